@@ -1,0 +1,297 @@
+"""MuJoCo backend: the SceneSpec built with MjSpec, rendered offscreen through EGL.
+
+Conventions converted here: MuJoCo quaternions are already (w, x, y, z); MuJoCo cameras look down
+their -z axis with y up (OpenGL), so the OpenCV pose from `camera.camera_to_world` is turned by
+diag(1, -1, -1); MuJoCo's depth buffer is linearised to metres and its far-plane value becomes 0.
+"""
+
+from __future__ import annotations
+
+import atexit
+import os
+import weakref
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
+if "XDG_RUNTIME_DIR" not in os.environ:  # silences Mesa's warning about a missing runtime dir
+    _rt = f"/tmp/sgmp-xdg-{os.getuid()}"
+    os.makedirs(_rt, mode=0o700, exist_ok=True)
+    os.environ["XDG_RUNTIME_DIR"] = _rt
+
+import mujoco  # noqa: E402
+import numpy as np  # noqa: E402
+from scipy.spatial import ConvexHull  # noqa: E402
+
+from sgmp_bench.camera import camera_to_world, opencv_to_opengl_rotation  # noqa: E402
+from sgmp_bench.spec import (  # noqa: E402
+    SEG_HAND,
+    BoxSpec,
+    CameraSpec,
+    SceneSpec,
+    matrix_to_quat,
+)
+
+_HAND_JOINTS = ("hand_x", "hand_y", "hand_z", "hand_yaw")
+_FINGER_JOINTS = ("left_finger", "right_finger")
+
+
+def _add_box(body, box: BoxSpec, friction: float, torsion: float = 0.005, **kw):
+    g = body.add_geom(
+        name=box.name,
+        type=mujoco.mjtGeom.mjGEOM_BOX,
+        size=[s / 2 for s in box.size],
+        pos=list(box.pos),
+        quat=list(box.quat),
+        friction=[friction, torsion, 0.0001],
+        **kw,
+    )
+    return g
+
+
+def _close_weak(ref) -> None:
+    obj = ref()
+    if obj is not None:
+        obj.close()
+
+
+class MujocoBackend:
+    """The Backend protocol on MuJoCo 3.3.x."""
+
+    name = "mujoco"
+
+    def __init__(self, scene: SceneSpec):
+        self.scene = scene
+        self._groups: dict[str, list[int]] = {}
+        spec = self._build_spec(scene)
+        self.model = spec.compile()
+        self.data = mujoco.MjData(self.model)
+        m = self.model
+        self._qadr = {j: m.jnt_qposadr[m.joint(j).id] for j in _HAND_JOINTS + _FINGER_JOINTS}
+        self._dadr = {j: m.jnt_dofadr[m.joint(j).id] for j in _HAND_JOINTS + _FINGER_JOINTS}
+        self._act = {j: m.actuator(j).id for j in _HAND_JOINTS + _FINGER_JOINTS}
+        self._obj_q = {}
+        self._obj_d = {}
+        for o in scene.objects:
+            jid = m.joint(o.name + "_free").id
+            self._obj_q[o.name] = m.jnt_qposadr[jid]
+            self._obj_d[o.name] = m.jnt_dofadr[jid]
+        self._group_masks = {}
+        for gname, ids in self._collect_groups().items():
+            mask = np.zeros(m.ngeom, dtype=bool)
+            mask[ids] = True
+            self._group_masks[gname] = mask
+        self._seg_lut = self._segmentation_lut()
+        self._renderers: dict[tuple[int, int], mujoco.Renderer] = {}
+        self._scene_opt = mujoco.MjvOption()
+        mujoco.mj_forward(m, self.data)
+
+    # ---- building ----------------------------------------------------------------------------
+    def _build_spec(self, scene: SceneSpec) -> mujoco.MjSpec:
+        ph = scene.physics
+        spec = mujoco.MjSpec()
+        spec.modelname = "sgmp_scene"
+        spec.option.timestep = ph.timestep
+        spec.option.gravity = list(ph.gravity)
+        spec.option.iterations = ph.solver_iterations
+        spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
+        # stiff position servos on light fingers need implicit damping to stay stable
+        spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+        spec.option.enableflags |= mujoco.mjtEnableBit.mjENBL_MULTICCD
+        spec.stat.extent = 1.0  # so znear/zfar below are in metres
+        if scene.cameras:
+            spec.visual.map.znear = min(c.near for c in scene.cameras)
+            spec.visual.map.zfar = max(c.far for c in scene.cameras)
+            spec.visual.global_.offwidth = max(c.width for c in scene.cameras)
+            spec.visual.global_.offheight = max(c.height for c in scene.cameras)
+        world = spec.worldbody
+        for box in scene.static_boxes():
+            _add_box(world, box, ph.table_friction, margin=ph.contact_margin)
+        self._add_hand(spec, scene)
+        for o in scene.objects:
+            body = world.add_body(name=o.name, pos=[0.0, 0.0, 0.5])
+            body.add_freejoint(name=o.name + "_free")
+            vols = [float(np.prod(b.size)) for b in o.boxes]
+            hulls = [ConvexHull(np.asarray(p.vertices)) for p in o.convex_parts]
+            vols += [h.volume for h in hulls]
+            total = sum(vols)
+            for b, v in zip(o.boxes, vols, strict=False):
+                _add_box(body, b, o.friction, mass=o.mass * v / total, condim=4,
+                         margin=ph.contact_margin)
+            for part, v in zip(o.convex_parts, vols[len(o.boxes):], strict=True):
+                spec.add_mesh(name=part.name + "_mesh", uservert=np.ravel(part.vertices).tolist())
+                body.add_geom(
+                    name=part.name, type=mujoco.mjtGeom.mjGEOM_MESH, meshname=part.name + "_mesh",
+                    mass=o.mass * v / total, friction=[o.friction, 0.005, 0.0001], condim=4,
+                    margin=ph.contact_margin,
+                )
+        for cam in scene.cameras:
+            t = camera_to_world(cam)
+            r_gl = t[:3, :3] @ opencv_to_opengl_rotation()
+            world.add_camera(
+                name=cam.name, pos=list(t[:3, 3]), quat=list(matrix_to_quat(r_gl)),
+                fovy=cam.fovy_deg,
+            )
+        return spec
+
+    def _add_hand(self, spec: mujoco.MjSpec, scene: SceneSpec) -> None:
+        h = scene.hand
+        hand = spec.worldbody.add_body(name="hand", pos=[0, 0, 0], gravcomp=1.0)
+        for jname, axis in zip(_HAND_JOINTS[:3], np.eye(3), strict=True):
+            hand.add_joint(name=jname, type=mujoco.mjtJoint.mjJNT_SLIDE, axis=list(axis),
+                           damping=5.0)
+        hand.add_joint(name="hand_yaw", type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, 0, 1],
+                       damping=0.5)
+        palm = h.palm_box()
+        _add_box(hand, BoxSpec("palm", palm.size, palm.pos), h.friction, mass=h.mass)
+        for side, sign in (("left", 1.0), ("right", -1.0)):
+            f = hand.add_body(name=f"{side}_finger_body", gravcomp=1.0)
+            f.add_joint(name=f"{side}_finger", type=mujoco.mjtJoint.mjJNT_SLIDE,
+                        axis=[0, sign, 0], range=[0.0, h.finger_range], damping=2.0)
+            for b, nm in ((h.finger_box(), f"{side}_finger_geom"), (h.pad_box(), f"{side}_pad")):
+                pos = (b.pos[0], sign * b.pos[1], b.pos[2])
+                _add_box(f, BoxSpec(nm, b.size, pos), h.friction, torsion=0.01,
+                         mass=h.finger_mass / 2, condim=4)
+        for jname in _HAND_JOINTS + _FINGER_JOINTS:
+            if jname in _FINGER_JOINTS:
+                kp, kv, frc = h.kp_finger, h.kv_finger, h.finger_force
+            elif jname == "hand_yaw":
+                kp, kv, frc = h.kp_yaw, h.kv_yaw, 0.0
+            else:
+                kp, kv, frc = h.kp_xyz, h.kv_xyz, 0.0
+            a = spec.add_actuator(name=jname, target=jname, trntype=mujoco.mjtTrn.mjTRN_JOINT)
+            a.set_to_position(kp=kp, kv=kv)
+            if frc:
+                a.forcelimited = True
+                a.forcerange = [-frc, frc]
+
+    def _collect_groups(self) -> dict[str, list[int]]:
+        m = self.model
+        groups: dict[str, list[int]] = {"hand": [], "left_pad": [], "right_pad": []}
+        hand_bodies = {m.body(n).id for n in ("hand", "left_finger_body", "right_finger_body")}
+        for gid in range(m.ngeom):
+            gname = m.geom(gid).name
+            body = int(m.geom_bodyid[gid])
+            if body in hand_bodies:
+                groups["hand"].append(gid)
+                if gname in ("left_pad", "right_pad"):
+                    groups[gname].append(gid)
+            elif body != 0:
+                groups.setdefault(m.body(body).name, []).append(gid)
+            elif gname == "table":
+                groups.setdefault("table", []).append(gid)
+            else:
+                groups.setdefault(gname.split("_")[0], []).append(gid)
+        return groups
+
+    def _segmentation_lut(self) -> np.ndarray:
+        lut = np.zeros(self.model.ngeom + 1, dtype=np.int32)  # index -1 -> last entry = 0
+        lut[: self.model.ngeom][self._group_masks["hand"]] = SEG_HAND
+        for box in self.scene.static_boxes():
+            lut[self.model.geom(box.name).id] = self.scene.static_label(box.name)
+        for o in self.scene.objects:
+            lut[: self.model.ngeom][self._group_masks[o.name]] = self.scene.object_label(o.name)
+        return lut
+
+    # ---- the protocol ------------------------------------------------------------------------
+    @property
+    def timestep(self) -> float:
+        return float(self.model.opt.timestep)
+
+    def step(self, n: int = 1) -> None:
+        mujoco.mj_step(self.model, self.data, nstep=int(n))
+
+    def set_hand_target(self, pose: np.ndarray, width: float) -> None:
+        ctrl = self.data.ctrl
+        for j, v in zip(_HAND_JOINTS, pose, strict=True):
+            ctrl[self._act[j]] = v
+        ctrl[self._act["left_finger"]] = width
+        ctrl[self._act["right_finger"]] = width
+
+    def hand_state(self) -> tuple[np.ndarray, float]:
+        q = self.data.qpos
+        pose = np.array([q[self._qadr[j]] for j in _HAND_JOINTS])
+        width = 0.5 * (q[self._qadr["left_finger"]] + q[self._qadr["right_finger"]])
+        return pose, float(width)
+
+    def teleport_hand(self, pose: np.ndarray, width: float) -> None:
+        for j, v in zip(_HAND_JOINTS, pose, strict=True):
+            self.data.qpos[self._qadr[j]] = v
+            self.data.qvel[self._dadr[j]] = 0.0
+        for j in _FINGER_JOINTS:
+            self.data.qpos[self._qadr[j]] = width
+            self.data.qvel[self._dadr[j]] = 0.0
+        self.set_hand_target(pose, width)
+        mujoco.mj_forward(self.model, self.data)
+
+    def get_object_pose(self, name: str) -> tuple[np.ndarray, np.ndarray]:
+        a = self._obj_q[name]
+        q = self.data.qpos
+        return q[a : a + 3].copy(), q[a + 3 : a + 7].copy()
+
+    def set_object_pose(self, name: str, pos: np.ndarray, quat: np.ndarray) -> None:
+        a, d = self._obj_q[name], self._obj_d[name]
+        quat = np.asarray(quat, dtype=float)
+        self.data.qpos[a : a + 3] = pos
+        self.data.qpos[a + 3 : a + 7] = quat / np.linalg.norm(quat)
+        self.data.qvel[d : d + 6] = 0.0
+        mujoco.mj_forward(self.model, self.data)
+
+    def in_contact(self, a: str, b: str) -> bool:
+        n = self.data.ncon
+        if n == 0:
+            return False
+        geoms = self.data.contact.geom[:n]
+        ma, mb = self._mask(a), self._mask(b)
+        g1, g2 = geoms[:, 0], geoms[:, 1]
+        return bool(np.any((ma[g1] & mb[g2]) | (ma[g2] & mb[g1])))
+
+    def _mask(self, name: str) -> np.ndarray:
+        try:
+            return self._group_masks[name]
+        except KeyError:
+            raise KeyError(
+                f"no body group {name!r}; have {sorted(self._group_masks)}"
+            ) from None
+
+    def _renderer(self, cam: CameraSpec) -> mujoco.Renderer:
+        key = (cam.height, cam.width)
+        if key not in self._renderers:
+            first = not self._renderers
+            self._renderers[key] = mujoco.Renderer(self.model, cam.height, cam.width)
+            if first:
+                # registered after MuJoCo's own EGL atexit hook, so it runs first: contexts are
+                # freed while the display still exists (otherwise EGL raises from __del__)
+                atexit.register(_close_weak, weakref.ref(self))
+        return self._renderers[key]
+
+    def render(self, camera: CameraSpec) -> tuple[np.ndarray, np.ndarray]:
+        r = self._renderer(camera)
+        r.update_scene(self.data, camera=camera.name, scene_option=self._scene_opt)
+        r.enable_depth_rendering()
+        depth = r.render().astype(np.float32)
+        r.disable_depth_rendering()
+        r.enable_segmentation_rendering()
+        seg = r.render()
+        r.disable_segmentation_rendering()
+        depth[(depth >= camera.far * 0.999) | (depth <= camera.near)] = 0.0
+        ids = seg[..., 0]
+        is_geom = seg[..., 1] == int(mujoco.mjtObj.mjOBJ_GEOM)
+        labels = self._seg_lut[np.where(is_geom, ids, -1)]
+        depth[labels == 0] = 0.0
+        return depth, labels.astype(np.int32)
+
+    def save_state(self):
+        spec = mujoco.mjtState.mjSTATE_INTEGRATION
+        size = mujoco.mj_stateSize(self.model, spec)
+        state = np.empty(size)
+        mujoco.mj_getState(self.model, self.data, state, spec)
+        return state
+
+    def restore_state(self, state) -> None:
+        mujoco.mj_setState(self.model, self.data, state, mujoco.mjtState.mjSTATE_INTEGRATION)
+        mujoco.mj_forward(self.model, self.data)
+
+    def close(self) -> None:
+        for r in self._renderers.values():
+            r.close()
+        self._renderers.clear()

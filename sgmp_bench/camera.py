@@ -1,0 +1,163 @@
+"""Camera maths and point clouds, written once for every backend.
+
+Convention: OpenCV. A camera frame has x right, y down, z forward (the optical axis). Pixel (u, v)
+is column u, row v, with integer coordinates at pixel centres; the principal point is the image
+centre ((W - 1) / 2, (H - 1) / 2). Depth is metric distance along the optical axis; 0 = no return.
+
+Backends only render; `fuse_rig` and `make_point_cloud` turn their depth and segmentation images
+into the observation's point clouds.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from sgmp_bench.spec import SEG_BIN, SEG_TABLE, CameraSpec
+
+
+def intrinsics(cam: CameraSpec) -> np.ndarray:
+    """3x3 pinhole matrix K of a camera (square pixels, principal point at the image centre)."""
+    fy = (cam.height / 2.0) / math.tan(math.radians(cam.fovy_deg) / 2.0)
+    return np.array(
+        [[fy, 0.0, (cam.width - 1) / 2.0], [0.0, fy, (cam.height - 1) / 2.0], [0.0, 0.0, 1.0]]
+    )
+
+
+def camera_to_world(cam: CameraSpec) -> np.ndarray:
+    """4x4 transform from the OpenCV camera frame to the world frame."""
+    pos = np.asarray(cam.position, dtype=float)
+    forward = np.asarray(cam.look_at, dtype=float) - pos
+    forward /= np.linalg.norm(forward)
+    right = np.cross(forward, np.asarray(cam.up, dtype=float))
+    if np.linalg.norm(right) < 1e-9:
+        raise ValueError(f"camera {cam.name!r}: 'up' is parallel to the viewing direction")
+    right /= np.linalg.norm(right)
+    down = np.cross(forward, right)
+    t = np.eye(4)
+    t[:3, 0], t[:3, 1], t[:3, 2], t[:3, 3] = right, down, forward, pos
+    return t
+
+
+def opencv_to_opengl_rotation() -> np.ndarray:
+    """Rotation taking OpenCV camera axes (x right, y down, z fwd) to OpenGL (x right, y up, z back)."""
+    return np.diag([1.0, -1.0, -1.0])
+
+
+def project(points: np.ndarray, cam: CameraSpec) -> tuple[np.ndarray, np.ndarray]:
+    """World points (M, 3) -> pixel coordinates (M, 2) as (u, v) and depth (M,)."""
+    t = np.linalg.inv(camera_to_world(cam))
+    pc = points @ t[:3, :3].T + t[:3, 3]
+    uvw = pc @ intrinsics(cam).T
+    return uvw[:, :2] / uvw[:, 2:3], pc[:, 2]
+
+
+def depth_to_world(depth: np.ndarray, cam: CameraSpec) -> tuple[np.ndarray, np.ndarray]:
+    """Back-project a depth image (H, W). Returns world points (M, 3) of the valid pixels and their
+    flat pixel indices (M,) into the image."""
+    k = intrinsics(cam)
+    h, w = depth.shape
+    flat = np.flatnonzero((depth > 0) & np.isfinite(depth))
+    v, u = np.divmod(flat, w)
+    d = depth.reshape(-1)[flat].astype(np.float64)
+    pc = np.stack([(u - k[0, 2]) / k[0, 0] * d, (v - k[1, 2]) / k[1, 1] * d, d], axis=1)
+    t = camera_to_world(cam)
+    return pc @ t[:3, :3].T + t[:3, 3], flat
+
+
+def fuse_rig(
+    frames: list[tuple[CameraSpec, np.ndarray, np.ndarray]],
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Fuse (camera, depth, segmentation) frames into world points (M, 3), labels (M,) and the
+    index of the camera each point came from (M,)."""
+    pts, labels, src = [], [], []
+    for i, (cam, depth, seg) in enumerate(frames):
+        p, flat = depth_to_world(depth, cam)
+        pts.append(p)
+        labels.append(seg.reshape(-1)[flat])
+        src.append(np.full(len(flat), i, dtype=np.int32))
+    return np.concatenate(pts), np.concatenate(labels).astype(np.int32), np.concatenate(src)
+
+
+@dataclass(frozen=True)
+class PointCloudConfig:
+    """How the observation's point cloud is made (the paper's defaults)."""
+
+    object_voxel: float = 0.01
+    background_voxel: float = 0.02
+    n_object: int = 400
+    n_background: int = 1000
+    workspace_lo: tuple[float, float, float] = (-0.4, -0.4, -0.01)
+    workspace_hi: tuple[float, float, float] = (0.4, 0.4, 0.45)
+    normal_radius: float = 0.025
+
+
+@dataclass(frozen=True)
+class PointCloud:
+    """Sampled object points first, then background points. All arrays float32 except labels."""
+
+    points: np.ndarray  # (N, 3) world frame
+    normals: np.ndarray  # (N, 3) unit; object normals point outwards
+    is_object: np.ndarray  # (N,) bool
+    n_object_observed: int  # object points before sampling (0 = object not visible)
+
+
+def crop(points: np.ndarray, lo, hi) -> np.ndarray:
+    """Boolean mask of the points inside the axis-aligned box [lo, hi]."""
+    return np.all((points >= np.asarray(lo)) & (points <= np.asarray(hi)), axis=1)
+
+
+def voxel_down(points: np.ndarray, voxel: float, radius: float) -> tuple[np.ndarray, np.ndarray]:
+    """open3d voxel downsampling and normal estimation. Returns (points, normals)."""
+    import open3d as o3d
+
+    if len(points) == 0:
+        return np.zeros((0, 3)), np.zeros((0, 3))
+    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points.astype(np.float64)))
+    pcd = pcd.voxel_down_sample(voxel)
+    pcd.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=radius, max_nn=30))
+    return np.asarray(pcd.points), np.asarray(pcd.normals)
+
+
+def _sample(n_have: int, n_want: int, rng: np.random.Generator) -> np.ndarray:
+    return rng.choice(n_have, size=n_want, replace=n_have < n_want)
+
+
+def make_point_cloud(
+    points: np.ndarray,
+    labels: np.ndarray,
+    object_label: int,
+    cfg: PointCloudConfig,
+    rng: np.random.Generator,
+) -> PointCloud:
+    """Segment, crop, downsample and sample the fused cloud into the fixed-size observation.
+
+    Object = points labelled `object_label`; background = table and bins. Hand points and
+    anything else are dropped. Object normals are oriented away from the object's centroid;
+    background normals upwards (z >= 0).
+    """
+    keep = crop(points, cfg.workspace_lo, cfg.workspace_hi)
+    obj = points[keep & (labels == object_label)]
+    bg = points[keep & ((labels == SEG_TABLE) | (labels == SEG_BIN))]
+    obj_p, obj_n = voxel_down(obj, cfg.object_voxel, cfg.normal_radius)
+    bg_p, bg_n = voxel_down(bg, cfg.background_voxel, 2 * cfg.normal_radius)
+    if len(obj_p):
+        flip = np.einsum("ij,ij->i", obj_n, obj_p - obj_p.mean(axis=0)) < 0
+        obj_n[flip] *= -1
+        oi = _sample(len(obj_p), cfg.n_object, rng)
+        obj_p, obj_n = obj_p[oi], obj_n[oi]
+    else:  # object out of view: zeros, flagged by n_object_observed = 0
+        obj_p = np.zeros((cfg.n_object, 3))
+        obj_n = np.tile([0.0, 0.0, 1.0], (cfg.n_object, 1))
+    if len(bg_p) == 0:
+        raise RuntimeError("the rig saw no table or bin points: check the cameras and the workspace")
+    bg_n[bg_n[:, 2] < 0] *= -1
+    bi = _sample(len(bg_p), cfg.n_background, rng)
+    return PointCloud(
+        points=np.concatenate([obj_p, bg_p[bi]]).astype(np.float32),
+        normals=np.concatenate([obj_n, bg_n[bi]]).astype(np.float32),
+        is_object=np.concatenate([np.ones(cfg.n_object, bool), np.zeros(cfg.n_background, bool)]),
+        n_object_observed=int(len(obj)),
+    )

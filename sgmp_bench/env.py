@@ -1,0 +1,206 @@
+"""A gymnasium.Env composing a backend, a task, the camera rig and the primitives.
+
+Observation (a dict, N = n_object + n_background points, object points first):
+  points (N, 3) float32      world-frame sampled points
+  normals (N, 3) float32     unit normals (object normals point outwards)
+  mask (N,) float32          1 for object points, 0 for background
+  goal_flow (N, 3) float32   goal flow of object points, 0 for background
+  valid_primitives (K,) int8 1 where the primitive is allowed in the grasped state
+
+Action (a dict, or a tuple in this order):
+  primitive int in [0, K)    poke, grasp, move_to, move_delta, open_gripper
+  point int in [0, N)        where the primitive is grounded
+  params (5,) in [-1, 1]     the primitive's parameters (it reads the first `param_dim`)
+
+Malformed actions (primitive or point index out of range, params of the wrong shape or not
+finite) raise ValueError naming the problem. Well-formed but inadmissible actions -- a primitive
+not valid in the current grasped state, or an object primitive on a background point (or the
+reverse) -- are a documented no-op: nothing moves, the step counts, and the reward is lowered by
+`invalid_penalty`; info["invalid"] says why. A simulation that blows up ends the episode
+(terminated, info["sim_error"] set) instead of crashing the run.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from sgmp_bench import registry
+from sgmp_bench.backend import SimulationError
+from sgmp_bench.camera import PointCloud, PointCloudConfig, fuse_rig, make_point_cloud
+from sgmp_bench.grasp import is_grasped
+from sgmp_bench.primitives import (
+    K,
+    PARAM_DIM,
+    PRIMITIVES,
+    MotionConfig,
+    PrimitiveExecutor,
+    valid_primitives,
+)
+from sgmp_bench.spec import default_rig
+from sgmp_bench.tasks.base import goal_flow, object_pose
+
+
+class SgmpEnv(gym.Env):
+    """One task on one backend. `backend` is a registry name: 'mujoco', ..."""
+
+    metadata = {"render_modes": []}
+
+    def __init__(
+        self,
+        task: str = "DoubleBin-v0",
+        backend: str = "mujoco",
+        task_options: dict[str, Any] | None = None,
+        camera_size: int = 128,
+        n_object_points: int = 400,
+        n_background_points: int = 1000,
+        invalid_penalty: float = 0.1,
+        motion: MotionConfig | None = None,
+    ):
+        self.task = registry.resolve("task", task)(**(task_options or {}))
+        self.scene = self.task.scene(default_rig(camera_size, camera_size))
+        self.backend_name = backend
+        self.backend = registry.resolve("backend", backend)(self.scene)
+        self.pc_cfg = PointCloudConfig(n_object=n_object_points, n_background=n_background_points)
+        self.executor = PrimitiveExecutor(self.backend, self.scene, motion)
+        self.invalid_penalty = float(invalid_penalty)
+        self.object = self.task.object
+        self.n_points = n_object_points + n_background_points
+        n = self.n_points
+        self.observation_space = spaces.Dict(
+            {
+                "points": spaces.Box(-np.inf, np.inf, (n, 3), np.float32),
+                "normals": spaces.Box(-1.0, 1.0, (n, 3), np.float32),
+                "mask": spaces.Box(0.0, 1.0, (n,), np.float32),
+                "goal_flow": spaces.Box(-np.inf, np.inf, (n, 3), np.float32),
+                "valid_primitives": spaces.MultiBinary(K),
+            }
+        )
+        self.action_space = spaces.Dict(
+            {
+                "primitive": spaces.Discrete(K),
+                "point": spaces.Discrete(n),
+                "params": spaces.Box(-1.0, 1.0, (PARAM_DIM,), np.float32),
+            }
+        )
+        self.executor.reset()
+        self._initial_state = self.backend.save_state()
+        self._cloud: PointCloud | None = None
+        self._steps = 0
+        self.grasped = False
+
+    # ---- observation -------------------------------------------------------------------------
+    def _observe(self) -> dict[str, np.ndarray]:
+        frames = [(c, *self.backend.render(c)) for c in self.scene.cameras]
+        pts, labels, _ = fuse_rig(frames)
+        label = self.scene.object_label(self.object.name)
+        cloud = make_point_cloud(pts, labels, label, self.pc_cfg, self.np_random)
+        self._cloud = cloud
+        flow = np.zeros_like(cloud.points)
+        obj = cloud.is_object
+        if cloud.n_object_observed:
+            pose = object_pose(self.backend, self.object.name)
+            flow[obj] = goal_flow(cloud.points[obj].astype(np.float64), pose, self.task.goal)
+        return {
+            "points": cloud.points,
+            "normals": cloud.normals,
+            "mask": obj.astype(np.float32),
+            "goal_flow": flow.astype(np.float32),
+            "valid_primitives": valid_primitives(self.grasped).astype(np.int8),
+        }
+
+    # ---- gymnasium API -----------------------------------------------------------------------
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        self.backend.restore_state(self._initial_state)
+        self.executor.reset()
+        self.task.reset(self.backend, self.scene, self.np_random)
+        self._steps = 0
+        self.grasped = is_grasped(self.backend, self.object)
+        obs = self._observe()
+        pose = object_pose(self.backend, self.object.name)
+        return obs, {"distance": self.task.distance(pose), "success": self.task.success(pose)}
+
+    def _parse(self, action) -> tuple[int, int, np.ndarray]:
+        if isinstance(action, dict):
+            missing = {"primitive", "point", "params"} - set(action)
+            if missing:
+                raise ValueError(f"action dict lacks keys {sorted(missing)}")
+            k, i, p = action["primitive"], action["point"], action["params"]
+        else:
+            k, i, p = action
+        k, i = int(k), int(i)
+        p = np.asarray(p, dtype=np.float64).reshape(-1)
+        if not 0 <= k < K:
+            raise ValueError(f"primitive index {k} out of range [0, {K})")
+        if not 0 <= i < self.n_points:
+            raise ValueError(f"point index {i} out of range [0, {self.n_points})")
+        if p.shape != (PARAM_DIM,):
+            raise ValueError(f"params must have shape ({PARAM_DIM},), got {p.shape}")
+        if not np.all(np.isfinite(p)):
+            raise ValueError(f"params must be finite, got {p}")
+        return k, i, p
+
+    def _inadmissible(self, k: int, i: int) -> str | None:
+        prim = PRIMITIVES[k]
+        if not valid_primitives(self.grasped)[k]:
+            state = "grasped" if self.grasped else "not grasped"
+            return f"{prim.name} is not valid while {state}"
+        on_object = bool(self._cloud.is_object[i])
+        if prim.grounding == "object" and not on_object:
+            return f"{prim.name} needs an object point, point {i} is background"
+        if prim.grounding == "background" and on_object:
+            return f"{prim.name} needs a background point, point {i} is on the object"
+        if prim.grounding == "object" and self._cloud.n_object_observed == 0:
+            return "the object is not visible"
+        return None
+
+    def step(self, action):
+        k, i, p = self._parse(action)
+        t0 = time.perf_counter()
+        self._steps += 1
+        info: dict[str, Any] = {"primitive": PRIMITIVES[k].name, "invalid": None,
+                                "sim_error": None, "physics_steps": 0}
+        penalty = 0.0
+        reason = self._inadmissible(k, i)
+        try:
+            if reason is not None:
+                info["invalid"] = reason
+                penalty = self.invalid_penalty
+            else:
+                loc = self._cloud.points[i].astype(np.float64)
+                normal = self._cloud.normals[i].astype(np.float64)
+                res = self.executor.execute(k, p, self.object, loc, normal)
+                info["physics_steps"] = res.physics_steps
+                info["notes"] = res.notes
+                self.grasped = res.grasped
+            pose = object_pose(self.backend, self.object.name)
+            obs = self._observe()
+        except SimulationError as exc:
+            info.update(sim_error=str(exc), success=False, distance=float("nan"),
+                        grasped=self.grasped, wall_s=time.perf_counter() - t0)
+            obs = self._last_obs_or_zeros()
+            return obs, -1.0, True, False, info
+        dist = self.task.distance(pose)
+        success = dist < self.task.cfg.success_threshold
+        reward = -dist - penalty
+        truncated = self._steps >= self.task.episode_length and not success
+        info.update(success=success, distance=dist, grasped=self.grasped,
+                    object_visible=self._cloud.n_object_observed > 0,
+                    wall_s=time.perf_counter() - t0)
+        return obs, float(reward), bool(success), bool(truncated), info
+
+    def _last_obs_or_zeros(self) -> dict[str, np.ndarray]:
+        return {k: np.zeros(s.shape, s.dtype) for k, s in self.observation_space.spaces.items()}
+
+    # ---- for oracles and tests (privileged state) --------------------------------------------
+    @property
+    def cloud(self) -> PointCloud | None:
+        return self._cloud
+
+    def close(self) -> None:
+        self.backend.close()

@@ -1,0 +1,240 @@
+"""The five spatially-grounded motion primitives, executed once for every backend.
+
+As the paper's Appendix A specifies them (d1 = 0.04 m, d2 = 0.10 m, d3 = 0.15 m, d4 = the object's
+largest dimension; every yaw is theta = atan2(theta_x, theta_y) about world z):
+
+  poke (object point; x, y, z, tx, ty): go to loc + d1 * surface normal, turn to theta, move to loc,
+      move by (x, y, z) * poke_delta_scale; return to the reset (home) pose.
+  grasp (object point; tx, ty): open, go d2 above loc with theta, descend, close, lift by d3.
+  move_to (background point; x, y, z, tx, ty): go to loc + d4 * (x, y, z) with theta (travelling
+      at the higher of the start and goal heights, then straight down or up).
+  move_delta (x, y, z, tx, ty): translate by (x, y, z) * move_delta_scale, rotate by theta.
+  open_gripper: open fully.
+
+poke and grasp are valid only while nothing is grasped; the other three only while grasped.
+Whenever a primitive ends with nothing grasped the hand returns home, which is outside every
+camera's view, so the next observation sees the scene unoccluded.
+
+Choices the paper leaves open, made here and kept in `MotionConfig`: the hand moves by linearly
+interpolated servo targets (speed limits below); approaches come from above at `approach_z`; the
+grasp's TCP goes `grasp_depth` below the chosen point; no TCP target goes below `min_tcp_z` over
+the floor.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+
+from sgmp_bench.backend import Backend
+from sgmp_bench.grasp import is_grasped
+from sgmp_bench.spec import ObjectSpec, SceneSpec, wrap_angle
+
+Grounding = Literal["object", "background", "none"]
+PARAM_DIM = 5  # every action carries five parameters; a primitive reads the first `param_dim`
+
+
+@dataclass(frozen=True)
+class Primitive:
+    name: str
+    grounding: Grounding
+    param_dim: int
+    requires_grasp: bool
+
+
+PRIMITIVES: tuple[Primitive, ...] = (
+    Primitive("poke", "object", 5, False),
+    Primitive("grasp", "object", 2, False),
+    Primitive("move_to", "background", 5, True),
+    Primitive("move_delta", "none", 5, True),
+    Primitive("open_gripper", "none", 0, True),
+)
+PRIMITIVE_NAMES = tuple(p.name for p in PRIMITIVES)
+K = len(PRIMITIVES)
+
+
+def valid_primitives(grasped: bool) -> np.ndarray:
+    """Boolean mask (K,) of the primitives allowed in this grasped state."""
+    return np.array([p.requires_grasp == grasped for p in PRIMITIVES])
+
+
+def yaw_from_params(tx: float, ty: float) -> float:
+    """theta = atan2(theta_x, theta_y), the paper's parametrisation of the gripper's yaw."""
+    return math.atan2(tx, ty)
+
+
+@dataclass(frozen=True)
+class MotionConfig:
+    """Primitive distances (paper) and the motion choices made here."""
+
+    poke_pre: float = 0.04  # d1
+    grasp_pre: float = 0.10  # d2
+    lift: float = 0.15  # d3
+    poke_delta_scale: float = 0.10  # metres per unit of (x, y, z)
+    move_delta_scale: float = 0.10
+    grasp_depth: float = 0.025
+    approach_z: float = 0.16  # travel height above the table for approaches and retreats
+    release_retreat: float = 0.05
+    min_tcp_clearance: float = 0.003  # fingertips stay this far above the bin floor
+    speed: float = 0.8  # m/s of the interpolated target
+    yaw_speed: float = 4.0  # rad/s
+    control_substeps: int = 5  # physics steps per servo-target update
+    settle_steps: int = 40
+    gripper_steps: int = 120
+    workspace_lo: tuple[float, float, float] = (-0.35, -0.35, 0.0)
+    workspace_hi: tuple[float, float, float] = (0.35, 0.35, 0.6)
+
+
+@dataclass
+class PrimitiveResult:
+    name: str
+    physics_steps: int = 0
+    grasped: bool = False
+    notes: list[str] = field(default_factory=list)
+
+
+class PrimitiveExecutor:
+    """Runs primitives on one backend through the servo targets of the Backend protocol."""
+
+    def __init__(self, backend: Backend, scene: SceneSpec, cfg: MotionConfig | None = None):
+        self.backend = backend
+        self.scene = scene
+        self.cfg = cfg or MotionConfig()
+        self.hand = scene.hand
+        floor = max((b.floor_z for b in scene.bins), default=0.0)
+        self.min_tcp_z = floor + self.hand.finger_bottom + self.cfg.min_tcp_clearance
+        self._target = np.asarray(self.hand.home, dtype=float)
+        self._width = self.hand.finger_range
+        self._steps = 0
+
+    # ---- low-level motion --------------------------------------------------------------------
+    def reset(self) -> None:
+        """Teleport the hand home, fingers open."""
+        self._target = np.asarray(self.hand.home, dtype=float)
+        self._width = self.hand.finger_range
+        self.backend.teleport_hand(self._target, self._width)
+
+    def _clamp(self, pose: np.ndarray) -> np.ndarray:
+        p = pose.astype(float).copy()
+        p[:3] = np.clip(p[:3], self.cfg.workspace_lo, self.cfg.workspace_hi)
+        p[2] = max(p[2], self.min_tcp_z)
+        return p
+
+    def _run(self, n: int) -> None:
+        self.backend.step(n)
+        self._steps += n
+
+    def move(self, pose: np.ndarray, width: float | None = None, settle: bool = True) -> None:
+        """Drive the TCP to `pose` (x, y, z, yaw; yaw is a joint angle, not wrapped) in a straight
+        line at the configured speeds; fingers go to `width` at the same time."""
+        goal = self._clamp(np.asarray(pose, dtype=float))
+        start, w0 = self._target.copy(), self._width
+        w1 = self._width if width is None else float(width)
+        dt = self.backend.timestep * self.cfg.control_substeps
+        duration = max(
+            np.linalg.norm(goal[:3] - start[:3]) / self.cfg.speed,
+            abs(goal[3] - start[3]) / self.cfg.yaw_speed,
+            dt,
+        )
+        n = int(math.ceil(duration / dt))
+        for i in range(1, n + 1):
+            a = i / n
+            self._target = start + a * (goal - start)
+            self._width = w0 + a * (w1 - w0)
+            self.backend.set_hand_target(self._target, self._width)
+            self._run(self.cfg.control_substeps)
+        if settle:
+            self._run(self.cfg.settle_steps)
+
+    def set_fingers(self, width: float) -> None:
+        self._width = float(width)
+        self.backend.set_hand_target(self._target, self._width)
+        self._run(self.cfg.gripper_steps)
+
+    def yaw_target(self, theta: float, symmetric: bool) -> float:
+        """The joint angle closest to the current one that realises yaw `theta` (mod 2 pi, or mod
+        pi when `symmetric`: a parallel gripper at yaw and yaw + pi is the same grasp)."""
+        cur = float(self._target[3])
+        d = wrap_angle(theta - cur)
+        if symmetric and abs(d) > math.pi / 2:
+            d = wrap_angle(d + math.pi)
+        return cur + d
+
+    def go_home(self) -> None:
+        here = self._target.copy()
+        if here[2] < self.cfg.approach_z:
+            self.move(np.r_[here[:2], self.cfg.approach_z, here[3]], settle=False)
+        self.move(np.asarray(self.hand.home, dtype=float))
+
+    # ---- the five primitives -----------------------------------------------------------------
+    def execute(
+        self,
+        k: int,
+        params: np.ndarray,
+        obj: ObjectSpec,
+        loc: np.ndarray | None = None,
+        normal: np.ndarray | None = None,
+    ) -> PrimitiveResult:
+        """Run primitive `k` with parameters (5,) in [-1, 1], at point `loc` (3,) with `normal`
+        (3,) where the primitive is grounded. Returns what happened."""
+        prim = PRIMITIVES[k]
+        start = self._steps
+        p = np.clip(np.asarray(params, dtype=float), -1.0, 1.0)
+        res = PrimitiveResult(prim.name)
+        getattr(self, "_" + prim.name)(p, obj, loc, normal, res)
+        res.grasped = is_grasped(self.backend, obj)
+        if not res.grasped and prim.name != "poke":
+            self.go_home()  # poke already went home
+        res.physics_steps = self._steps - start
+        return res
+
+    def _poke(self, p, obj, loc, normal, res) -> None:
+        c = self.cfg
+        n = np.asarray(normal, dtype=float)
+        n = n / max(np.linalg.norm(n), 1e-9)
+        yaw = self.yaw_target(yaw_from_params(p[3], p[4]), symmetric=True)
+        pre = np.asarray(loc, dtype=float) + c.poke_pre * n
+        self.set_fingers(0.0)
+        self.move(np.r_[pre[:2], max(pre[2], c.approach_z), yaw], settle=False)
+        self.move(np.r_[pre, yaw])
+        self.move(np.r_[loc, yaw], settle=False)
+        self.move(np.r_[np.asarray(loc) + c.poke_delta_scale * p[:3], yaw])
+        self.go_home()
+        self.set_fingers(self.hand.finger_range)
+
+    def _grasp(self, p, obj, loc, normal, res) -> None:
+        c = self.cfg
+        yaw = self.yaw_target(yaw_from_params(p[0], p[1]), symmetric=True)
+        loc = np.asarray(loc, dtype=float)
+        self.set_fingers(self.hand.finger_range)
+        self.move(np.r_[loc[:2], loc[2] + c.grasp_pre, yaw])
+        self.move(np.r_[loc[:2], loc[2] - c.grasp_depth, yaw])
+        self.set_fingers(0.0)
+        t = self._target
+        self.move(np.r_[t[:2], t[2] + c.lift, t[3]])
+        if not is_grasped(self.backend, obj):
+            res.notes.append("grasp missed")
+            self.set_fingers(self.hand.finger_range)
+
+    def _move_to(self, p, obj, loc, normal, res) -> None:
+        yaw = self.yaw_target(yaw_from_params(p[3], p[4]), symmetric=False)
+        target = self._clamp(np.r_[np.asarray(loc, dtype=float) + obj.max_dimension * p[:3], yaw])
+        # travel at the higher of the start and goal heights, so a held object clears bin walls
+        travel_z = max(self._target[2], target[2])
+        if self._target[2] < travel_z:
+            self.move(np.r_[self._target[:2], travel_z, self._target[3]], settle=False)
+        self.move(np.r_[target[:2], travel_z, yaw], settle=False)
+        self.move(target)
+
+    def _move_delta(self, p, obj, loc, normal, res) -> None:
+        t = self._target
+        yaw = t[3] + yaw_from_params(p[3], p[4])
+        self.move(np.r_[t[:3] + self.cfg.move_delta_scale * p[:3], yaw])
+
+    def _open_gripper(self, p, obj, loc, normal, res) -> None:
+        self.set_fingers(self.hand.finger_range)
+        t = self._target
+        self.move(np.r_[t[:2], t[2] + self.cfg.release_retreat, t[3]], settle=False)

@@ -1,0 +1,69 @@
+"""Registries of backends, tasks and policies: plain dicts of lazy "module:attr" strings.
+
+Nothing is imported until it is asked for, so listing names never touches a simulator or torch.
+"""
+
+from __future__ import annotations
+
+import importlib
+from dataclasses import dataclass
+from typing import Any
+
+
+class RegistryError(LookupError):
+    """An unknown name, or a registered entry whose module cannot be imported."""
+
+
+@dataclass(frozen=True)
+class Entry:
+    target: str  # "package.module:Attr"
+    requires: tuple[str, ...] = ()  # pip distributions the entry needs, named in errors
+    tags: tuple[str, ...] = ()
+
+
+BACKENDS: dict[str, Entry] = {}
+TASKS: dict[str, Entry] = {}
+POLICIES: dict[str, Entry] = {}
+
+_KINDS = {"backend": BACKENDS, "task": TASKS, "policy": POLICIES}
+
+
+def register(kind: str, name: str, target: str, requires: tuple[str, ...] = (), tags=()) -> None:
+    """Add `name` -> `target` to the registry of `kind` ('backend', 'task' or 'policy')."""
+    table = _KINDS[kind]
+    if name in table and table[name].target != target:
+        raise RegistryError(f"{kind} {name!r} is already registered as {table[name].target}")
+    table[name] = Entry(target, tuple(requires), tuple(tags))
+
+
+def names(kind: str) -> list[str]:
+    return sorted(_KINDS[kind])
+
+
+def resolve(kind: str, name: str) -> Any:
+    """Import and return the object registered as `name`, with errors that say what to do."""
+    table = _KINDS[kind]
+    if name not in table:
+        raise RegistryError(f"unknown {kind} {name!r}; registered: {', '.join(sorted(table))}")
+    entry = table[name]
+    module_name, _, attr = entry.target.partition(":")
+    try:
+        module = importlib.import_module(module_name)
+    except ImportError as exc:
+        missing = getattr(exc, "name", None) or str(exc)
+        pkgs = " ".join(entry.requires) or module_name
+        raise RegistryError(
+            f"{kind} {name!r} needs the package(s) {pkgs}, which could not be imported "
+            f"({missing}). Install with: pip install {pkgs}  (or `make venv` for everything)"
+        ) from exc
+    try:
+        return getattr(module, attr)
+    except AttributeError as exc:
+        raise RegistryError(f"{kind} {name!r}: {module_name} has no attribute {attr!r}") from exc
+
+
+# The built-in entries. Backends name the pip distribution of their engine.
+register("backend", "mujoco", "backends.mujoco:MujocoBackend", requires=("mujoco==3.3.7",))
+register("task", "DoubleBin-v0", "sgmp_bench.tasks.doublebin:DoubleBinTask", tags=("goal_pose",))
+register("policy", "random", "policies.random:RandomPolicy")
+register("policy", "scripted", "policies.scripted:ScriptedPolicy")

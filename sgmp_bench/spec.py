@@ -1,0 +1,280 @@
+"""The world described once, as frozen dataclasses.
+
+Conventions used everywhere in the core (backends convert at the seam):
+  * World frame: z up, the table top is the plane z = 0, metres.
+  * Quaternions are (w, x, y, z), unit norm.
+  * Box sizes are full edge lengths (not half extents).
+  * The hand frame is the tool-centre point (TCP): the centre of the two inner finger pads. The hand
+    is always top-down; its pose is (x, y, z, yaw) of the TCP, yaw about world z. With yaw = 0 the
+    fingers close along world y.
+
+Nothing here has side effects; building a scene happens in a backend.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+Vec3 = tuple[float, float, float]
+Quat = tuple[float, float, float, float]
+
+IDENTITY_QUAT: Quat = (1.0, 0.0, 0.0, 0.0)
+
+# Segmentation labels every backend must produce (0 = nothing rendered).
+SEG_NONE = 0
+SEG_TABLE = 1
+SEG_BIN = 2
+SEG_HAND = 3
+SEG_OBJECT = 4  # the first object; object k has SEG_OBJECT + k
+
+
+@dataclass(frozen=True)
+class BoxSpec:
+    """A static or object-attached box, placed in its parent's frame."""
+
+    name: str
+    size: Vec3
+    pos: Vec3 = (0.0, 0.0, 0.0)
+    quat: Quat = IDENTITY_QUAT
+
+
+@dataclass(frozen=True)
+class ConvexPartSpec:
+    """A convex mesh collision part given by its vertices in the object frame (metres)."""
+
+    name: str
+    vertices: tuple[Vec3, ...]
+
+
+@dataclass(frozen=True)
+class ObjectSpec:
+    """A free rigid object: a union of boxes and convex parts, in its own frame."""
+
+    name: str = "object"
+    boxes: tuple[BoxSpec, ...] = (BoxSpec("object_box", (0.05, 0.05, 0.05)),)
+    convex_parts: tuple[ConvexPartSpec, ...] = ()
+    mass: float = 0.1
+    friction: float = 1.0
+    category: str = "box"
+
+    def local_vertices(self) -> np.ndarray:
+        """All corner/hull vertices in the object frame, shape (M, 3)."""
+        verts: list[np.ndarray] = []
+        for b in self.boxes:
+            h = np.asarray(b.size) / 2.0
+            corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
+            verts.append(quat_to_matrix(b.quat) @ (corners * h).T + np.asarray(b.pos)[:, None])
+        for p in self.convex_parts:
+            verts.append(np.asarray(p.vertices, dtype=float).T)
+        return np.concatenate(verts, axis=1).T
+
+    @property
+    def max_dimension(self) -> float:
+        """Largest extent of the object's axis-aligned bounding box in its own frame (d4)."""
+        v = self.local_vertices()
+        return float(np.max(v.max(axis=0) - v.min(axis=0)))
+
+
+@dataclass(frozen=True)
+class BinSpec:
+    """An open box on the table: inner size (x, y, height), wall thickness, centre on the table."""
+
+    name: str
+    center_xy: tuple[float, float]
+    inner_size: Vec3 = (0.40, 0.24, 0.06)
+    wall: float = 0.01
+
+    @property
+    def floor_z(self) -> float:
+        return self.wall
+
+    def boxes(self) -> tuple[BoxSpec, ...]:
+        """Floor and four walls as world-frame boxes."""
+        lx, ly, h = self.inner_size
+        t = self.wall
+        cx, cy = self.center_xy
+        return (
+            BoxSpec(f"{self.name}_floor", (lx + 2 * t, ly + 2 * t, t), (cx, cy, t / 2)),
+            BoxSpec(f"{self.name}_wall_x0", (t, ly + 2 * t, h), (cx - lx / 2 - t / 2, cy, h / 2)),
+            BoxSpec(f"{self.name}_wall_x1", (t, ly + 2 * t, h), (cx + lx / 2 + t / 2, cy, h / 2)),
+            BoxSpec(f"{self.name}_wall_y0", (lx, t, h), (cx, cy - ly / 2 - t / 2, h / 2)),
+            BoxSpec(f"{self.name}_wall_y1", (lx, t, h), (cx, cy + ly / 2 + t / 2, h / 2)),
+        )
+
+    def inner_bounds(self, margin: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+        """(lo, hi) xy corners of the bin's floor, shrunk by `margin`."""
+        lx, ly, _ = self.inner_size
+        c = np.asarray(self.center_xy)
+        half = np.array([lx / 2 - margin, ly / 2 - margin])
+        return c - half, c + half
+
+
+@dataclass(frozen=True)
+class HandSpec:
+    """A floating Panda hand: x, y, z, yaw joints under position control and two prismatic fingers.
+
+    Collision geometry is boxes only, in the TCP frame with yaw = 0 (z up, fingers close along y).
+    Each finger opens from 0 to `finger_range` metres; the gap between the pads is twice that.
+    """
+
+    finger_range: float = 0.04
+    pad_size: Vec3 = (0.018, 0.004, 0.03)  # the inner pads that decide the grasped state
+    finger_size: Vec3 = (0.02, 0.012, 0.054)
+    palm_size: Vec3 = (0.06, 0.20, 0.06)
+    mass: float = 0.7
+    finger_mass: float = 0.1
+    friction: float = 1.5
+    # position-servo gains (N/m, N s/m, N m/rad, ...) and the fingers' force limit
+    kp_xyz: float = 4000.0
+    kv_xyz: float = 120.0
+    kp_yaw: float = 100.0
+    kv_yaw: float = 8.0
+    kp_finger: float = 800.0
+    kv_finger: float = 20.0
+    finger_force: float = 30.0
+    home: tuple[float, float, float, float] = (0.0, 0.0, 0.55, 0.0)
+
+    @property
+    def finger_bottom(self) -> float:
+        """Distance from the TCP down to the fingertips' lowest point."""
+        return self.pad_size[2] / 2 + 0.004
+
+    def finger_box(self) -> BoxSpec:
+        """The left finger (at +y) box in its own finger frame (pad face at y = 0)."""
+        fx, fy, fz = self.finger_size
+        t = self.pad_size[1]
+        return BoxSpec("finger", (fx, fy, fz), (0.0, t + fy / 2, fz / 2 - self.finger_bottom))
+
+    def pad_box(self) -> BoxSpec:
+        """The left pad box in the finger frame: its inner face lies on y = 0."""
+        px, py, pz = self.pad_size
+        return BoxSpec("pad", (px, py, pz), (0.0, py / 2, 0.0))
+
+    def palm_box(self) -> BoxSpec:
+        fz = self.finger_size[2]
+        z = fz - self.finger_bottom + self.palm_size[2] / 2
+        return BoxSpec("palm", self.palm_size, (0.0, 0.0, z))
+
+
+@dataclass(frozen=True)
+class CameraSpec:
+    """A pinhole depth camera. The image's vertical field of view is `fovy_deg`."""
+
+    name: str
+    position: Vec3
+    look_at: Vec3
+    up: Vec3 = (0.0, 0.0, 1.0)
+    width: int = 128
+    height: int = 128
+    fovy_deg: float = 45.0
+    near: float = 0.05
+    far: float = 3.0
+
+
+@dataclass(frozen=True)
+class PhysicsSpec:
+    """Engine-independent physics settings; every backend reads these, not its own defaults."""
+
+    timestep: float = 0.002
+    gravity: Vec3 = (0.0, 0.0, -9.81)
+    table_friction: float = 0.8
+    solver_iterations: int = 50
+    contact_margin: float = 0.001
+
+
+@dataclass(frozen=True)
+class SceneSpec:
+    """Everything a backend needs to build the world."""
+
+    table_size: Vec3 = (1.2, 1.0, 0.05)  # its top surface is z = 0
+    bins: tuple[BinSpec, ...] = (
+        BinSpec("bin0", (0.0, -0.135)),
+        BinSpec("bin1", (0.0, 0.135)),
+    )
+    objects: tuple[ObjectSpec, ...] = (ObjectSpec(),)
+    hand: HandSpec = field(default_factory=HandSpec)
+    cameras: tuple[CameraSpec, ...] = ()
+    physics: PhysicsSpec = field(default_factory=PhysicsSpec)
+
+    def static_boxes(self) -> tuple[BoxSpec, ...]:
+        """Table and bins as world-frame boxes."""
+        tx, ty, tz = self.table_size
+        table = BoxSpec("table", (tx, ty, tz), (0.0, 0.0, -tz / 2))
+        return (table,) + tuple(b for bn in self.bins for b in bn.boxes())
+
+    def static_label(self, box_name: str) -> int:
+        return SEG_TABLE if box_name == "table" else SEG_BIN
+
+    def object_label(self, name: str) -> int:
+        for k, o in enumerate(self.objects):
+            if o.name == name:
+                return SEG_OBJECT + k
+        raise KeyError(f"no object named {name!r} in the scene; have {[o.name for o in self.objects]}")
+
+    def camera(self, name: str) -> CameraSpec:
+        for c in self.cameras:
+            if c.name == name:
+                return c
+        raise KeyError(f"no camera named {name!r}; have {[c.name for c in self.cameras]}")
+
+
+def default_rig(width: int = 128, height: int = 128) -> tuple[CameraSpec, ...]:
+    """The three-camera rig around the two bins (front, left, right), all looking at the bins."""
+    target = (0.0, 0.0, 0.0)
+    return (
+        CameraSpec("front", (0.75, 0.0, 0.65), target, width=width, height=height, fovy_deg=42.0),
+        CameraSpec("left", (-0.35, 0.75, 0.7), target, width=width, height=height, fovy_deg=42.0),
+        CameraSpec("right", (-0.35, -0.75, 0.7), target, width=width, height=height, fovy_deg=42.0),
+    )
+
+
+# ---------------------------------------------------------------------------------------------
+# Small rotation helpers (wxyz quaternions) shared by the core and the backends.
+
+
+def quat_to_matrix(q: Quat | np.ndarray) -> np.ndarray:
+    """Rotation matrix (3, 3) of a unit quaternion (w, x, y, z)."""
+    w, x, y, z = (float(v) for v in q)
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+
+
+def matrix_to_quat(m: np.ndarray) -> Quat:
+    """Unit quaternion (w, x, y, z) with w >= 0 from a rotation matrix."""
+    from scipy.spatial.transform import Rotation
+
+    x, y, z, w = Rotation.from_matrix(np.asarray(m, dtype=float)).as_quat()
+    q = np.array([w, x, y, z])
+    if q[0] < 0:
+        q = -q
+    return tuple(float(v) for v in q)  # type: ignore[return-value]
+
+
+def yaw_quat(yaw: float) -> Quat:
+    """Quaternion (w, x, y, z) of a rotation by `yaw` radians about world z."""
+    return (math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2))
+
+
+def quat_mul(a: Quat | np.ndarray, b: Quat | np.ndarray) -> Quat:
+    """Hamilton product a * b of (w, x, y, z) quaternions."""
+    w1, x1, y1, z1 = a
+    w2, x2, y2, z2 = b
+    return (
+        w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
+        w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+        w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
+        w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
+    )
+
+
+def wrap_angle(a: float) -> float:
+    """Angle wrapped to [-pi, pi)."""
+    return (a + math.pi) % (2 * math.pi) - math.pi
