@@ -2,7 +2,7 @@
 #   make run    the main job on its default suite
 #   make test   the test suite
 # Both create the virtual environment (and install the system packages) when it is missing.
-PY      ?= python3.11
+PY      ?= $(shell command -v python3.11 || command -v python3)
 VENV    ?= .venv
 PYTHON  := $(VENV)/bin/python
 STAMP   := $(VENV)/.installed
@@ -15,7 +15,6 @@ export PYOPENGL_PLATFORM ?= egl
 $(STAMP): pyproject.toml scripts/install_system_deps.sh
 	bash scripts/install_system_deps.sh
 	test -x $(PYTHON) || $(PY) -m venv $(VENV)
-	$(PYTHON) -m pip install -q --upgrade pip
 	# torch first, pinned, so nothing later pulls a CUDA build
 	$(PYTHON) -m pip install -q torch==2.13.0
 	$(PYTHON) -m pip install -q -e '.[dev]'
@@ -30,12 +29,15 @@ run: $(STAMP)
 	$(PYTHON) -m sgmp_bench run $(SUITE)
 
 test: $(STAMP)
-	$(PYTHON) -m pytest tests -rs
-	$(PYTHON) -m pytest tests/bench --benchmark-disable -q
+	$(PYTHON) -m pytest tests --ignore=tests/bench -rs
+	$(PYTHON) -m pytest tests/bench --benchmark-disable -rs
+
+# one core, as the targets are stated (taskset where it exists)
+TASKSET := $(shell command -v taskset >/dev/null 2>&1 && echo taskset -c 0)
 
 bench: $(STAMP)
 	mkdir -p results/bench
-	$(PYTHON) -m pytest tests/bench --benchmark-only --benchmark-json=results/bench/latest.json
+	$(TASKSET) $(PYTHON) -m pytest tests/bench --benchmark-only --benchmark-json=results/bench/latest.json
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check sgmp_bench backends policies tests

@@ -265,20 +265,39 @@ class MujocoBackend:
         return self._renderers[key]
 
     def render(self, camera: CameraSpec) -> tuple[np.ndarray, np.ndarray]:
+        # One segmentation pass read back as colour (segment ids) and depth together: half the
+        # GPU round trips of mujoco.Renderer's separate depth and segmentation renders. Uses the
+        # Renderer's context and scene (mujoco 3.3.x layout; the version is pinned).
         r = self._renderer(camera)
         r.update_scene(self.data, camera=camera.name, scene_option=self._scene_opt)
-        r.enable_depth_rendering()
-        depth = r.render().astype(np.float32)
-        r.disable_depth_rendering()
-        r.enable_segmentation_rendering()
-        seg = r.render()
-        r.disable_segmentation_rendering()
-        depth[(depth >= camera.far * 0.999) | (depth <= camera.near)] = 0.0
-        ids = seg[..., 0]
-        is_geom = seg[..., 1] == int(mujoco.mjtObj.mjOBJ_GEOM)
-        labels = self._seg_lut[np.where(is_geom, ids, -1)]
-        depth[labels == 0] = 0.0
-        return depth, labels.astype(np.int32)
+        scn = r._scene
+        flags = scn.flags.copy()
+        scn.flags[mujoco.mjtRndFlag.mjRND_SEGMENT] = True
+        scn.flags[mujoco.mjtRndFlag.mjRND_IDCOLOR] = True
+        r._gl_context.make_current()
+        rgb = np.empty((camera.height, camera.width, 3), np.uint8)
+        zbuf = np.empty((camera.height, camera.width), np.float32)
+        mujoco.mjr_render(r._rect, scn, r._mjr_context)
+        mujoco.mjr_readPixels(rgb, zbuf, r._rect, r._mjr_context)
+        np.copyto(scn.flags, flags)
+        rgb, zbuf = rgb[::-1], zbuf[::-1]  # GL rows run bottom-up
+        # reversed-Z depth buffer -> metric depth along the optical axis
+        near = np.float64(self.model.vis.map.znear * self.model.stat.extent)
+        far = np.float64(self.model.vis.map.zfar * self.model.stat.extent)
+        c = -0.5 * (-(far + near) / (far - near)) - 0.5
+        d = -0.5 * (-(2.0 * far * near) / (far - near))
+        depth = (d / (zbuf.astype(np.float64) + c)).astype(np.float32)
+        segid = rgb[..., 0].astype(np.int32) + (rgb[..., 1].astype(np.int32) << 8) + (
+            rgb[..., 2].astype(np.int32) << 16
+        )
+        lut = np.zeros(scn.ngeom + 1, dtype=np.int32)  # segid 0 = nothing
+        for g in scn.geoms[: scn.ngeom]:
+            if g.segid >= 0 and g.objtype == int(mujoco.mjtObj.mjOBJ_GEOM):
+                lut[g.segid + 1] = self._seg_lut[g.objid]
+        labels = lut[np.clip(segid, 0, scn.ngeom)]
+        bad = (labels == 0) | (depth >= camera.far * 0.999) | (depth <= camera.near)
+        depth[bad] = 0.0
+        return depth, labels
 
     def save_state(self):
         spec = mujoco.mjtState.mjSTATE_INTEGRATION

@@ -54,17 +54,21 @@ def project(points: np.ndarray, cam: CameraSpec) -> tuple[np.ndarray, np.ndarray
     return uvw[:, :2] / uvw[:, 2:3], pc[:, 2]
 
 
+def unproject(uv: np.ndarray, depth: np.ndarray, cam: CameraSpec) -> np.ndarray:
+    """Pixel coordinates (M, 2) as (u, v) with depths (M,) -> world points (M, 3)."""
+    k = intrinsics(cam)
+    d = np.asarray(depth, dtype=np.float64)
+    pc = np.stack([(uv[:, 0] - k[0, 2]) / k[0, 0] * d, (uv[:, 1] - k[1, 2]) / k[1, 1] * d, d], 1)
+    t = camera_to_world(cam)
+    return pc @ t[:3, :3].T + t[:3, 3]
+
+
 def depth_to_world(depth: np.ndarray, cam: CameraSpec) -> tuple[np.ndarray, np.ndarray]:
     """Back-project a depth image (H, W). Returns world points (M, 3) of the valid pixels and their
     flat pixel indices (M,) into the image."""
-    k = intrinsics(cam)
-    h, w = depth.shape
     flat = np.flatnonzero((depth > 0) & np.isfinite(depth))
-    v, u = np.divmod(flat, w)
-    d = depth.reshape(-1)[flat].astype(np.float64)
-    pc = np.stack([(u - k[0, 2]) / k[0, 0] * d, (v - k[1, 2]) / k[1, 1] * d, d], axis=1)
-    t = camera_to_world(cam)
-    return pc @ t[:3, :3].T + t[:3, 3], flat
+    v, u = np.divmod(flat, depth.shape[1])
+    return unproject(np.stack([u, v], axis=1), depth.reshape(-1)[flat], cam), flat
 
 
 def fuse_rig(
@@ -117,7 +121,7 @@ def voxel_down(points: np.ndarray, voxel: float, radius: float) -> tuple[np.ndar
         return np.zeros((0, 3)), np.zeros((0, 3))
     pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points.astype(np.float64)))
     pcd = pcd.voxel_down_sample(voxel)
-    pcd.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=radius, max_nn=30))
+    pcd.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=radius, max_nn=16))
     return np.asarray(pcd.points), np.asarray(pcd.normals)
 
 

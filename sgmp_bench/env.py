@@ -22,7 +22,6 @@ reverse) -- are a documented no-op: nothing moves, the step counts, and the rewa
 
 from __future__ import annotations
 
-import time
 from typing import Any
 
 import gymnasium as gym
@@ -73,10 +72,11 @@ class SgmpEnv(gym.Env):
         n = self.n_points
         self.observation_space = spaces.Dict(
             {
-                "points": spaces.Box(-np.inf, np.inf, (n, 3), np.float32),
+                # points lie in the cropped workspace; flows are bounded by the world's size
+                "points": spaces.Box(-1.0, 1.0, (n, 3), np.float32),
                 "normals": spaces.Box(-1.0, 1.0, (n, 3), np.float32),
                 "mask": spaces.Box(0.0, 1.0, (n,), np.float32),
-                "goal_flow": spaces.Box(-np.inf, np.inf, (n, 3), np.float32),
+                "goal_flow": spaces.Box(-4.0, 4.0, (n, 3), np.float32),
                 "valid_primitives": spaces.MultiBinary(K),
             }
         )
@@ -161,7 +161,6 @@ class SgmpEnv(gym.Env):
 
     def step(self, action):
         k, i, p = self._parse(action)
-        t0 = time.perf_counter()
         self._steps += 1
         info: dict[str, Any] = {"primitive": PRIMITIVES[k].name, "invalid": None,
                                 "sim_error": None, "physics_steps": 0}
@@ -182,7 +181,7 @@ class SgmpEnv(gym.Env):
             obs = self._observe()
         except SimulationError as exc:
             info.update(sim_error=str(exc), success=False, distance=float("nan"),
-                        grasped=self.grasped, wall_s=time.perf_counter() - t0)
+                        grasped=self.grasped)
             obs = self._last_obs_or_zeros()
             return obs, -1.0, True, False, info
         dist = self.task.distance(pose)
@@ -190,8 +189,7 @@ class SgmpEnv(gym.Env):
         reward = -dist - penalty
         truncated = self._steps >= self.task.episode_length and not success
         info.update(success=success, distance=dist, grasped=self.grasped,
-                    object_visible=self._cloud.n_object_observed > 0,
-                    wall_s=time.perf_counter() - t0)
+                    object_visible=self._cloud.n_object_observed > 0)
         return obs, float(reward), bool(success), bool(truncated), info
 
     def _last_obs_or_zeros(self) -> dict[str, np.ndarray]:

@@ -1,0 +1,5 @@
+import sys
+
+from sgmp_bench.cli import main
+
+sys.exit(main())

@@ -1,0 +1,77 @@
+"""Command line: `python -m sgmp_bench {run,validate,list} ...`."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from sgmp_bench import registry
+from sgmp_bench.suite import SuiteError, load_suite
+
+
+def _cmd_run(args) -> int:
+    from sgmp_bench.evaluate import default_out_dir, run_suite
+
+    suite = load_suite(args.suite, args.set)
+    out = Path(args.out) if args.out else default_out_dir(suite)
+    print(f"sgmp_bench: running suite {suite.name!r} -> {out}", file=sys.stderr)
+    summary = run_suite(suite, out, progress=not args.quiet)
+    for row in summary["results"]:
+        lo, hi = row["success_ci95"]
+        print(f"{row['task']:14s} {row['backend']:9s} {row['policy']:10s} "
+              f"success {row['success_rate']:.3f} [{lo:.3f}, {hi:.3f}] over {row['episodes']} "
+              f"episodes, {row['primitive_steps_per_s']:.1f} primitive steps/s")
+    print(f"wrote {out / 'summary.json'}")
+    return 0
+
+
+def _cmd_validate(args) -> int:
+    suite = load_suite(args.suite, args.set)
+    print(json.dumps(suite.to_dict(), indent=2))
+    return 0
+
+
+def _cmd_list(args) -> int:
+    for kind in ("backend", "task", "policy"):
+        print(f"{kind}s: {', '.join(registry.names(kind))}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="python -m sgmp_bench",
+        description="Cross-simulator benchmark for spatially-grounded motion primitives.",
+    )
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    run = sub.add_parser("run", help="run a suite: evaluate its policies on its backends")
+    run.add_argument("suite", help="path of a suite YAML file, e.g. suites/doublebin.yaml")
+    run.add_argument("--out", help="output folder (default results/<suite>/<timestamp>/)")
+    run.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                     help="override a suite key, e.g. --set episodes=5 (repeatable)")
+    run.add_argument("--quiet", action="store_true", help="no progress bars")
+    run.set_defaults(func=_cmd_run)
+    val = sub.add_parser("validate", help="check a suite file and print it resolved")
+    val.add_argument("suite")
+    val.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    val.set_defaults(func=_cmd_validate)
+    lst = sub.add_parser("list", help="list the registered backends, tasks and policies")
+    lst.set_defaults(func=_cmd_list)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except SuiteError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except registry.RegistryError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,76 @@
+import numpy as np
+import pytest
+
+from sgmp_bench.camera import (
+    camera_to_world,
+    depth_to_world,
+    fuse_rig,
+    intrinsics,
+    project,
+    unproject,
+)
+from sgmp_bench.spec import SEG_OBJECT, SEG_TABLE, CameraSpec, quat_to_matrix, yaw_quat
+
+CAM = CameraSpec("c", (0.6, 0.2, 0.5), (0.0, 0.0, 0.0), width=160, height=120, fovy_deg=50)
+
+
+def test_intrinsics_follow_the_vertical_fov():
+    k = intrinsics(CAM)
+    assert k[1, 1] == pytest.approx(60 / np.tan(np.radians(25)))
+    assert k[0, 0] == k[1, 1]
+    assert (k[0, 2], k[1, 2]) == (79.5, 59.5)
+
+
+def test_camera_frame_is_opencv():
+    t = camera_to_world(CAM)
+    r = t[:3, :3]
+    assert np.allclose(r.T @ r, np.eye(3))
+    assert np.linalg.det(r) == pytest.approx(1.0)
+    forward = -np.asarray(CAM.position) / np.linalg.norm(CAM.position)
+    assert np.allclose(r[:, 2], forward)  # z looks at the target
+    assert r[:, 1] @ np.array([0, 0, 1]) < 0  # y points down in the world
+
+
+def test_world_pixel_world_round_trip(rng):
+    pts = rng.uniform(-0.2, 0.2, (500, 3))
+    uv, depth = project(pts, CAM)
+    assert np.all(depth > 0)
+    assert np.allclose(unproject(uv, depth, CAM), pts, atol=1e-9)
+
+
+def test_look_at_point_projects_to_the_principal_point():
+    uv, _ = project(np.zeros((1, 3)), CAM)
+    assert np.allclose(uv[0], [79.5, 59.5])
+
+
+def test_depth_image_back_projection_skips_empty_pixels():
+    depth = np.zeros((CAM.height, CAM.width), np.float32)
+    depth[10, 20] = 0.7
+    pts, flat = depth_to_world(depth, CAM)
+    assert flat.tolist() == [10 * CAM.width + 20]
+    uv, d = project(pts, CAM)
+    assert np.allclose(uv[0], [20, 10]) and d[0] == pytest.approx(0.7)
+
+
+def _box_surface_distance(p_local: np.ndarray, half: np.ndarray) -> np.ndarray:
+    q = np.abs(p_local) - half
+    outside = np.linalg.norm(np.maximum(q, 0), axis=1)
+    inside = np.minimum(np.max(q, axis=1), 0)
+    return np.abs(outside + inside)
+
+
+def test_rendered_table_and_box_match_their_surfaces(sim, scene):
+    backend, _ = sim
+    pos, quat = np.array([0.05, 0.13, 0.2]), np.array(yaw_quat(0.4))
+    backend.set_object_pose("object", pos, quat)  # floating: nothing moves before rendering
+    frames = [(c, *backend.render(c)) for c in scene.cameras]
+    pts, labels, _ = fuse_rig(frames)
+    table = pts[labels == SEG_TABLE]
+    assert len(table) > 1000
+    # the table top outside the bins is the plane z = 0
+    assert np.mean(np.abs(table[:, 2])) < 0.002
+    obj = pts[labels == SEG_OBJECT]
+    assert len(obj) > 100
+    local = (obj - pos) @ quat_to_matrix(quat)
+    half = np.asarray(scene.objects[0].boxes[0].size) / 2
+    assert np.mean(_box_surface_distance(local, half)) < 0.002

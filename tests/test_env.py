@@ -1,0 +1,119 @@
+"""The gymnasium env: spaces, determinism, inadmissible and malformed actions."""
+
+import gymnasium
+import numpy as np
+import pytest
+
+import sgmp_bench  # noqa: F401  (registers the gymnasium ids)
+from policies.random import RandomPolicy
+from sgmp_bench.env import SgmpEnv
+from sgmp_bench.primitives import PRIMITIVE_NAMES
+from sgmp_bench.tasks.base import object_pose
+
+SMALL = dict(camera_size=96, n_object_points=64, n_background_points=192)
+
+
+@pytest.fixture
+def env(backend_name):
+    e = SgmpEnv(backend=backend_name, **SMALL)
+    yield e
+    e.close()
+
+
+def _rollout(env, seed, steps=4):
+    obs, _ = env.reset(seed=seed)
+    pol = RandomPolicy(seed)
+    out = [obs]
+    rewards = []
+    for _ in range(steps):
+        obs, r, term, trunc, _ = env.step(pol.act(obs, env))
+        out.append(obs)
+        rewards.append(r)
+        if term or trunc:
+            break
+    return out, rewards
+
+
+def test_observation_matches_its_space(env):
+    obs, info = env.reset(seed=0)
+    assert env.observation_space.contains(obs)
+    assert obs["mask"][:64].all() and not obs["mask"][64:].any()
+    assert np.all(obs["goal_flow"][64:] == 0) and np.any(obs["goal_flow"][:64] != 0)
+    assert obs["valid_primitives"].tolist() == [1, 1, 0, 0, 0]
+    assert info["distance"] > 0.1 and not info["success"]
+
+
+def test_goal_flow_points_to_the_goal_pose(env):
+    obs, _ = env.reset(seed=1)
+    pose, goal = object_pose(env.backend, "object"), env.task.goal
+    moved = obs["points"][:64] + obs["goal_flow"][:64]
+    # flowed points are the observed points carried rigidly to the goal pose
+    assert np.allclose(goal.inverse_apply(moved), pose.inverse_apply(obs["points"][:64]),
+                       atol=1e-5)
+
+
+def test_same_seed_same_rollout(env):
+    a, ra = _rollout(env, 5)
+    b, rb = _rollout(env, 5)
+    assert ra == rb
+    for oa, ob in zip(a, b, strict=True):
+        for k in oa:
+            np.testing.assert_array_equal(oa[k], ob[k])
+
+
+def test_different_seeds_different_starts(env):
+    starts = set()
+    for seed in range(4):
+        env.reset(seed=seed)
+        starts.add(tuple(np.round(object_pose(env.backend, "object").pos, 4)))
+    assert len(starts) == 4
+
+
+def test_inadmissible_primitive_is_a_penalised_no_op(env):
+    obs, info = env.reset(seed=2)
+    before = object_pose(env.backend, "object").pos
+    move_to = PRIMITIVE_NAMES.index("move_to")
+    obs2, r, term, trunc, info2 = env.step(
+        {"primitive": move_to, "point": 100, "params": np.zeros(5)}
+    )
+    assert "not valid while not grasped" in info2["invalid"]
+    assert np.allclose(object_pose(env.backend, "object").pos, before)
+    assert r == pytest.approx(-info["distance"] - env.invalid_penalty)
+    grasp = PRIMITIVE_NAMES.index("grasp")
+    _, _, _, _, info3 = env.step({"primitive": grasp, "point": 100, "params": np.zeros(5)})
+    assert "needs an object point" in info3["invalid"]
+
+
+@pytest.mark.parametrize(
+    "action, message",
+    [
+        ({"primitive": 7, "point": 0, "params": np.zeros(5)}, "primitive index 7"),
+        ({"primitive": 0, "point": 10_000, "params": np.zeros(5)}, "point index 10000"),
+        ({"primitive": 0, "point": 0, "params": np.zeros(3)}, "shape"),
+        ({"primitive": 0, "point": 0, "params": np.array([np.nan, 0, 0, 0, 0])}, "finite"),
+        ({"primitive": 0, "params": np.zeros(5)}, "lacks keys"),
+    ],
+)
+def test_malformed_actions_raise_clear_errors(env, action, message):
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match=message):
+        env.step(action)
+
+
+def test_episode_truncates_at_its_length(env):
+    env.reset(seed=3)
+    open_gripper = PRIMITIVE_NAMES.index("open_gripper")
+    for i in range(10):
+        _, _, term, trunc, _ = env.step((open_gripper, 0, np.zeros(5)))
+        assert not term
+        assert trunc == (i == 9)
+
+
+def test_gymnasium_make_and_env_checker():
+    from gymnasium.utils.env_checker import check_env
+
+    env = gymnasium.make("sgmp/DoubleBin-v0", backend="mujoco", **SMALL)
+    try:
+        check_env(env.unwrapped, skip_render_check=True)
+    finally:
+        env.close()

@@ -1,0 +1,95 @@
+"""Primitives and grasped state on every backend, with fixed seeds."""
+
+import math
+
+import numpy as np
+import pytest
+
+from sgmp_bench.grasp import is_grasped, pads_touch
+from sgmp_bench.primitives import PRIMITIVE_NAMES, valid_primitives, yaw_from_params
+from sgmp_bench.spec import yaw_quat
+from sgmp_bench.tasks.base import settle
+
+GRASP, POKE, OPEN = (PRIMITIVE_NAMES.index(n) for n in ("grasp", "poke", "open_gripper"))
+
+
+def _place_cube(backend, scene, rng):
+    """A flat 5 cm cube at a random pose inside a random bin, settled."""
+    b = scene.bins[rng.integers(2)]
+    lo, hi = b.inner_bounds(0.06)
+    yaw = rng.uniform(-math.pi, math.pi)
+    backend.set_object_pose("object", np.r_[rng.uniform(lo, hi), b.floor_z + 0.026],
+                            np.array(yaw_quat(yaw)))
+    settle(backend, "object")
+    pos, _ = backend.get_object_pose("object")
+    return pos, yaw
+
+
+def _top_grasp(ex, scene, pos, yaw):
+    obj = scene.objects[0]
+    top = pos + [0, 0, obj.max_dimension / 2]
+    return ex.execute(GRASP, np.array([math.sin(yaw), math.cos(yaw), 0, 0, 0]), obj, top,
+                      np.array([0.0, 0.0, 1.0]))
+
+
+def test_validity_masks():
+    assert valid_primitives(False).tolist() == [True, True, False, False, False]
+    assert valid_primitives(True).tolist() == [False, False, True, True, True]
+    assert yaw_from_params(1.0, 0.0) == pytest.approx(math.pi / 2)
+
+
+def test_top_grasp_success_rate(sim, scene):
+    backend, ex = sim
+    rng = np.random.default_rng(7)
+    start = backend.save_state()
+    tries, ok = 40, 0
+    for _ in range(tries):
+        backend.restore_state(start)
+        ex.reset()
+        pos, yaw = _place_cube(backend, scene, rng)
+        res = _top_grasp(ex, scene, pos, yaw)
+        lifted = backend.get_object_pose("object")[0][2] - pos[2]
+        ok += bool(res.grasped and pads_touch(backend, "object") and lifted > 0.10)
+    print(f"top grasp {ok}/{tries}")
+    assert ok / tries >= 0.95, f"top grasp succeeded {ok}/{tries}"
+
+
+def test_air_grasp_is_not_grasped(sim, scene):
+    backend, ex = sim
+    backend.set_object_pose("object", np.array([0.1, -0.13, 0.036]), np.array([1.0, 0, 0, 0]))
+    settle(backend, "object")
+    res = _top_grasp(ex, scene, np.array([-0.1, 0.15, 0.036]), 0.0)
+    assert not res.grasped and not is_grasped(backend, scene.objects[0])
+    assert "grasp missed" in res.notes
+
+
+def test_open_releases(sim, scene):
+    backend, ex = sim
+    pos, yaw = _place_cube(backend, scene, np.random.default_rng(3))
+    assert _top_grasp(ex, scene, pos, yaw).grasped
+    res = ex.execute(OPEN, np.zeros(5), scene.objects[0])
+    assert not res.grasped
+    settle(backend, "object")
+    z = backend.get_object_pose("object")[0][2]
+    assert z == pytest.approx(pos[2], abs=0.005), "the cube falls back to the floor"
+    hand, _ = backend.hand_state()
+    assert np.allclose(hand[:3], scene.hand.home[:3], atol=0.01), "the hand returned home"
+
+
+@pytest.mark.parametrize("direction", [(1.0, 0.0), (0.0, -1.0), (-0.7071, 0.7071)])
+def test_poke_moves_the_object_in_the_commanded_direction(sim, scene, direction):
+    backend, ex = sim
+    d = np.r_[direction, 0.0]
+    start = np.array([0.0, -0.135, 0.036])
+    backend.set_object_pose("object", start, np.array([1.0, 0, 0, 0]))
+    settle(backend, "object")
+    pos, _ = backend.get_object_pose("object")
+    half = scene.objects[0].max_dimension / 2
+    loc = pos - half * d  # centre of the face opposite the push
+    params = np.r_[0.6 * d[:2], 0.0, direction[1], -direction[0]]
+    res = ex.execute(POKE, params, scene.objects[0], loc, -d)
+    assert not res.grasped
+    settle(backend, "object")
+    moved = backend.get_object_pose("object")[0] - pos
+    assert np.linalg.norm(moved[:2]) > 0.01
+    assert moved[:2] @ d[:2] / np.linalg.norm(moved[:2]) > 0.9

@@ -1,0 +1,98 @@
+"""Strict suite loading and the command line."""
+
+import json
+from pathlib import Path
+
+import pytest
+
+from sgmp_bench import registry
+from sgmp_bench.cli import main
+from sgmp_bench.suite import SuiteError, load_suite
+
+SUITES = Path(__file__).resolve().parents[1] / "suites"
+
+
+def _write(tmp_path, text):
+    p = tmp_path / "s.yaml"
+    p.write_text(text)
+    return p
+
+
+@pytest.mark.parametrize("name", sorted(p.name for p in SUITES.glob("*.yaml")))
+def test_every_committed_suite_validates(name):
+    suite = load_suite(SUITES / name)
+    assert suite.episodes >= 1
+
+
+def test_unknown_key_names_file_line_and_allowed(tmp_path):
+    p = _write(tmp_path, "name: x\nepisods: 3\n")
+    with pytest.raises(SuiteError) as e:
+        load_suite(p)
+    msg = str(e.value)
+    assert f"{p}:2" in msg and "'episods'" in msg and "allowed:" in msg and "episodes" in msg
+
+
+def test_nested_unknown_key_and_wrong_type(tmp_path):
+    with pytest.raises(SuiteError, match=r":3: unknown key 'task_options.goal'"):
+        load_suite(_write(tmp_path, "name: x\ntask_options:\n  goal: se2\n"))
+    with pytest.raises(SuiteError, match=r":2: 'episodes' must be int"):
+        load_suite(_write(tmp_path, "name: x\nepisodes: many\n"))
+    with pytest.raises(SuiteError, match=r":2: 'task_options.goal_mode' is 'se4'; allowed: se2, se3"):
+        load_suite(_write(tmp_path, "name: x\ntask_options: {goal_mode: se4}\n"))
+    with pytest.raises(SuiteError, match="must be >= 1"):
+        load_suite(_write(tmp_path, "name: x\nepisodes: 0\n"))
+
+
+def test_unknown_backend_policy_task_and_missing_name(tmp_path):
+    with pytest.raises(SuiteError, match=r":2: unknown backend 'bulletx'; allowed: .*mujoco"):
+        load_suite(_write(tmp_path, "name: x\nbackends: [bulletx]\n"))
+    with pytest.raises(SuiteError, match="unknown policy 'oracle'"):
+        load_suite(_write(tmp_path, "name: x\npolicies: [oracle]\n"))
+    with pytest.raises(SuiteError, match="unknown task 'Lift-v9'"):
+        load_suite(_write(tmp_path, "name: x\ntask: Lift-v9\n"))
+    with pytest.raises(SuiteError, match="missing required key"):
+        load_suite(_write(tmp_path, "episodes: 2\n"))
+
+
+def test_overrides_are_validated_too(tmp_path):
+    p = _write(tmp_path, "name: x\n")
+    s = load_suite(p, ["episodes=7", "task_options.goal_mode=se3"])
+    assert s.episodes == 7 and s.task_options.goal_mode == "se3"
+    with pytest.raises(SuiteError, match=r"--set episodes=lots"):
+        load_suite(p, ["episodes=lots"])
+
+
+def test_cli_bad_suite_exits_2_before_simulating(tmp_path, capsys):
+    p = _write(tmp_path, "name: x\nbackends: [nope]\n")
+    out = tmp_path / "run"
+    assert main(["run", str(p), "--out", str(out)]) == 2
+    assert "unknown backend 'nope'" in capsys.readouterr().err
+    assert not out.exists()
+
+
+def test_missing_engine_names_the_package():
+    registry.register("backend", "ghost", "backends.ghost_engine:Ghost", requires=("ghost-sim",))
+    try:
+        with pytest.raises(registry.RegistryError, match="pip install ghost-sim"):
+            registry.resolve("backend", "ghost")
+    finally:
+        del registry.BACKENDS["ghost"]
+
+
+def test_cli_smoke_run_writes_summary(tmp_path):
+    out = tmp_path / "run"
+    assert main(["run", str(SUITES / "smoke.yaml"), "--out", str(out), "--quiet"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert set(summary) == {"suite", "version", "machine", "results"}
+    rows = {r["policy"]: r for r in summary["results"]}
+    assert set(rows) == {"scripted", "random"}
+    for r in rows.values():
+        assert r["episodes"] == 2 and r["backend"] == "mujoco" and r["train_backend"] is None
+        lo, hi = r["success_ci95"]
+        assert 0 <= lo <= r["success_rate"] <= hi <= 1
+        assert r["primitive_steps_per_s"] > 0
+    episodes = [json.loads(line) for line in (out / "episodes.jsonl").read_text().splitlines()]
+    assert len(episodes) == 4
+    assert {"task", "backend", "policy", "seed", "success", "return", "steps", "primitives",
+            "wall_s"} <= set(episodes[0])
+    assert (out / "suite.yaml").exists()
