@@ -83,7 +83,7 @@ class MujocoBackend:
         self._seg_lut = self._segmentation_lut()
         self._renderers: dict[tuple[int, int], mujoco.Renderer] = {}
         self._scene_opt = mujoco.MjvOption()
-        mujoco.mj_forward(m, self.data)
+        self.teleport_hand(np.asarray(scene.hand.home), scene.hand.finger_range)
 
     # ---- building ----------------------------------------------------------------------------
     def _build_spec(self, scene: SceneSpec) -> mujoco.MjSpec:

@@ -79,11 +79,13 @@ class MotionConfig:
     approach_z: float = 0.16  # travel height above the table for approaches and retreats
     release_retreat: float = 0.05
     min_tcp_clearance: float = 0.003  # fingertips stay this far above the bin floor
-    speed: float = 0.8  # m/s of the interpolated target
+    speed: float = 0.8  # m/s of the interpolated target near objects
+    travel_speed: float = 1.6  # m/s to and from the home pose, above everything
     yaw_speed: float = 4.0  # rad/s
-    control_substeps: int = 5  # physics steps per servo-target update
-    settle_steps: int = 40
-    gripper_steps: int = 120
+    # durations in seconds of simulated time, turned into steps of the backend's timestep
+    control_period: float = 0.01  # between servo-target updates
+    settle_time: float = 0.08  # after a move that ends near an object
+    gripper_time: float = 0.24  # for the fingers to close or open
     workspace_lo: tuple[float, float, float] = (-0.35, -0.35, 0.0)
     workspace_hi: tuple[float, float, float] = (0.35, 0.35, 0.6)
 
@@ -109,6 +111,10 @@ class PrimitiveExecutor:
         self._target = np.asarray(self.hand.home, dtype=float)
         self._width = self.hand.finger_range
         self._steps = 0
+        dt = backend.timestep
+        self._control_steps = max(1, round(self.cfg.control_period / dt))
+        self._settle_steps = max(1, round(self.cfg.settle_time / dt))
+        self._gripper_steps = max(1, round(self.cfg.gripper_time / dt))
 
     # ---- low-level motion --------------------------------------------------------------------
     def reset(self) -> None:
@@ -127,15 +133,17 @@ class PrimitiveExecutor:
         self.backend.step(n)
         self._steps += n
 
-    def move(self, pose: np.ndarray, width: float | None = None, settle: bool = True) -> None:
+    def move(self, pose: np.ndarray, width: float | None = None, settle: bool = True,
+             speed: float | None = None) -> None:
         """Drive the TCP to `pose` (x, y, z, yaw; yaw is a joint angle, not wrapped) in a straight
-        line at the configured speeds; fingers go to `width` at the same time."""
+        line at `speed` (default: the configured speed near objects); fingers go to `width` at
+        the same time."""
         goal = self._clamp(np.asarray(pose, dtype=float))
         start, w0 = self._target.copy(), self._width
         w1 = self._width if width is None else float(width)
-        dt = self.backend.timestep * self.cfg.control_substeps
+        dt = self.backend.timestep * self._control_steps
         duration = max(
-            np.linalg.norm(goal[:3] - start[:3]) / self.cfg.speed,
+            np.linalg.norm(goal[:3] - start[:3]) / (speed or self.cfg.speed),
             abs(goal[3] - start[3]) / self.cfg.yaw_speed,
             dt,
         )
@@ -145,14 +153,17 @@ class PrimitiveExecutor:
             self._target = start + a * (goal - start)
             self._width = w0 + a * (w1 - w0)
             self.backend.set_hand_target(self._target, self._width)
-            self._run(self.cfg.control_substeps)
+            self._run(self._control_steps)
         if settle:
-            self._run(self.cfg.settle_steps)
+            self._run(self._settle_steps)
 
     def set_fingers(self, width: float) -> None:
+        """Command the fingers and wait for them (no wait when they are already commanded so)."""
+        if abs(float(width) - self._width) < 1e-9:
+            return
         self._width = float(width)
         self.backend.set_hand_target(self._target, self._width)
-        self._run(self.cfg.gripper_steps)
+        self._run(self._gripper_steps)
 
     def yaw_target(self, theta: float, symmetric: bool) -> float:
         """The joint angle closest to the current one that realises yaw `theta` (mod 2 pi, or mod
@@ -163,11 +174,13 @@ class PrimitiveExecutor:
             d = wrap_angle(d + math.pi)
         return cur + d
 
-    def go_home(self) -> None:
+    def go_home(self, width: float | None = None) -> None:
+        """Retreat straight up to the approach height, then travel home (fingers to `width`)."""
         here = self._target.copy()
         if here[2] < self.cfg.approach_z:
             self.move(np.r_[here[:2], self.cfg.approach_z, here[3]], settle=False)
-        self.move(np.asarray(self.hand.home, dtype=float))
+        self.move(np.asarray(self.hand.home, dtype=float), width=width,
+                  speed=self.cfg.travel_speed)
 
     # ---- the five primitives -----------------------------------------------------------------
     def execute(
@@ -197,20 +210,21 @@ class PrimitiveExecutor:
         n = n / max(np.linalg.norm(n), 1e-9)
         yaw = self.yaw_target(yaw_from_params(p[3], p[4]), symmetric=True)
         pre = np.asarray(loc, dtype=float) + c.poke_pre * n
-        self.set_fingers(0.0)
-        self.move(np.r_[pre[:2], max(pre[2], c.approach_z), yaw], settle=False)
+        # close the fingers on the way to above the pre-contact point
+        self.move(np.r_[pre[:2], max(pre[2], c.approach_z), yaw], width=0.0, settle=False,
+                  speed=c.travel_speed)
         self.move(np.r_[pre, yaw])
         self.move(np.r_[loc, yaw], settle=False)
         self.move(np.r_[np.asarray(loc) + c.poke_delta_scale * p[:3], yaw])
-        self.go_home()
-        self.set_fingers(self.hand.finger_range)
+        self.go_home(width=self.hand.finger_range)
 
     def _grasp(self, p, obj, loc, normal, res) -> None:
         c = self.cfg
         yaw = self.yaw_target(yaw_from_params(p[0], p[1]), symmetric=True)
         loc = np.asarray(loc, dtype=float)
-        self.set_fingers(self.hand.finger_range)
-        self.move(np.r_[loc[:2], loc[2] + c.grasp_pre, yaw])
+        # open on the way to the pre-grasp pose (free space above everything)
+        self.move(np.r_[loc[:2], loc[2] + c.grasp_pre, yaw], width=self.hand.finger_range,
+                  speed=c.travel_speed)
         self.move(np.r_[loc[:2], loc[2] - c.grasp_depth, yaw])
         self.set_fingers(0.0)
         t = self._target

@@ -64,6 +64,7 @@ def resolve(kind: str, name: str) -> Any:
 
 # The built-in entries. Backends name the pip distribution of their engine.
 register("backend", "mujoco", "backends.mujoco:MujocoBackend", requires=("mujoco==3.3.7",))
+register("backend", "pybullet", "backends.pybullet:PybulletBackend", requires=("pybullet==3.2.7",))
 register("task", "DoubleBin-v0", "sgmp_bench.tasks.doublebin:DoubleBinTask", tags=("goal_pose",))
 register("policy", "random", "policies.random:RandomPolicy")
 register("policy", "scripted", "policies.scripted:ScriptedPolicy")

@@ -178,10 +178,10 @@ class CameraSpec:
 class PhysicsSpec:
     """Engine-independent physics settings; every backend reads these, not its own defaults."""
 
-    timestep: float = 0.002
+    timestep: float = 0.004
     gravity: Vec3 = (0.0, 0.0, -9.81)
     table_friction: float = 0.8
-    solver_iterations: int = 50
+    solver_iterations: int = 20
     contact_margin: float = 0.001
 
 

@@ -46,10 +46,13 @@ def mean_distance(model_points: np.ndarray, a: Pose, b: Pose) -> float:
     return float(np.mean(np.linalg.norm(a.apply(model_points) - b.apply(model_points), axis=1)))
 
 
-def settle(backend: Backend, name: str, max_steps: int = 2000, chunk: int = 25,
+def settle(backend: Backend, name: str, max_time: float = 4.0, chunk_time: float = 0.05,
            tol: float = 2e-5) -> int:
-    """Step until the object stops moving (displacement per chunk under `tol` metres, rotation
-    under 10 x tol radians) or `max_steps` pass. Returns the steps taken."""
+    """Step until the object stops moving (displacement per `chunk_time` seconds under `tol`
+    metres, rotation under 10 x tol radians) or `max_time` simulated seconds pass. Returns the
+    physics steps taken."""
+    chunk = max(1, round(chunk_time / backend.timestep))
+    max_steps = round(max_time / backend.timestep)
     prev = object_pose(backend, name)
     steps = 0
     while steps < max_steps:

@@ -1,0 +1,317 @@
+"""PyBullet backend: DIRECT mode, TinyRenderer depth + segmentation, contacts by link.
+
+Conventions converted here: PyBullet quaternions are (x, y, z, w); its cameras use OpenGL view and
+projection matrices, its depth buffer is non-linear in [0, 1] and is linearised to metres; its
+segmentation buffer packs (body id, link index + 1) into one integer. The hand is one multibody
+whose links are x, y, z sliders, a yaw hinge carrying the palm, two prismatic fingers and a fixed
+pad on each finger (a link of its own, so contacts name the pad).
+"""
+
+from __future__ import annotations
+
+import math
+import weakref
+
+import numpy as np
+import pybullet as pb
+from pybullet_utils import bullet_client
+from scipy.spatial import ConvexHull
+
+from sgmp_bench.camera import camera_to_world
+from sgmp_bench.spec import SEG_HAND, BoxSpec, CameraSpec, SceneSpec
+
+# link indices of the hand multibody (base = -1 is fixed at the world origin)
+_X, _Y, _Z, _YAW, _LEFT, _LEFT_PAD, _RIGHT, _RIGHT_PAD = range(8)
+_HAND_JOINTS = (_X, _Y, _Z, _YAW)
+
+
+def _xyzw(q) -> list[float]:
+    w, x, y, z = q
+    return [x, y, z, w]
+
+
+def _wxyz(q) -> np.ndarray:
+    x, y, z, w = q
+    return np.array([w, x, y, z])
+
+
+class _Snapshot:
+    """A saved PyBullet state, freed in the engine when the snapshot is dropped."""
+
+    def __init__(self, client, state_id: int, targets: np.ndarray):
+        self.state_id = state_id
+        self.targets = targets
+        self._finalizer = weakref.finalize(self, _remove_state, weakref.ref(client), state_id)
+
+
+def _remove_state(client_ref, state_id: int) -> None:
+    client = client_ref()
+    if client is not None and client.isConnected():
+        client.removeState(state_id)
+
+
+class PybulletBackend:
+    """The Backend protocol on PyBullet 3.2.x."""
+
+    name = "pybullet"
+
+    def __init__(self, scene: SceneSpec):
+        self.scene = scene
+        self.p = bullet_client.BulletClient(connection_mode=pb.DIRECT)
+        ph = scene.physics
+        p = self.p
+        p.setGravity(*ph.gravity)
+        p.setPhysicsEngineParameter(
+            fixedTimeStep=ph.timestep,
+            numSubSteps=0,
+            numSolverIterations=ph.solver_iterations,
+            deterministicOverlappingPairs=1,
+        )
+        self._label_of: dict[int, int] = {}  # body id -> segmentation label
+        self._group: dict[str, list[tuple[int, int | None]]] = {}  # name -> (body, link or None)
+        for box in scene.static_boxes():
+            bid = self._static_box(box, ph.table_friction, ph.contact_margin)
+            self._label_of[bid] = scene.static_label(box.name)
+            group = "table" if box.name == "table" else box.name.split("_")[0]
+            self._group.setdefault(group, []).append((bid, None))
+        self._objects: dict[str, int] = {}
+        for o in scene.objects:
+            bid = self._object(o, ph.contact_margin)
+            self._objects[o.name] = bid
+            self._label_of[bid] = scene.object_label(o.name)
+            self._group[o.name] = [(bid, None)]
+        self.hand_id = self._hand(scene)
+        self._label_of[self.hand_id] = SEG_HAND
+        self._group["hand"] = [(self.hand_id, None)]
+        self._group["left_pad"] = [(self.hand_id, _LEFT_PAD)]
+        self._group["right_pad"] = [(self.hand_id, _RIGHT_PAD)]
+        self._targets = np.r_[scene.hand.home, scene.hand.finger_range]
+        self._cams = {c.name: self._camera_matrices(c) for c in scene.cameras}
+        self.teleport_hand(np.asarray(scene.hand.home), scene.hand.finger_range)
+
+    # ---- building ----------------------------------------------------------------------------
+    def _box_shapes(self, boxes: tuple[BoxSpec, ...], margin: float):
+        p = self.p
+        half = [[s / 2 for s in b.size] for b in boxes]
+        col = p.createCollisionShapeArray(
+            [pb.GEOM_BOX] * len(boxes), halfExtents=half,
+            collisionFramePositions=[list(b.pos) for b in boxes],
+            collisionFrameOrientations=[_xyzw(b.quat) for b in boxes],
+        )
+        vis = p.createVisualShapeArray(
+            [pb.GEOM_BOX] * len(boxes), halfExtents=half,
+            visualFramePositions=[list(b.pos) for b in boxes],
+            visualFrameOrientations=[_xyzw(b.quat) for b in boxes],
+        )
+        return col, vis
+
+    def _static_box(self, box: BoxSpec, friction: float, margin: float) -> int:
+        p = self.p
+        half = [s / 2 for s in box.size]
+        col = p.createCollisionShape(pb.GEOM_BOX, halfExtents=half)
+        vis = p.createVisualShape(pb.GEOM_BOX, halfExtents=half)
+        bid = p.createMultiBody(0.0, col, vis, list(box.pos), _xyzw(box.quat))
+        p.changeDynamics(bid, -1, lateralFriction=friction, restitution=0.0,
+                         collisionMargin=margin)
+        return bid
+
+    def _part_shapes(self, o) -> list[tuple[int, int, float, np.ndarray]]:
+        """(collision, visual, volume, centroid) per part, each in the object frame."""
+        p = self.p
+        out = []
+        for b in o.boxes:
+            kw = dict(halfExtents=[s / 2 for s in b.size])
+            frame = dict(collisionFramePosition=list(b.pos),
+                         collisionFrameOrientation=_xyzw(b.quat))
+            col = p.createCollisionShape(pb.GEOM_BOX, **kw, **frame)
+            vis = p.createVisualShape(pb.GEOM_BOX, **kw, visualFramePosition=list(b.pos),
+                                      visualFrameOrientation=_xyzw(b.quat))
+            out.append((col, vis, float(np.prod(b.size)), np.asarray(b.pos, float)))
+        for part in o.convex_parts:
+            verts = np.asarray(part.vertices, float)
+            hull = ConvexHull(verts)
+            col = p.createCollisionShape(pb.GEOM_MESH, vertices=verts.tolist())
+            vis = p.createVisualShape(pb.GEOM_MESH, vertices=verts.tolist(),
+                                      indices=hull.simplices.reshape(-1).tolist())
+            out.append((col, vis, float(hull.volume), verts[hull.vertices].mean(axis=0)))
+        return out
+
+    def _object(self, o, margin: float) -> int:
+        """A free body whose base frame is the object frame: the first part on the base, any
+        further parts on fixed links (PyBullet's compound arrays cannot hold convex meshes)."""
+        p = self.p
+        parts = self._part_shapes(o)
+        total = sum(v for _, _, v, _ in parts)
+        masses = [o.mass * v / total for _, _, v, _ in parts]
+        rest = parts[1:]
+        bid = p.createMultiBody(
+            baseMass=masses[0], baseCollisionShapeIndex=parts[0][0],
+            baseVisualShapeIndex=parts[0][1], basePosition=[0, 0, 0.5],
+            baseOrientation=[0, 0, 0, 1], baseInertialFramePosition=parts[0][3].tolist(),
+            linkMasses=masses[1:], linkCollisionShapeIndices=[c for c, _, _, _ in rest],
+            linkVisualShapeIndices=[v for _, v, _, _ in rest],
+            linkPositions=[[0, 0, 0]] * len(rest), linkOrientations=[[0, 0, 0, 1]] * len(rest),
+            linkInertialFramePositions=[c.tolist() for _, _, _, c in rest],
+            linkInertialFrameOrientations=[[0, 0, 0, 1]] * len(rest),
+            linkParentIndices=[0] * len(rest), linkJointTypes=[pb.JOINT_FIXED] * len(rest),
+            linkJointAxis=[[0, 0, 1]] * len(rest),
+        )
+        for link in range(-1, len(rest)):
+            p.changeDynamics(bid, link, lateralFriction=o.friction, spinningFriction=0.005,
+                             rollingFriction=0.0001, restitution=0.0, collisionMargin=margin)
+        return bid
+
+    def _hand(self, scene: SceneSpec) -> int:
+        p, h = self.p, scene.hand
+        palm = h.palm_box()
+        col_palm, vis_palm = self._box_shapes((BoxSpec("palm", palm.size, palm.pos),), 0.0)
+        shapes = []
+        for sign in (1.0, -1.0):
+            f, pad = h.finger_box(), h.pad_box()
+            fb = BoxSpec("finger", f.size, (f.pos[0], sign * f.pos[1], f.pos[2]))
+            pb_ = BoxSpec("pad", pad.size, (pad.pos[0], sign * pad.pos[1], pad.pos[2]))
+            shapes.append(self._box_shapes((fb,), 0.0))
+            shapes.append(self._box_shapes((pb_,), 0.0))
+        (cl, vl), (clp, vlp), (cr, vr), (crp, vrp) = shapes
+        tiny = 0.01
+        links = [  # (mass, col, vis, parent, type, axis)
+            (tiny, -1, -1, 0, pb.JOINT_PRISMATIC, [1, 0, 0]),
+            (tiny, -1, -1, 1, pb.JOINT_PRISMATIC, [0, 1, 0]),
+            (tiny, -1, -1, 2, pb.JOINT_PRISMATIC, [0, 0, 1]),
+            (h.mass, col_palm, vis_palm, 3, pb.JOINT_REVOLUTE, [0, 0, 1]),
+            (h.finger_mass, cl, vl, 4, pb.JOINT_PRISMATIC, [0, 1, 0]),
+            (tiny, clp, vlp, 5, pb.JOINT_FIXED, [0, 0, 1]),
+            (h.finger_mass, cr, vr, 4, pb.JOINT_PRISMATIC, [0, -1, 0]),
+            (tiny, crp, vrp, 7, pb.JOINT_FIXED, [0, 0, 1]),
+        ]
+        n = len(links)
+        bid = p.createMultiBody(
+            baseMass=0.0, baseCollisionShapeIndex=-1, baseVisualShapeIndex=-1,
+            basePosition=[0, 0, 0], baseOrientation=[0, 0, 0, 1],
+            linkMasses=[lk[0] for lk in links],
+            linkCollisionShapeIndices=[lk[1] for lk in links],
+            linkVisualShapeIndices=[lk[2] for lk in links],
+            linkPositions=[[0, 0, 0]] * n, linkOrientations=[[0, 0, 0, 1]] * n,
+            linkInertialFramePositions=[[0, 0, 0]] * n,
+            linkInertialFrameOrientations=[[0, 0, 0, 1]] * n,
+            linkParentIndices=[lk[3] for lk in links],
+            linkJointTypes=[lk[4] for lk in links],
+            linkJointAxis=[lk[5] for lk in links],
+        )
+        for link in (_YAW, _LEFT, _LEFT_PAD, _RIGHT, _RIGHT_PAD):
+            p.changeDynamics(bid, link, lateralFriction=h.friction, spinningFriction=0.01,
+                             restitution=0.0)
+        for link in (_LEFT, _RIGHT):
+            p.changeDynamics(bid, link, jointLowerLimit=0.0, jointUpperLimit=h.finger_range)
+        for link in range(n):
+            p.changeDynamics(bid, link, linearDamping=0.0, angularDamping=0.0)
+        return bid
+
+    # ---- cameras -----------------------------------------------------------------------------
+    @staticmethod
+    def _camera_matrices(cam: CameraSpec):
+        t = camera_to_world(cam)
+        eye = t[:3, 3]
+        forward, down = t[:3, 2], t[:3, 1]
+        view = pb.computeViewMatrix(eye.tolist(), (eye + forward).tolist(), (-down).tolist())
+        proj = list(pb.computeProjectionMatrixFOV(cam.fovy_deg, cam.width / cam.height,
+                                                  cam.near, cam.far))
+        # TinyRenderer samples half a pixel off the OpenCV pixel centres in both axes; shift the
+        # image by half a pixel in NDC (measured without it: the table plane comes out 2.2 mm
+        # high and a marker lands 0.46 px right of its projection)
+        proj[8] += 1.0 / cam.width
+        proj[9] += 1.0 / cam.height
+        return view, proj
+
+    # ---- the protocol ------------------------------------------------------------------------
+    @property
+    def timestep(self) -> float:
+        return self.scene.physics.timestep
+
+    def _apply_targets(self) -> None:
+        p, h, t = self.p, self.scene.hand, self._targets
+        forces = (400.0, 400.0, 400.0, 40.0)
+        for j, v, f in zip(_HAND_JOINTS, t[:4], forces, strict=True):
+            p.setJointMotorControl2(self.hand_id, j, pb.POSITION_CONTROL, targetPosition=float(v),
+                                    force=f, positionGain=0.3, velocityGain=1.0)
+        for j in (_LEFT, _RIGHT):
+            p.setJointMotorControl2(self.hand_id, j, pb.POSITION_CONTROL,
+                                    targetPosition=float(t[4]), force=h.finger_force,
+                                    positionGain=0.3, velocityGain=1.0)
+
+    def step(self, n: int = 1) -> None:
+        step = self.p.stepSimulation
+        for _ in range(int(n)):
+            step()
+
+    def set_hand_target(self, pose: np.ndarray, width: float) -> None:
+        self._targets = np.r_[np.asarray(pose, float), float(width)]
+        self._apply_targets()
+
+    def hand_state(self) -> tuple[np.ndarray, float]:
+        states = self.p.getJointStates(self.hand_id, [*_HAND_JOINTS, _LEFT, _RIGHT])
+        q = np.array([s[0] for s in states])
+        return q[:4], float(0.5 * (q[4] + q[5]))
+
+    def teleport_hand(self, pose: np.ndarray, width: float) -> None:
+        for j, v in zip(_HAND_JOINTS, pose, strict=True):
+            self.p.resetJointState(self.hand_id, j, float(v), 0.0)
+        for j in (_LEFT, _RIGHT):
+            self.p.resetJointState(self.hand_id, j, float(width), 0.0)
+        self.set_hand_target(pose, width)
+
+    def get_object_pose(self, name: str) -> tuple[np.ndarray, np.ndarray]:
+        pos, orn = self.p.getBasePositionAndOrientation(self._objects[name])
+        return np.array(pos), _wxyz(orn)
+
+    def set_object_pose(self, name: str, pos: np.ndarray, quat: np.ndarray) -> None:
+        q = np.asarray(quat, float)
+        bid = self._objects[name]
+        self.p.resetBasePositionAndOrientation(bid, list(map(float, pos)), _xyzw(q / np.linalg.norm(q)))
+        self.p.resetBaseVelocity(bid, [0, 0, 0], [0, 0, 0])
+
+    def in_contact(self, a: str, b: str) -> bool:
+        try:
+            ga, gb = self._group[a], self._group[b]
+        except KeyError as exc:
+            raise KeyError(f"no body group {exc.args[0]!r}; have {sorted(self._group)}") from None
+        for body_a, link_a in ga:
+            for body_b, link_b in gb:
+                kw = {}
+                if link_a is not None:
+                    kw["linkIndexA"] = link_a
+                if link_b is not None:
+                    kw["linkIndexB"] = link_b
+                if self.p.getContactPoints(bodyA=body_a, bodyB=body_b, **kw):
+                    return True
+        return False
+
+    def render(self, camera: CameraSpec) -> tuple[np.ndarray, np.ndarray]:
+        view, proj = self._cams[camera.name]
+        _, _, _, zbuf, seg = self.p.getCameraImage(
+            camera.width, camera.height, view, proj, renderer=pb.ER_TINY_RENDERER,
+            flags=pb.ER_SEGMENTATION_MASK_OBJECT_AND_LINKINDEX,
+        )
+        zbuf = np.asarray(zbuf, np.float64).reshape(camera.height, camera.width)
+        seg = np.asarray(seg, np.int64).reshape(camera.height, camera.width)
+        near, far = camera.near, camera.far
+        depth = (far * near / (far - (far - near) * zbuf)).astype(np.float32)
+        body = np.where(seg >= 0, seg & ((1 << 24) - 1), -1)
+        lut = np.zeros(max(self._label_of) + 2, dtype=np.int32)  # index -1 -> 0 (nothing)
+        for bid, label in self._label_of.items():
+            lut[bid] = label
+        labels = lut[np.clip(body, -1, len(lut) - 2)]
+        depth[(labels == 0) | (depth >= far * 0.999)] = 0.0
+        return depth, labels
+
+    def save_state(self):
+        return _Snapshot(self.p, self.p.saveState(), self._targets.copy())
+
+    def restore_state(self, state) -> None:
+        self.p.restoreState(stateId=state.state_id)
+        self._targets = state.targets.copy()
+        self._apply_targets()
+
+    def close(self) -> None:
+        if self.p.isConnected():
+            self.p.disconnect()
