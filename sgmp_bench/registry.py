@@ -65,6 +65,7 @@ def resolve(kind: str, name: str) -> Any:
 # The built-in entries. Backends name the pip distribution of their engine.
 register("backend", "mujoco", "backends.mujoco:MujocoBackend", requires=("mujoco==3.3.7",))
 register("backend", "pybullet", "backends.pybullet:PybulletBackend", requires=("pybullet==3.2.7",))
+register("backend", "sapien", "backends.sapien:SapienBackend", requires=("sapien==3.0.3",))
 register("task", "DoubleBin-v0", "sgmp_bench.tasks.doublebin:DoubleBinTask", tags=("goal_pose",))
 register("policy", "random", "policies.random:RandomPolicy")
 register("policy", "scripted", "policies.scripted:ScriptedPolicy")

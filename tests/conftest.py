@@ -10,7 +10,7 @@ from sgmp_bench.primitives import PrimitiveExecutor  # noqa: E402
 from sgmp_bench.spec import SceneSpec, default_rig  # noqa: E402
 
 # Backends whose engines CI installs. A backend listed here whose engine is missing fails.
-BACKENDS = ["mujoco", "pybullet"]
+BACKENDS = ["mujoco", "pybullet", "sapien"]
 
 
 def make_backend(name: str, scene: SceneSpec):

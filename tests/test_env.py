@@ -9,13 +9,15 @@ from policies.random import RandomPolicy
 from sgmp_bench.env import SgmpEnv
 from sgmp_bench.primitives import PRIMITIVE_NAMES
 from sgmp_bench.tasks.base import object_pose
+from tests.conftest import BACKENDS
 
 SMALL = dict(camera_size=96, n_object_points=64, n_background_points=192)
 
 
-@pytest.fixture
-def env(backend_name):
-    e = SgmpEnv(backend=backend_name, **SMALL)
+@pytest.fixture(scope="module", params=BACKENDS)
+def env(request):
+    """One env per backend for the module: SAPIEN's first render compiles shaders (seconds)."""
+    e = SgmpEnv(backend=request.param, **SMALL)
     yield e
     e.close()
 

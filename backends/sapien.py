@@ -1,0 +1,291 @@
+"""SAPIEN 3 backend: PhysX on the CPU, rendering through Vulkan (Mesa 25 lavapipe here).
+
+Conventions converted here: SAPIEN quaternions are already (w, x, y, z); a SAPIEN camera entity
+has x forward, y left, z up, and its 'Position' picture holds points in the OpenGL camera frame
+(depth = -z, 0 where nothing was hit); 'Segmentation'[..., 1] is the entity's per-scene id. PhysX
+prismatic and revolute joints act along / about the x axis of their joint frame, so each hand
+joint's frame is rotated to put x on the world axis it drives. The hand is an articulation with a
+fixed root, gravity disabled on its links, PD drives from HandSpec; each pad is a link of its own
+on a fixed joint, so contacts name the pad.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+
+import numpy as np
+
+if "XDG_RUNTIME_DIR" not in os.environ:  # silences Mesa's warning about a missing runtime dir
+    _rt = f"/tmp/sgmp-xdg-{os.getuid()}"
+    os.makedirs(_rt, mode=0o700, exist_ok=True)
+    os.environ["XDG_RUNTIME_DIR"] = _rt
+
+import sapien  # noqa: E402
+from scipy.spatial import ConvexHull  # noqa: E402
+
+from sgmp_bench.camera import camera_to_world  # noqa: E402
+from sgmp_bench.spec import SEG_HAND, BoxSpec, CameraSpec, SceneSpec, matrix_to_quat  # noqa: E402
+
+_ALONG_X = sapien.Pose()
+_ALONG_Y = sapien.Pose(q=[math.cos(math.pi / 4), 0, 0, math.sin(math.pi / 4)])  # x -> y
+_ALONG_MINUS_Y = sapien.Pose(q=[math.cos(math.pi / 4), 0, 0, -math.sin(math.pi / 4)])  # x -> -y
+_ALONG_Z = sapien.Pose(q=[math.cos(math.pi / 4), 0, -math.sin(math.pi / 4), 0])  # x -> z
+_HAND_JOINTS = ("hand_x", "hand_y", "hand_z", "hand_yaw")
+_FINGERS = ("left_finger", "right_finger")
+
+
+def _pose(pos, quat=(1.0, 0.0, 0.0, 0.0)) -> sapien.Pose:
+    return sapien.Pose(p=np.asarray(pos, np.float32), q=np.asarray(quat, np.float32))
+
+
+class SapienBackend:
+    """The Backend protocol on SAPIEN 3.0.x (PhysX CPU)."""
+
+    name = "sapien"
+
+    def __init__(self, scene: SceneSpec):
+        self.scene = scene
+        ph = scene.physics
+        sapien.physx.set_scene_config(gravity=np.asarray(ph.gravity, np.float32),
+                                      enable_enhanced_determinism=True)
+        sapien.physx.set_body_config(solver_position_iterations=ph.solver_iterations,
+                                     solver_velocity_iterations=1)
+        # PhysX generates contacts within contact_offset; 2 mm keeps fast fingers from tunnelling
+        self._offset = max(ph.contact_margin, 0.002)
+        sapien.physx.set_shape_config(contact_offset=self._offset, rest_offset=0.0)
+        self.s = sapien.Scene()
+        self.s.set_timestep(ph.timestep)
+        self._label_of: dict[int, int] = {}  # entity per_scene_id -> segmentation label
+        self._group: dict[str, set[str]] = {}  # contact group -> entity names
+        self._mat_cache: dict[float, sapien.physx.PhysxMaterial] = {}
+        for box in scene.static_boxes():
+            ent = self._build_static(box, ph.table_friction)
+            self._label_of[ent.per_scene_id] = scene.static_label(box.name)
+            group = "table" if box.name == "table" else box.name.split("_")[0]
+            self._group.setdefault(group, set()).add(ent.name)
+        self._objects: dict[str, sapien.physx.PhysxRigidDynamicComponent] = {}
+        for o in scene.objects:
+            ent, body = self._build_object(o)
+            self._objects[o.name] = body
+            self._label_of[ent.per_scene_id] = scene.object_label(o.name)
+            self._group[o.name] = {ent.name}
+        self._build_hand(scene)
+        self._cams = {c.name: self._add_camera(c) for c in scene.cameras}
+        self._targets = np.r_[scene.hand.home, scene.hand.finger_range]
+        self.teleport_hand(np.asarray(scene.hand.home), scene.hand.finger_range)
+
+    # ---- building ----------------------------------------------------------------------------
+    def _material(self, friction: float) -> sapien.physx.PhysxMaterial:
+        if friction not in self._mat_cache:
+            self._mat_cache[friction] = sapien.physx.PhysxMaterial(friction, friction, 0.0)
+        return self._mat_cache[friction]
+
+    @staticmethod
+    def _render_material() -> sapien.render.RenderMaterial:
+        return sapien.render.RenderMaterial(base_color=[0.7, 0.7, 0.7, 1.0])
+
+    def _attach_box(self, body, render, box: BoxSpec, friction: float, density: float | None):
+        half = np.asarray(box.size, np.float32) / 2
+        shape = sapien.physx.PhysxCollisionShapeBox(half_size=half, material=self._material(friction))
+        shape.local_pose = _pose(box.pos, box.quat)
+        if density is not None:
+            shape.set_density(density)
+        body.attach(shape)
+        vis = sapien.render.RenderShapeBox(half, self._render_material())
+        vis.local_pose = _pose(box.pos, box.quat)
+        render.attach(vis)
+
+    def _build_static(self, box: BoxSpec, friction: float) -> sapien.Entity:
+        ent = sapien.Entity()
+        ent.name = box.name
+        body = sapien.physx.PhysxRigidStaticComponent()
+        render = sapien.render.RenderBodyComponent()
+        self._attach_box(body, render, BoxSpec(box.name, box.size), friction, None)
+        ent.add_component(body)
+        ent.add_component(render)
+        ent.set_pose(_pose(box.pos, box.quat))
+        self.s.add_entity(ent)
+        return ent
+
+    def _build_object(self, o):
+        ent = sapien.Entity()
+        ent.name = o.name
+        body = sapien.physx.PhysxRigidDynamicComponent()
+        render = sapien.render.RenderBodyComponent()
+        hulls = [ConvexHull(np.asarray(p.vertices, float)) for p in o.convex_parts]
+        volume = sum(float(np.prod(b.size)) for b in o.boxes) + sum(h.volume for h in hulls)
+        density = o.mass / volume
+        for b in o.boxes:
+            self._attach_box(body, render, b, o.friction, density)
+        for part, hull in zip(o.convex_parts, hulls, strict=True):
+            verts = np.asarray(part.vertices, np.float32)
+            shape = sapien.physx.PhysxCollisionShapeConvexMesh(
+                vertices=verts, scale=np.ones(3, np.float32), material=self._material(o.friction)
+            )
+            shape.set_density(density)
+            body.attach(shape)
+            tris = hull.simplices.astype(np.uint32)
+            normals = np.zeros_like(verts)  # flat enough for depth and segmentation
+            uvs = np.zeros((len(verts), 2), np.float32)
+            render.attach(sapien.render.RenderShapeTriangleMesh(verts, tris, normals, uvs,
+                                                                self._render_material()))
+        ent.add_component(body)
+        ent.add_component(render)
+        ent.set_pose(_pose([0, 0, 0.5]))
+        self.s.add_entity(ent)
+        return ent, body
+
+    def _build_hand(self, scene: SceneSpec) -> None:
+        h = scene.hand
+        ab = self.s.create_articulation_builder()
+        root = ab.create_link_builder()
+        root.set_name("hand_root")
+        parent = root
+        chain = (("hand_x", _ALONG_X), ("hand_y", _ALONG_Y), ("hand_z", _ALONG_Z),
+                 ("hand_yaw", _ALONG_Z))
+        for jname, frame in chain:
+            lb = ab.create_link_builder(parent)
+            lb.set_name(jname + "_link")
+            lb.set_joint_name(jname)
+            if jname == "hand_yaw":
+                lb.set_joint_properties("revolute_unwrapped", [[-1e4, 1e4]], frame, frame)
+            else:
+                lb.set_joint_properties("prismatic", [[-2.0, 2.0]], frame, frame)
+            lb.set_mass_and_inertia(0.01, sapien.Pose(), [1e-5, 1e-5, 1e-5])
+            parent = lb
+        yaw_link = parent
+        palm = h.palm_box()
+        yaw_link.add_box_collision(_pose(palm.pos), np.asarray(palm.size) / 2,
+                                   material=self._material(h.friction))
+        yaw_link.add_box_visual(_pose(palm.pos), np.asarray(palm.size) / 2)
+        yaw_link.set_mass_and_inertia(h.mass, sapien.Pose(), [1e-3, 1e-3, 1e-3])
+        for side, sign, frame in (("left", 1.0, _ALONG_Y), ("right", -1.0, _ALONG_MINUS_Y)):
+            f = ab.create_link_builder(yaw_link)
+            f.set_name(f"{side}_finger_link")
+            f.set_joint_name(f"{side}_finger")
+            # pose_in_parent = pose_in_child = the rotated joint frame, so at q = 0 the link frame
+            # is the hand frame and its geometry is given in the hand frame
+            f.set_joint_properties("prismatic", [[0.0, h.finger_range]], frame, frame)
+            fb = h.finger_box()
+            g = _pose((fb.pos[0], sign * fb.pos[1], fb.pos[2]))
+            f.add_box_collision(g, np.asarray(fb.size) / 2, material=self._material(h.friction))
+            f.add_box_visual(g, np.asarray(fb.size) / 2)
+            f.set_mass_and_inertia(h.finger_mass, sapien.Pose(), [1e-5, 1e-5, 1e-5])
+            pad = ab.create_link_builder(f)
+            pad.set_name(f"{side}_pad")
+            pad.set_joint_name(f"{side}_pad_fixed")
+            pad.set_joint_properties("fixed", [], sapien.Pose(), sapien.Pose())
+            pbx = h.pad_box()
+            g = _pose((pbx.pos[0], sign * pbx.pos[1], pbx.pos[2]))
+            pad.add_box_collision(g, np.asarray(pbx.size) / 2,
+                                  material=self._material(h.friction))
+            pad.add_box_visual(g, np.asarray(pbx.size) / 2)
+            pad.set_mass_and_inertia(0.01, sapien.Pose(), [1e-6, 1e-6, 1e-6])
+        self.hand = ab.build(fix_root_link=True)
+        self.hand.set_root_pose(sapien.Pose())
+        joints = {j.name: j for j in self.hand.get_active_joints()}
+        self._joints = [joints[n] for n in _HAND_JOINTS + _FINGERS]
+        order = [j.name for j in self.hand.get_active_joints()]
+        self._qidx = np.array([order.index(n) for n in _HAND_JOINTS + _FINGERS])
+        for n in _HAND_JOINTS + _FINGERS:
+            if n in _FINGERS:
+                kp, kv, f = h.kp_finger, h.kv_finger, h.finger_force
+            elif n == "hand_yaw":
+                kp, kv, f = h.kp_yaw, h.kv_yaw, 1e4
+            else:
+                kp, kv, f = h.kp_xyz, h.kv_xyz, 1e4
+            joints[n].set_drive_properties(kp, kv, f, "force")
+        for link in self.hand.get_links():
+            link.disable_gravity = True
+            self._label_of[link.entity.per_scene_id] = SEG_HAND
+        names = {link.entity.name for link in self.hand.get_links()}
+        self._group["hand"] = names
+        self._group["left_pad"] = {"left_pad"}
+        self._group["right_pad"] = {"right_pad"}
+
+    def _add_camera(self, cam: CameraSpec):
+        c = self.s.add_camera(cam.name, cam.width, cam.height, math.radians(cam.fovy_deg),
+                              cam.near, cam.far)
+        t = camera_to_world(cam)
+        # SAPIEN camera entity axes: x forward, y left, z up = OpenCV (z, -x, -y)
+        r = np.stack([t[:3, 2], -t[:3, 0], -t[:3, 1]], axis=1)
+        c.entity.set_pose(_pose(t[:3, 3], matrix_to_quat(r)))
+        return c
+
+    # ---- the protocol ------------------------------------------------------------------------
+    @property
+    def timestep(self) -> float:
+        return float(self.s.timestep)
+
+    def step(self, n: int = 1) -> None:
+        step = self.s.step
+        for _ in range(int(n)):
+            step()
+
+    def set_hand_target(self, pose: np.ndarray, width: float) -> None:
+        self._targets = np.r_[np.asarray(pose, float), float(width), float(width)][:6]
+        for j, v in zip(self._joints, self._targets, strict=True):
+            j.set_drive_target(float(v))
+
+    def hand_state(self) -> tuple[np.ndarray, float]:
+        q = self.hand.get_qpos()[self._qidx]
+        return q[:4].astype(float), float(0.5 * (q[4] + q[5]))
+
+    def teleport_hand(self, pose: np.ndarray, width: float) -> None:
+        q = np.zeros(self.hand.dof, np.float32)
+        q[self._qidx] = np.r_[np.asarray(pose, float), width, width]
+        self.hand.set_qpos(q)
+        self.hand.set_qvel(np.zeros_like(q))
+        self.set_hand_target(pose, width)
+
+    def get_object_pose(self, name: str) -> tuple[np.ndarray, np.ndarray]:
+        p = self._objects[name].entity.pose
+        return np.asarray(p.p, float), np.asarray(p.q, float)
+
+    def set_object_pose(self, name: str, pos: np.ndarray, quat: np.ndarray) -> None:
+        body = self._objects[name]
+        q = np.asarray(quat, float)
+        body.entity.set_pose(_pose(pos, q / np.linalg.norm(q)))
+        body.set_linear_velocity(np.zeros(3, np.float32))
+        body.set_angular_velocity(np.zeros(3, np.float32))
+        body.wake_up()
+
+    def in_contact(self, a: str, b: str) -> bool:
+        try:
+            ga, gb = self._group[a], self._group[b]
+        except KeyError as exc:
+            raise KeyError(f"no body group {exc.args[0]!r}; have {sorted(self._group)}") from None
+        for c in self.s.get_contacts():
+            n0, n1 = c.bodies[0].entity.name, c.bodies[1].entity.name
+            if (n0 in ga and n1 in gb) or (n0 in gb and n1 in ga):
+                if any(pt.separation <= self.scene.physics.contact_margin for pt in c.points):
+                    return True
+        return False
+
+    def render(self, camera: CameraSpec) -> tuple[np.ndarray, np.ndarray]:
+        self.s.update_render()
+        cam = self._cams[camera.name]
+        cam.take_picture()
+        pos = cam.get_picture("Position")
+        seg = cam.get_picture("Segmentation")
+        depth = (-pos[..., 2]).astype(np.float32)
+        ids = seg[..., 1].astype(np.int64)
+        lut = np.zeros(max(self._label_of) + 1, dtype=np.int32)
+        for sid, label in self._label_of.items():
+            lut[sid] = label
+        labels = np.where(ids < len(lut), lut[np.clip(ids, 0, len(lut) - 1)], 0).astype(np.int32)
+        depth[(labels == 0) | (depth <= camera.near) | (depth >= camera.far * 0.999)] = 0.0
+        return depth, labels
+
+    def save_state(self):
+        return (self.s.physx_system.pack(), self._targets.copy())
+
+    def restore_state(self, state) -> None:
+        packed, targets = state
+        self.s.physx_system.unpack(packed)
+        self.set_hand_target(targets[:4], float(targets[4]))
+
+    def close(self) -> None:
+        self._cams.clear()
+        self.s = None
