@@ -29,6 +29,7 @@ run: $(STAMP)
 	$(PYTHON) -m sgmp_bench run $(SUITE)
 
 test: $(STAMP)
+	$(VENV)/bin/ruff check sgmp_bench backends policies tests
 	$(PYTHON) -m pytest tests --ignore=tests/bench -rs
 	$(PYTHON) -m pytest tests/bench --benchmark-disable -rs
 

@@ -115,20 +115,27 @@ class MujocoBackend:
             vols += [h.volume for h in hulls]
             total = sum(vols)
             for b, v in zip(o.boxes, vols, strict=False):
-                _add_box(body, b, o.friction, mass=o.mass * v / total, condim=4,
-                         margin=ph.contact_margin)
-            for part, v in zip(o.convex_parts, vols[len(o.boxes):], strict=True):
+                _add_box(
+                    body, b, o.friction, mass=o.mass * v / total, condim=4, margin=ph.contact_margin
+                )
+            for part, v in zip(o.convex_parts, vols[len(o.boxes) :], strict=True):
                 spec.add_mesh(name=part.name + "_mesh", uservert=np.ravel(part.vertices).tolist())
                 body.add_geom(
-                    name=part.name, type=mujoco.mjtGeom.mjGEOM_MESH, meshname=part.name + "_mesh",
-                    mass=o.mass * v / total, friction=[o.friction, 0.005, 0.0001], condim=4,
+                    name=part.name,
+                    type=mujoco.mjtGeom.mjGEOM_MESH,
+                    meshname=part.name + "_mesh",
+                    mass=o.mass * v / total,
+                    friction=[o.friction, 0.005, 0.0001],
+                    condim=4,
                     margin=ph.contact_margin,
                 )
         for cam in scene.cameras:
             t = camera_to_world(cam)
             r_gl = t[:3, :3] @ opencv_to_opengl_rotation()
             world.add_camera(
-                name=cam.name, pos=list(t[:3, 3]), quat=list(matrix_to_quat(r_gl)),
+                name=cam.name,
+                pos=list(t[:3, 3]),
+                quat=list(matrix_to_quat(r_gl)),
                 fovy=cam.fovy_deg,
             )
         return spec
@@ -137,20 +144,33 @@ class MujocoBackend:
         h = scene.hand
         hand = spec.worldbody.add_body(name="hand", pos=[0, 0, 0], gravcomp=1.0)
         for jname, axis in zip(_HAND_JOINTS[:3], np.eye(3), strict=True):
-            hand.add_joint(name=jname, type=mujoco.mjtJoint.mjJNT_SLIDE, axis=list(axis),
-                           damping=5.0)
-        hand.add_joint(name="hand_yaw", type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, 0, 1],
-                       damping=0.5)
+            hand.add_joint(
+                name=jname, type=mujoco.mjtJoint.mjJNT_SLIDE, axis=list(axis), damping=5.0
+            )
+        hand.add_joint(
+            name="hand_yaw", type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, 0, 1], damping=0.5
+        )
         palm = h.palm_box()
         _add_box(hand, BoxSpec("palm", palm.size, palm.pos), h.friction, mass=h.mass)
         for side, sign in (("left", 1.0), ("right", -1.0)):
             f = hand.add_body(name=f"{side}_finger_body", gravcomp=1.0)
-            f.add_joint(name=f"{side}_finger", type=mujoco.mjtJoint.mjJNT_SLIDE,
-                        axis=[0, sign, 0], range=[0.0, h.finger_range], damping=2.0)
+            f.add_joint(
+                name=f"{side}_finger",
+                type=mujoco.mjtJoint.mjJNT_SLIDE,
+                axis=[0, sign, 0],
+                range=[0.0, h.finger_range],
+                damping=2.0,
+            )
             for b, nm in ((h.finger_box(), f"{side}_finger_geom"), (h.pad_box(), f"{side}_pad")):
                 pos = (b.pos[0], sign * b.pos[1], b.pos[2])
-                _add_box(f, BoxSpec(nm, b.size, pos), h.friction, torsion=0.01,
-                         mass=h.finger_mass / 2, condim=4)
+                _add_box(
+                    f,
+                    BoxSpec(nm, b.size, pos),
+                    h.friction,
+                    torsion=0.01,
+                    mass=h.finger_mass / 2,
+                    condim=4,
+                )
         for jname in _HAND_JOINTS + _FINGER_JOINTS:
             if jname in _FINGER_JOINTS:
                 kp, kv, frc = h.kp_finger, h.kv_finger, h.finger_force
@@ -249,9 +269,7 @@ class MujocoBackend:
         try:
             return self._group_masks[name]
         except KeyError:
-            raise KeyError(
-                f"no body group {name!r}; have {sorted(self._group_masks)}"
-            ) from None
+            raise KeyError(f"no body group {name!r}; have {sorted(self._group_masks)}") from None
 
     def _renderer(self, cam: CameraSpec) -> mujoco.Renderer:
         key = (cam.height, cam.width)
@@ -287,8 +305,10 @@ class MujocoBackend:
         c = -0.5 * (-(far + near) / (far - near)) - 0.5
         d = -0.5 * (-(2.0 * far * near) / (far - near))
         depth = (d / (zbuf.astype(np.float64) + c)).astype(np.float32)
-        segid = rgb[..., 0].astype(np.int32) + (rgb[..., 1].astype(np.int32) << 8) + (
-            rgb[..., 2].astype(np.int32) << 16
+        segid = (
+            rgb[..., 0].astype(np.int32)
+            + (rgb[..., 1].astype(np.int32) << 8)
+            + (rgb[..., 2].astype(np.int32) << 16)
         )
         lut = np.zeros(scn.ngeom + 1, dtype=np.int32)  # segid 0 = nothing
         for g in scn.geoms[: scn.ngeom]:

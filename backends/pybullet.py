@@ -9,7 +9,6 @@ pad on each finger (a link of its own, so contacts name the pad).
 
 from __future__ import annotations
 
-import math
 import weakref
 
 import numpy as np
@@ -94,12 +93,14 @@ class PybulletBackend:
         p = self.p
         half = [[s / 2 for s in b.size] for b in boxes]
         col = p.createCollisionShapeArray(
-            [pb.GEOM_BOX] * len(boxes), halfExtents=half,
+            [pb.GEOM_BOX] * len(boxes),
+            halfExtents=half,
             collisionFramePositions=[list(b.pos) for b in boxes],
             collisionFrameOrientations=[_xyzw(b.quat) for b in boxes],
         )
         vis = p.createVisualShapeArray(
-            [pb.GEOM_BOX] * len(boxes), halfExtents=half,
+            [pb.GEOM_BOX] * len(boxes),
+            halfExtents=half,
             visualFramePositions=[list(b.pos) for b in boxes],
             visualFrameOrientations=[_xyzw(b.quat) for b in boxes],
         )
@@ -111,8 +112,7 @@ class PybulletBackend:
         col = p.createCollisionShape(pb.GEOM_BOX, halfExtents=half)
         vis = p.createVisualShape(pb.GEOM_BOX, halfExtents=half)
         bid = p.createMultiBody(0.0, col, vis, list(box.pos), _xyzw(box.quat))
-        p.changeDynamics(bid, -1, lateralFriction=friction, restitution=0.0,
-                         collisionMargin=margin)
+        p.changeDynamics(bid, -1, lateralFriction=friction, restitution=0.0, collisionMargin=margin)
         return bid
 
     def _part_shapes(self, o) -> list[tuple[int, int, float, np.ndarray]]:
@@ -121,18 +121,24 @@ class PybulletBackend:
         out = []
         for b in o.boxes:
             kw = dict(halfExtents=[s / 2 for s in b.size])
-            frame = dict(collisionFramePosition=list(b.pos),
-                         collisionFrameOrientation=_xyzw(b.quat))
+            frame = dict(
+                collisionFramePosition=list(b.pos), collisionFrameOrientation=_xyzw(b.quat)
+            )
             col = p.createCollisionShape(pb.GEOM_BOX, **kw, **frame)
-            vis = p.createVisualShape(pb.GEOM_BOX, **kw, visualFramePosition=list(b.pos),
-                                      visualFrameOrientation=_xyzw(b.quat))
+            vis = p.createVisualShape(
+                pb.GEOM_BOX,
+                **kw,
+                visualFramePosition=list(b.pos),
+                visualFrameOrientation=_xyzw(b.quat),
+            )
             out.append((col, vis, float(np.prod(b.size)), np.asarray(b.pos, float)))
         for part in o.convex_parts:
             verts = np.asarray(part.vertices, float)
             hull = ConvexHull(verts)
             col = p.createCollisionShape(pb.GEOM_MESH, vertices=verts.tolist())
-            vis = p.createVisualShape(pb.GEOM_MESH, vertices=verts.tolist(),
-                                      indices=hull.simplices.reshape(-1).tolist())
+            vis = p.createVisualShape(
+                pb.GEOM_MESH, vertices=verts.tolist(), indices=hull.simplices.reshape(-1).tolist()
+            )
             out.append((col, vis, float(hull.volume), verts[hull.vertices].mean(axis=0)))
         return out
 
@@ -145,20 +151,33 @@ class PybulletBackend:
         masses = [o.mass * v / total for _, _, v, _ in parts]
         rest = parts[1:]
         bid = p.createMultiBody(
-            baseMass=masses[0], baseCollisionShapeIndex=parts[0][0],
-            baseVisualShapeIndex=parts[0][1], basePosition=[0, 0, 0.5],
-            baseOrientation=[0, 0, 0, 1], baseInertialFramePosition=parts[0][3].tolist(),
-            linkMasses=masses[1:], linkCollisionShapeIndices=[c for c, _, _, _ in rest],
+            baseMass=masses[0],
+            baseCollisionShapeIndex=parts[0][0],
+            baseVisualShapeIndex=parts[0][1],
+            basePosition=[0, 0, 0.5],
+            baseOrientation=[0, 0, 0, 1],
+            baseInertialFramePosition=parts[0][3].tolist(),
+            linkMasses=masses[1:],
+            linkCollisionShapeIndices=[c for c, _, _, _ in rest],
             linkVisualShapeIndices=[v for _, v, _, _ in rest],
-            linkPositions=[[0, 0, 0]] * len(rest), linkOrientations=[[0, 0, 0, 1]] * len(rest),
+            linkPositions=[[0, 0, 0]] * len(rest),
+            linkOrientations=[[0, 0, 0, 1]] * len(rest),
             linkInertialFramePositions=[c.tolist() for _, _, _, c in rest],
             linkInertialFrameOrientations=[[0, 0, 0, 1]] * len(rest),
-            linkParentIndices=[0] * len(rest), linkJointTypes=[pb.JOINT_FIXED] * len(rest),
+            linkParentIndices=[0] * len(rest),
+            linkJointTypes=[pb.JOINT_FIXED] * len(rest),
             linkJointAxis=[[0, 0, 1]] * len(rest),
         )
         for link in range(-1, len(rest)):
-            p.changeDynamics(bid, link, lateralFriction=o.friction, spinningFriction=0.005,
-                             rollingFriction=0.0001, restitution=0.0, collisionMargin=margin)
+            p.changeDynamics(
+                bid,
+                link,
+                lateralFriction=o.friction,
+                spinningFriction=0.005,
+                rollingFriction=0.0001,
+                restitution=0.0,
+                collisionMargin=margin,
+            )
         return bid
 
     def _hand(self, scene: SceneSpec) -> int:
@@ -186,12 +205,16 @@ class PybulletBackend:
         ]
         n = len(links)
         bid = p.createMultiBody(
-            baseMass=0.0, baseCollisionShapeIndex=-1, baseVisualShapeIndex=-1,
-            basePosition=[0, 0, 0], baseOrientation=[0, 0, 0, 1],
+            baseMass=0.0,
+            baseCollisionShapeIndex=-1,
+            baseVisualShapeIndex=-1,
+            basePosition=[0, 0, 0],
+            baseOrientation=[0, 0, 0, 1],
             linkMasses=[lk[0] for lk in links],
             linkCollisionShapeIndices=[lk[1] for lk in links],
             linkVisualShapeIndices=[lk[2] for lk in links],
-            linkPositions=[[0, 0, 0]] * n, linkOrientations=[[0, 0, 0, 1]] * n,
+            linkPositions=[[0, 0, 0]] * n,
+            linkOrientations=[[0, 0, 0, 1]] * n,
             linkInertialFramePositions=[[0, 0, 0]] * n,
             linkInertialFrameOrientations=[[0, 0, 0, 1]] * n,
             linkParentIndices=[lk[3] for lk in links],
@@ -199,8 +222,9 @@ class PybulletBackend:
             linkJointAxis=[lk[5] for lk in links],
         )
         for link in (_YAW, _LEFT, _LEFT_PAD, _RIGHT, _RIGHT_PAD):
-            p.changeDynamics(bid, link, lateralFriction=h.friction, spinningFriction=0.01,
-                             restitution=0.0)
+            p.changeDynamics(
+                bid, link, lateralFriction=h.friction, spinningFriction=0.01, restitution=0.0
+            )
         for link in (_LEFT, _RIGHT):
             p.changeDynamics(bid, link, jointLowerLimit=0.0, jointUpperLimit=h.finger_range)
         for link in range(n):
@@ -214,8 +238,9 @@ class PybulletBackend:
         eye = t[:3, 3]
         forward, down = t[:3, 2], t[:3, 1]
         view = pb.computeViewMatrix(eye.tolist(), (eye + forward).tolist(), (-down).tolist())
-        proj = list(pb.computeProjectionMatrixFOV(cam.fovy_deg, cam.width / cam.height,
-                                                  cam.near, cam.far))
+        proj = list(
+            pb.computeProjectionMatrixFOV(cam.fovy_deg, cam.width / cam.height, cam.near, cam.far)
+        )
         # TinyRenderer samples half a pixel off the OpenCV pixel centres in both axes; shift the
         # image by half a pixel in NDC (measured without it: the table plane comes out 2.2 mm
         # high and a marker lands 0.46 px right of its projection)
@@ -232,12 +257,25 @@ class PybulletBackend:
         p, h, t = self.p, self.scene.hand, self._targets
         forces = (400.0, 400.0, 400.0, 40.0)
         for j, v, f in zip(_HAND_JOINTS, t[:4], forces, strict=True):
-            p.setJointMotorControl2(self.hand_id, j, pb.POSITION_CONTROL, targetPosition=float(v),
-                                    force=f, positionGain=0.3, velocityGain=1.0)
+            p.setJointMotorControl2(
+                self.hand_id,
+                j,
+                pb.POSITION_CONTROL,
+                targetPosition=float(v),
+                force=f,
+                positionGain=0.3,
+                velocityGain=1.0,
+            )
         for j in (_LEFT, _RIGHT):
-            p.setJointMotorControl2(self.hand_id, j, pb.POSITION_CONTROL,
-                                    targetPosition=float(t[4]), force=h.finger_force,
-                                    positionGain=0.3, velocityGain=1.0)
+            p.setJointMotorControl2(
+                self.hand_id,
+                j,
+                pb.POSITION_CONTROL,
+                targetPosition=float(t[4]),
+                force=h.finger_force,
+                positionGain=0.3,
+                velocityGain=1.0,
+            )
 
     def step(self, n: int = 1) -> None:
         step = self.p.stepSimulation
@@ -267,7 +305,9 @@ class PybulletBackend:
     def set_object_pose(self, name: str, pos: np.ndarray, quat: np.ndarray) -> None:
         q = np.asarray(quat, float)
         bid = self._objects[name]
-        self.p.resetBasePositionAndOrientation(bid, list(map(float, pos)), _xyzw(q / np.linalg.norm(q)))
+        self.p.resetBasePositionAndOrientation(
+            bid, list(map(float, pos)), _xyzw(q / np.linalg.norm(q))
+        )
         self.p.resetBaseVelocity(bid, [0, 0, 0], [0, 0, 0])
 
     def in_contact(self, a: str, b: str) -> bool:
@@ -289,7 +329,11 @@ class PybulletBackend:
     def render(self, camera: CameraSpec) -> tuple[np.ndarray, np.ndarray]:
         view, proj = self._cams[camera.name]
         _, _, _, zbuf, seg = self.p.getCameraImage(
-            camera.width, camera.height, view, proj, renderer=pb.ER_TINY_RENDERER,
+            camera.width,
+            camera.height,
+            view,
+            proj,
+            renderer=pb.ER_TINY_RENDERER,
             flags=pb.ER_SEGMENTATION_MASK_OBJECT_AND_LINKINDEX,
         )
         zbuf = np.asarray(zbuf, np.float64).reshape(camera.height, camera.width)

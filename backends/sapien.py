@@ -47,10 +47,12 @@ class SapienBackend:
     def __init__(self, scene: SceneSpec):
         self.scene = scene
         ph = scene.physics
-        sapien.physx.set_scene_config(gravity=np.asarray(ph.gravity, np.float32),
-                                      enable_enhanced_determinism=True)
-        sapien.physx.set_body_config(solver_position_iterations=ph.solver_iterations,
-                                     solver_velocity_iterations=1)
+        sapien.physx.set_scene_config(
+            gravity=np.asarray(ph.gravity, np.float32), enable_enhanced_determinism=True
+        )
+        sapien.physx.set_body_config(
+            solver_position_iterations=ph.solver_iterations, solver_velocity_iterations=1
+        )
         # PhysX generates contacts within contact_offset; 2 mm keeps fast fingers from tunnelling
         self._offset = max(ph.contact_margin, 0.002)
         sapien.physx.set_shape_config(contact_offset=self._offset, rest_offset=0.0)
@@ -87,7 +89,9 @@ class SapienBackend:
 
     def _attach_box(self, body, render, box: BoxSpec, friction: float, density: float | None):
         half = np.asarray(box.size, np.float32) / 2
-        shape = sapien.physx.PhysxCollisionShapeBox(half_size=half, material=self._material(friction))
+        shape = sapien.physx.PhysxCollisionShapeBox(
+            half_size=half, material=self._material(friction)
+        )
         shape.local_pose = _pose(box.pos, box.quat)
         if density is not None:
             shape.set_density(density)
@@ -128,8 +132,11 @@ class SapienBackend:
             tris = hull.simplices.astype(np.uint32)
             normals = np.zeros_like(verts)  # flat enough for depth and segmentation
             uvs = np.zeros((len(verts), 2), np.float32)
-            render.attach(sapien.render.RenderShapeTriangleMesh(verts, tris, normals, uvs,
-                                                                self._render_material()))
+            render.attach(
+                sapien.render.RenderShapeTriangleMesh(
+                    verts, tris, normals, uvs, self._render_material()
+                )
+            )
         ent.add_component(body)
         ent.add_component(render)
         ent.set_pose(_pose([0, 0, 0.5]))
@@ -142,8 +149,12 @@ class SapienBackend:
         root = ab.create_link_builder()
         root.set_name("hand_root")
         parent = root
-        chain = (("hand_x", _ALONG_X), ("hand_y", _ALONG_Y), ("hand_z", _ALONG_Z),
-                 ("hand_yaw", _ALONG_Z))
+        chain = (
+            ("hand_x", _ALONG_X),
+            ("hand_y", _ALONG_Y),
+            ("hand_z", _ALONG_Z),
+            ("hand_yaw", _ALONG_Z),
+        )
         for jname, frame in chain:
             lb = ab.create_link_builder(parent)
             lb.set_name(jname + "_link")
@@ -156,8 +167,9 @@ class SapienBackend:
             parent = lb
         yaw_link = parent
         palm = h.palm_box()
-        yaw_link.add_box_collision(_pose(palm.pos), np.asarray(palm.size) / 2,
-                                   material=self._material(h.friction))
+        yaw_link.add_box_collision(
+            _pose(palm.pos), np.asarray(palm.size) / 2, material=self._material(h.friction)
+        )
         yaw_link.add_box_visual(_pose(palm.pos), np.asarray(palm.size) / 2)
         yaw_link.set_mass_and_inertia(h.mass, sapien.Pose(), [1e-3, 1e-3, 1e-3])
         for side, sign, frame in (("left", 1.0, _ALONG_Y), ("right", -1.0, _ALONG_MINUS_Y)):
@@ -178,8 +190,7 @@ class SapienBackend:
             pad.set_joint_properties("fixed", [], sapien.Pose(), sapien.Pose())
             pbx = h.pad_box()
             g = _pose((pbx.pos[0], sign * pbx.pos[1], pbx.pos[2]))
-            pad.add_box_collision(g, np.asarray(pbx.size) / 2,
-                                  material=self._material(h.friction))
+            pad.add_box_collision(g, np.asarray(pbx.size) / 2, material=self._material(h.friction))
             pad.add_box_visual(g, np.asarray(pbx.size) / 2)
             pad.set_mass_and_inertia(0.01, sapien.Pose(), [1e-6, 1e-6, 1e-6])
         self.hand = ab.build(fix_root_link=True)
@@ -205,8 +216,9 @@ class SapienBackend:
         self._group["right_pad"] = {"right_pad"}
 
     def _add_camera(self, cam: CameraSpec):
-        c = self.s.add_camera(cam.name, cam.width, cam.height, math.radians(cam.fovy_deg),
-                              cam.near, cam.far)
+        c = self.s.add_camera(
+            cam.name, cam.width, cam.height, math.radians(cam.fovy_deg), cam.near, cam.far
+        )
         t = camera_to_world(cam)
         # SAPIEN camera entity axes: x forward, y left, z up = OpenCV (z, -x, -y)
         r = np.stack([t[:3, 2], -t[:3, 0], -t[:3, 1]], axis=1)

@@ -81,7 +81,11 @@ class ScriptedPolicy:
         # hand y (closing direction) at yaw theta is (-sin theta, cos theta)
         theta = math.atan2(-c[0], c[1])
         tx, ty = _yaw_params(theta)
-        return {"primitive": GRASP, "point": int(i), "params": np.array([tx, ty, 0, 0, 0], np.float32)}
+        return {
+            "primitive": GRASP,
+            "point": int(i),
+            "params": np.array([tx, ty, 0, 0, 0], np.float32),
+        }
 
     @staticmethod
     def _wall_clearance(env, centre, axis) -> float:
@@ -109,8 +113,11 @@ class ScriptedPolicy:
         d4 = env.object.max_dimension
         offset = np.clip((target - pts[i]) / d4, -1.0, 1.0)
         tx, ty = _yaw_params(wrap_angle(tcp[3] + d_yaw))
-        return {"primitive": MOVE_TO, "point": int(i),
-                "params": np.r_[offset, tx, ty].astype(np.float32)}
+        return {
+            "primitive": MOVE_TO,
+            "point": int(i),
+            "params": np.r_[offset, tx, ty].astype(np.float32),
+        }
 
     def _correct_or_grasp(self, env, pose, goal, pts, mask):
         err = goal.pos[:2] - pose.pos[:2]
@@ -132,5 +139,8 @@ class ScriptedPolicy:
         delta = d * (np.linalg.norm(err)) / self.motion.poke_delta_scale
         theta = math.atan2(d[0], d[1]) + math.pi / 2  # fingers' narrow side leads
         tx, ty = _yaw_params(theta)
-        return {"primitive": POKE, "point": int(i),
-                "params": np.r_[delta, tx, ty].astype(np.float32)}
+        return {
+            "primitive": POKE,
+            "point": int(i),
+            "params": np.r_[delta, tx, ty].astype(np.float32),
+        }

@@ -42,7 +42,7 @@ def camera_to_world(cam: CameraSpec) -> np.ndarray:
 
 
 def opencv_to_opengl_rotation() -> np.ndarray:
-    """Rotation taking OpenCV camera axes (x right, y down, z fwd) to OpenGL (x right, y up, z back)."""
+    """Rotation from OpenCV camera axes (x right, y down, z fwd) to OpenGL (y up, z back)."""
     return np.diag([1.0, -1.0, -1.0])
 
 
@@ -156,7 +156,9 @@ def make_point_cloud(
         obj_p = np.zeros((cfg.n_object, 3))
         obj_n = np.tile([0.0, 0.0, 1.0], (cfg.n_object, 1))
     if len(bg_p) == 0:
-        raise RuntimeError("the rig saw no table or bin points: check the cameras and the workspace")
+        raise RuntimeError(
+            "the rig saw no table or bin points: check the cameras and the workspace"
+        )
     bg_n[bg_n[:, 2] < 0] *= -1
     bi = _sample(len(bg_p), cfg.n_background, rng)
     return PointCloud(

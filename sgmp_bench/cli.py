@@ -20,9 +20,11 @@ def _cmd_run(args) -> int:
     summary = run_suite(suite, out, progress=not args.quiet)
     for row in summary["results"]:
         lo, hi = row["success_ci95"]
-        print(f"{row['task']:14s} {row['backend']:9s} {row['policy']:10s} "
-              f"success {row['success_rate']:.3f} [{lo:.3f}, {hi:.3f}] over {row['episodes']} "
-              f"episodes, {row['primitive_steps_per_s']:.1f} primitive steps/s")
+        print(
+            f"{row['task']:14s} {row['backend']:9s} {row['policy']:10s} "
+            f"success {row['success_rate']:.3f} [{lo:.3f}, {hi:.3f}] over {row['episodes']} "
+            f"episodes, {row['primitive_steps_per_s']:.1f} primitive steps/s"
+        )
     print(f"wrote {out / 'summary.json'}")
     return 0
 
@@ -30,6 +32,22 @@ def _cmd_run(args) -> int:
 def _cmd_validate(args) -> int:
     suite = load_suite(args.suite, args.set)
     print(json.dumps(suite.to_dict(), indent=2))
+    return 0
+
+
+def _cmd_parity(args) -> int:
+    from sgmp_bench.evaluate import machine_info
+    from sgmp_bench.parity import measure, write_report
+
+    for b in args.backends:
+        registry.resolve("backend", b)  # fail early, naming the package, before measuring
+    rows = []
+    for b in args.backends:
+        print(f"measuring {b} ...", file=sys.stderr)
+        rows.append(measure(b, grasp_tries=args.grasp_tries))
+    out = Path(args.out)
+    write_report(rows, out, machine_info())
+    print((out / "parity.md").read_text())
     return 0
 
 
@@ -48,14 +66,24 @@ def build_parser() -> argparse.ArgumentParser:
     run = sub.add_parser("run", help="run a suite: evaluate its policies on its backends")
     run.add_argument("suite", help="path of a suite YAML file, e.g. suites/doublebin.yaml")
     run.add_argument("--out", help="output folder (default results/<suite>/<timestamp>/)")
-    run.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                     help="override a suite key, e.g. --set episodes=5 (repeatable)")
+    run.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a suite key, e.g. --set episodes=5 (repeatable)",
+    )
     run.add_argument("--quiet", action="store_true", help="no progress bars")
     run.set_defaults(func=_cmd_run)
     val = sub.add_parser("validate", help="check a suite file and print it resolved")
     val.add_argument("suite")
     val.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     val.set_defaults(func=_cmd_validate)
+    par = sub.add_parser("parity", help="measure cross-backend parity and write a report")
+    par.add_argument("--out", default="results/parity", help="output folder (default %(default)s)")
+    par.add_argument("--backends", nargs="+", default=["mujoco", "pybullet", "sapien"])
+    par.add_argument("--grasp-tries", type=int, default=100)
+    par.set_defaults(func=_cmd_parity)
     lst = sub.add_parser("list", help="list the registered backends, tasks and policies")
     lst.set_defaults(func=_cmd_list)
     return p

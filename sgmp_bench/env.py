@@ -33,9 +33,9 @@ from sgmp_bench.backend import SimulationError
 from sgmp_bench.camera import PointCloud, PointCloudConfig, fuse_rig, make_point_cloud
 from sgmp_bench.grasp import is_grasped
 from sgmp_bench.primitives import (
-    K,
     PARAM_DIM,
     PRIMITIVES,
+    K,
     MotionConfig,
     PrimitiveExecutor,
     valid_primitives,
@@ -162,8 +162,12 @@ class SgmpEnv(gym.Env):
     def step(self, action):
         k, i, p = self._parse(action)
         self._steps += 1
-        info: dict[str, Any] = {"primitive": PRIMITIVES[k].name, "invalid": None,
-                                "sim_error": None, "physics_steps": 0}
+        info: dict[str, Any] = {
+            "primitive": PRIMITIVES[k].name,
+            "invalid": None,
+            "sim_error": None,
+            "physics_steps": 0,
+        }
         penalty = 0.0
         reason = self._inadmissible(k, i)
         try:
@@ -180,16 +184,21 @@ class SgmpEnv(gym.Env):
             pose = object_pose(self.backend, self.object.name)
             obs = self._observe()
         except SimulationError as exc:
-            info.update(sim_error=str(exc), success=False, distance=float("nan"),
-                        grasped=self.grasped)
+            info.update(
+                sim_error=str(exc), success=False, distance=float("nan"), grasped=self.grasped
+            )
             obs = self._last_obs_or_zeros()
             return obs, -1.0, True, False, info
         dist = self.task.distance(pose)
         success = dist < self.task.cfg.success_threshold
         reward = -dist - penalty
         truncated = self._steps >= self.task.episode_length and not success
-        info.update(success=success, distance=dist, grasped=self.grasped,
-                    object_visible=self._cloud.n_object_observed > 0)
+        info.update(
+            success=success,
+            distance=dist,
+            grasped=self.grasped,
+            object_visible=self._cloud.n_object_observed > 0,
+        )
         return obs, float(reward), bool(success), bool(truncated), info
 
     def _last_obs_or_zeros(self) -> dict[str, np.ndarray]:

@@ -152,20 +152,36 @@ def run_suite(suite: Suite, out_dir: Path, progress: bool = True) -> dict[str, A
                     policy = registry.resolve("policy", pname)(seed=suite.seed)
                     cell = Cell(suite.task, backend, pname)
                     cells.append(cell)
-                    bar = tqdm(range(suite.episodes), desc=f"{backend}/{pname}",
-                               disable=not progress, file=sys.stderr)
+                    bar = tqdm(
+                        range(suite.episodes),
+                        desc=f"{backend}/{pname}",
+                        disable=not progress,
+                        file=sys.stderr,
+                    )
                     for ep in bar:
                         seed = suite.seed + ep
                         try:
                             rec = run_episode(env, policy, seed)
                         except Exception as exc:  # an engine fault fails the episode, not the run
-                            rec = {"seed": seed, "success": False, "return": 0.0,
-                                   "final_distance": None, "steps": 0, "primitives": [],
-                                   "error": f"{type(exc).__name__}: {exc}", "step_wall_s": 0.0,
-                                   "wall_s": 0.0}
+                            rec = {
+                                "seed": seed,
+                                "success": False,
+                                "return": 0.0,
+                                "final_distance": None,
+                                "steps": 0,
+                                "primitives": [],
+                                "error": f"{type(exc).__name__}: {exc}",
+                                "step_wall_s": 0.0,
+                                "wall_s": 0.0,
+                            }
                             traceback.print_exc(file=sys.stderr)
-                        rec = {"task": suite.task, "backend": backend, "policy": pname,
-                               "train_backend": None, **rec}
+                        rec = {
+                            "task": suite.task,
+                            "backend": backend,
+                            "policy": pname,
+                            "train_backend": None,
+                            **rec,
+                        }
                         cell.records.append(rec)
                         log.write(json.dumps(rec) + "\n")
                         log.flush()

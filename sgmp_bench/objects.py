@@ -11,10 +11,12 @@ import numpy as np
 from sgmp_bench.spec import BoxSpec, ObjectSpec, quat_to_matrix
 
 CATALOGUE: dict[str, ObjectSpec] = {
-    "cube5": ObjectSpec("object", (BoxSpec("object_box", (0.05, 0.05, 0.05)),), mass=0.1,
-                        category="box"),
-    "block": ObjectSpec("object", (BoxSpec("object_box", (0.08, 0.05, 0.04)),), mass=0.12,
-                        category="box"),
+    "cube5": ObjectSpec(
+        "object", (BoxSpec("object_box", (0.05, 0.05, 0.05)),), mass=0.1, category="box"
+    ),
+    "block": ObjectSpec(
+        "object", (BoxSpec("object_box", (0.08, 0.05, 0.04)),), mass=0.12, category="box"
+    ),
 }
 
 
@@ -23,7 +25,9 @@ def get_object(name: str) -> ObjectSpec:
     try:
         return CATALOGUE[name]
     except KeyError:
-        raise KeyError(f"unknown object {name!r}; available: {', '.join(sorted(CATALOGUE))}") from None
+        raise KeyError(
+            f"unknown object {name!r}; available: {', '.join(sorted(CATALOGUE))}"
+        ) from None
 
 
 def surface_points(obj: ObjectSpec, n: int, rng: np.random.Generator) -> np.ndarray:

@@ -133,8 +133,13 @@ class PrimitiveExecutor:
         self.backend.step(n)
         self._steps += n
 
-    def move(self, pose: np.ndarray, width: float | None = None, settle: bool = True,
-             speed: float | None = None) -> None:
+    def move(
+        self,
+        pose: np.ndarray,
+        width: float | None = None,
+        settle: bool = True,
+        speed: float | None = None,
+    ) -> None:
         """Drive the TCP to `pose` (x, y, z, yaw; yaw is a joint angle, not wrapped) in a straight
         line at `speed` (default: the configured speed near objects); fingers go to `width` at
         the same time."""
@@ -179,8 +184,7 @@ class PrimitiveExecutor:
         here = self._target.copy()
         if here[2] < self.cfg.approach_z:
             self.move(np.r_[here[:2], self.cfg.approach_z, here[3]], settle=False)
-        self.move(np.asarray(self.hand.home, dtype=float), width=width,
-                  speed=self.cfg.travel_speed)
+        self.move(np.asarray(self.hand.home, dtype=float), width=width, speed=self.cfg.travel_speed)
 
     # ---- the five primitives -----------------------------------------------------------------
     def execute(
@@ -211,8 +215,12 @@ class PrimitiveExecutor:
         yaw = self.yaw_target(yaw_from_params(p[3], p[4]), symmetric=True)
         pre = np.asarray(loc, dtype=float) + c.poke_pre * n
         # close the fingers on the way to above the pre-contact point
-        self.move(np.r_[pre[:2], max(pre[2], c.approach_z), yaw], width=0.0, settle=False,
-                  speed=c.travel_speed)
+        self.move(
+            np.r_[pre[:2], max(pre[2], c.approach_z), yaw],
+            width=0.0,
+            settle=False,
+            speed=c.travel_speed,
+        )
         self.move(np.r_[pre, yaw])
         self.move(np.r_[loc, yaw], settle=False)
         self.move(np.r_[np.asarray(loc) + c.poke_delta_scale * p[:3], yaw])
@@ -223,8 +231,11 @@ class PrimitiveExecutor:
         yaw = self.yaw_target(yaw_from_params(p[0], p[1]), symmetric=True)
         loc = np.asarray(loc, dtype=float)
         # open on the way to the pre-grasp pose (free space above everything)
-        self.move(np.r_[loc[:2], loc[2] + c.grasp_pre, yaw], width=self.hand.finger_range,
-                  speed=c.travel_speed)
+        self.move(
+            np.r_[loc[:2], loc[2] + c.grasp_pre, yaw],
+            width=self.hand.finger_range,
+            speed=c.travel_speed,
+        )
         self.move(np.r_[loc[:2], loc[2] - c.grasp_depth, yaw])
         self.set_fingers(0.0)
         t = self._target

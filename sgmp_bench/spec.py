@@ -212,7 +212,9 @@ class SceneSpec:
         for k, o in enumerate(self.objects):
             if o.name == name:
                 return SEG_OBJECT + k
-        raise KeyError(f"no object named {name!r} in the scene; have {[o.name for o in self.objects]}")
+        raise KeyError(
+            f"no object named {name!r} in the scene; have {[o.name for o in self.objects]}"
+        )
 
     def camera(self, name: str) -> CameraSpec:
         for c in self.cameras:

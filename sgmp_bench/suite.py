@@ -90,7 +90,9 @@ def _check(value: Any, tp: Any, path: str, source: str, lines: dict[str, int]) -
     if origin is Literal:
         allowed = typing.get_args(tp)
         if value not in allowed:
-            raise SuiteError(f"{where}: {path!r} is {value!r}; allowed: {', '.join(map(str, allowed))}")
+            raise SuiteError(
+                f"{where}: {path!r} is {value!r}; allowed: {', '.join(map(str, allowed))}"
+            )
         return value
     if origin is tuple:
         if isinstance(value, str) or not isinstance(value, list):
@@ -122,12 +124,16 @@ def _build(cls: type, data: dict[str, Any], prefix: str, source: str, lines: dic
             )
         kwargs[key] = _check(value, hints[key], path, source, lines)
     missing = [
-        n for n, f in fields.items()
-        if n not in kwargs and f.default is dataclasses.MISSING
+        n
+        for n, f in fields.items()
+        if n not in kwargs
+        and f.default is dataclasses.MISSING
         and f.default_factory is dataclasses.MISSING
     ]
     if missing:
-        raise SuiteError(f"{source}: missing required key(s) {', '.join(missing)} in {prefix or 'suite'}")
+        raise SuiteError(
+            f"{source}: missing required key(s) {', '.join(missing)} in {prefix or 'suite'}"
+        )
     return cls(**kwargs)
 
 
@@ -147,7 +153,10 @@ def _apply_override(data: dict[str, Any], lines: dict[str, Any], text: str) -> N
 
 def _check_names(suite: Suite, source: str, lines: dict[str, int]) -> None:
     checks = [("task", "task", [suite.task])]
-    checks += [("backends", "backend", list(suite.backends)), ("policies", "policy", list(suite.policies))]
+    checks += [
+        ("backends", "backend", list(suite.backends)),
+        ("policies", "policy", list(suite.policies)),
+    ]
     for key, kind, values in checks:
         for i, v in enumerate(values):
             if v not in registry.names(kind):

@@ -50,8 +50,7 @@ def test_goal_flow_points_to_the_goal_pose(env):
     pose, goal = object_pose(env.backend, "object"), env.task.goal
     moved = obs["points"][:64] + obs["goal_flow"][:64]
     # flowed points are the observed points carried rigidly to the goal pose
-    assert np.allclose(goal.inverse_apply(moved), pose.inverse_apply(obs["points"][:64]),
-                       atol=1e-5)
+    assert np.allclose(goal.inverse_apply(moved), pose.inverse_apply(obs["points"][:64]), atol=1e-5)
 
 
 def test_same_seed_same_rollout(env):

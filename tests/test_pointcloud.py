@@ -12,8 +12,14 @@ def _scene_cloud(rng):
     hand = rng.uniform(-0.05, 0.05, (500, 3)) + [0.0, 0.0, 0.3]
     far = np.array([[2.0, 2.0, 0.0]] * 50)
     pts = np.concatenate([table, sphere, hand, far])
-    labels = np.concatenate([np.full(4000, SEG_TABLE), np.full(3000, SEG_OBJECT),
-                             np.full(500, SEG_HAND), np.full(50, SEG_BIN)])
+    labels = np.concatenate(
+        [
+            np.full(4000, SEG_TABLE),
+            np.full(3000, SEG_OBJECT),
+            np.full(500, SEG_HAND),
+            np.full(50, SEG_BIN),
+        ]
+    )
     return pts, labels
 
 

@@ -18,8 +18,9 @@ def _place_cube(backend, scene, rng):
     b = scene.bins[rng.integers(2)]
     lo, hi = b.inner_bounds(0.06)
     yaw = rng.uniform(-math.pi, math.pi)
-    backend.set_object_pose("object", np.r_[rng.uniform(lo, hi), b.floor_z + 0.026],
-                            np.array(yaw_quat(yaw)))
+    backend.set_object_pose(
+        "object", np.r_[rng.uniform(lo, hi), b.floor_z + 0.026], np.array(yaw_quat(yaw))
+    )
     settle(backend, "object")
     pos, _ = backend.get_object_pose("object")
     return pos, yaw
@@ -28,8 +29,13 @@ def _place_cube(backend, scene, rng):
 def _top_grasp(ex, scene, pos, yaw):
     obj = scene.objects[0]
     top = pos + [0, 0, obj.max_dimension / 2]
-    return ex.execute(GRASP, np.array([math.sin(yaw), math.cos(yaw), 0, 0, 0]), obj, top,
-                      np.array([0.0, 0.0, 1.0]))
+    return ex.execute(
+        GRASP,
+        np.array([math.sin(yaw), math.cos(yaw), 0, 0, 0]),
+        obj,
+        top,
+        np.array([0.0, 0.0, 1.0]),
+    )
 
 
 def test_validity_masks():

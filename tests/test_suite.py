@@ -37,7 +37,9 @@ def test_nested_unknown_key_and_wrong_type(tmp_path):
         load_suite(_write(tmp_path, "name: x\ntask_options:\n  goal: se2\n"))
     with pytest.raises(SuiteError, match=r":2: 'episodes' must be int"):
         load_suite(_write(tmp_path, "name: x\nepisodes: many\n"))
-    with pytest.raises(SuiteError, match=r":2: 'task_options.goal_mode' is 'se4'; allowed: se2, se3"):
+    with pytest.raises(
+        SuiteError, match=r":2: 'task_options.goal_mode' is 'se4'; allowed: se2, se3"
+    ):
         load_suite(_write(tmp_path, "name: x\ntask_options: {goal_mode: se4}\n"))
     with pytest.raises(SuiteError, match="must be >= 1"):
         load_suite(_write(tmp_path, "name: x\nepisodes: 0\n"))
@@ -93,6 +95,15 @@ def test_cli_smoke_run_writes_summary(tmp_path):
         assert r["primitive_steps_per_s"] > 0
     episodes = [json.loads(line) for line in (out / "episodes.jsonl").read_text().splitlines()]
     assert len(episodes) == 4
-    assert {"task", "backend", "policy", "seed", "success", "return", "steps", "primitives",
-            "wall_s"} <= set(episodes[0])
+    assert {
+        "task",
+        "backend",
+        "policy",
+        "seed",
+        "success",
+        "return",
+        "steps",
+        "primitives",
+        "wall_s",
+    } <= set(episodes[0])
     assert (out / "suite.yaml").exists()

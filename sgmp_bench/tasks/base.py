@@ -37,7 +37,7 @@ def object_pose(backend: Backend, name: str) -> Pose:
 
 
 def goal_flow(points: np.ndarray, current: Pose, goal: Pose) -> np.ndarray:
-    """Per-point flow (M, 3): where each observed object point would be with the object at `goal`."""
+    """Per-point flow (M, 3): where each observed object point would be at the `goal` pose."""
     return goal.apply(current.inverse_apply(points)) - points
 
 
@@ -46,8 +46,9 @@ def mean_distance(model_points: np.ndarray, a: Pose, b: Pose) -> float:
     return float(np.mean(np.linalg.norm(a.apply(model_points) - b.apply(model_points), axis=1)))
 
 
-def settle(backend: Backend, name: str, max_time: float = 4.0, chunk_time: float = 0.05,
-           tol: float = 2e-5) -> int:
+def settle(
+    backend: Backend, name: str, max_time: float = 4.0, chunk_time: float = 0.05, tol: float = 2e-5
+) -> int:
     """Step until the object stops moving (displacement per `chunk_time` seconds under `tol`
     metres, rotation under 10 x tol radians) or `max_time` simulated seconds pass. Returns the
     physics steps taken."""

@@ -39,8 +39,13 @@ class DoubleBinTask:
 
     id = "DoubleBin-v0"
 
-    def __init__(self, object: str = "cube5", goal_mode: GoalMode = "se2",
-                 episode_length: int = 10, success_threshold: float = 0.03):
+    def __init__(
+        self,
+        object: str = "cube5",
+        goal_mode: GoalMode = "se2",
+        episode_length: int = 10,
+        success_threshold: float = 0.03,
+    ):
         if goal_mode not in ("se2", "se3"):
             raise ValueError(f"goal_mode must be 'se2' or 'se3', got {goal_mode!r}")
         if episode_length < 1:
@@ -48,8 +53,9 @@ class DoubleBinTask:
         self.cfg = DoubleBinConfig(object, goal_mode, episode_length, success_threshold)
         self.object: ObjectSpec = get_object(object)
         # fixed model points (their own seed): the metric must not depend on the episode RNG
-        self.model_points = surface_points(self.object, self.cfg.n_model_points,
-                                           np.random.default_rng(12345))
+        self.model_points = surface_points(
+            self.object, self.cfg.n_model_points, np.random.default_rng(12345)
+        )
         self.goal: Pose | None = None
         self.start_bin = 0
 
@@ -61,8 +67,14 @@ class DoubleBinTask:
         return SceneSpec(objects=(self.object,), cameras=cameras)
 
     # ---- reset -------------------------------------------------------------------------------
-    def _drop(self, backend: Backend, scene: SceneSpec, bin_idx: int, rng: np.random.Generator,
-              quat: np.ndarray) -> Pose:
+    def _drop(
+        self,
+        backend: Backend,
+        scene: SceneSpec,
+        bin_idx: int,
+        rng: np.random.Generator,
+        quat: np.ndarray,
+    ) -> Pose:
         b = scene.bins[bin_idx]
         lo, hi = b.inner_bounds(self.cfg.bin_margin)
         xy = rng.uniform(lo, hi)

@@ -1,0 +1,19 @@
+name: backends
+description: scripted oracle on MuJoCo, PyBullet and SAPIEN (DoubleBin, cube, se2)
+task: DoubleBin-v0
+task_options:
+  object: cube5
+  goal_mode: se2
+  episode_length: 10
+observation:
+  camera_size: 128
+  n_object_points: 400
+  n_background_points: 1000
+backends:
+- mujoco
+- pybullet
+- sapien
+policies:
+- scripted
+episodes: 100
+seed: 2000

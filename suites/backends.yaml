@@ -1,0 +1,11 @@
+# The scripted oracle on all three engines: DoubleBin, 5 cm cube, se2 goals, 100 episodes of
+# 10 steps per backend, one summary.json with a row per backend.
+name: backends
+description: scripted oracle on MuJoCo, PyBullet and SAPIEN (DoubleBin, cube, se2)
+task: DoubleBin-v0
+task_options: {object: cube5, goal_mode: se2, episode_length: 10}
+observation: {camera_size: 128, n_object_points: 400, n_background_points: 1000}
+backends: [mujoco, pybullet, sapien]
+policies: [scripted]
+episodes: 100
+seed: 2000
