@@ -14,10 +14,24 @@ from sgmp_bench.suite import SuiteError, load_suite
 def _cmd_run(args) -> int:
     from sgmp_bench.evaluate import default_out_dir, run_suite
 
-    suite = load_suite(args.suite, args.set)
-    out = Path(args.out) if args.out else default_out_dir(suite)
+    if args.resume:
+        out = Path(args.resume)
+        if not (out / "suite.yaml").exists():
+            raise SuiteError(f"--resume {out}: no suite.yaml there; give a run folder of `run`")
+        suite = load_suite(out / "suite.yaml", args.set)
+    elif args.suite is None:
+        raise SuiteError("give a suite file, or --resume RUN_DIR")
+    else:
+        suite = load_suite(args.suite, args.set)
+        out = Path(args.out) if args.out else default_out_dir(suite)
     print(f"sgmp_bench: running suite {suite.name!r} -> {out}", file=sys.stderr)
-    summary = run_suite(suite, out, progress=not args.quiet)
+    try:
+        summary = run_suite(suite, out, progress=not args.quiet, resume=bool(args.resume))
+    except KeyboardInterrupt:
+        print(
+            f"interrupted; continue with: python -m sgmp_bench run --resume {out}", file=sys.stderr
+        )
+        return 130
     for row in summary["results"]:
         lo, hi = row["success_ci95"]
         print(
@@ -64,7 +78,10 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
     run = sub.add_parser("run", help="run a suite: evaluate its policies on its backends")
-    run.add_argument("suite", help="path of a suite YAML file, e.g. suites/doublebin.yaml")
+    run.add_argument("suite", nargs="?", help="a suite YAML file, e.g. suites/doublebin.yaml")
+    run.add_argument(
+        "--resume", metavar="RUN_DIR", help="continue an interrupted run from its checkpoints"
+    )
     run.add_argument("--out", help="output folder (default results/<suite>/<timestamp>/)")
     run.add_argument(
         "--set",

@@ -124,6 +124,7 @@ class Cell:
             "mean_return": float(np.mean([r["return"] for r in self.records])) if n else 0.0,
             "primitive_steps_per_s": steps / wall if wall > 0 else 0.0,
             "errors": sum(r["error"] is not None for r in self.records),
+            "train_seeds": sorted({r["train_seed"] for r in self.records} - {None}),
         }
 
 
@@ -131,12 +132,124 @@ def default_out_dir(suite: Suite) -> Path:
     return Path("results") / suite.name / time.strftime("%Y%m%d-%H%M%S")
 
 
-def run_suite(suite: Suite, out_dir: Path, progress: bool = True) -> dict[str, Any]:
-    """Run every (backend, policy) of the suite; write the run folder; return the summary."""
+def _device(choice: str) -> str:
+    if choice != "auto":
+        return choice
+    import torch
+
+    return "cuda" if torch.cuda.is_available() else "cpu"
+
+
+def train_learning_agents(suite: Suite, out_dir: Path, progress: bool, resume: bool):
+    """Train (or, when finished before, load) every learning agent of the suite, per seed.
+
+    Returns {policy: [(seed, agent), ...]}; run folders are out_dir/train/<policy>/seed<k>/."""
+    import torch
+
+    from sgmp_bench.train import TrainConfig, load_trained, train_agent
+
+    t = suite.train
+    torch.set_num_threads(t.torch_threads)
+    device = _device(t.device)
+    cfg = TrainConfig(
+        steps=t.steps,
+        random_steps=t.random_steps,
+        updates_per_step=t.updates_per_step,
+        buffer_size=t.buffer_size,
+        eval_every=t.eval_every,
+        eval_episodes=t.eval_episodes,
+        checkpoint_every=t.checkpoint_every,
+    )
+    trained: dict[str, list] = {}
+    for pname in suite.policies:
+        if not registry.is_learning(pname):
+            continue
+        hyper = dict(suite.agent_options.get(pname, {}))
+        for seed in t.seeds:
+            run_dir = out_dir / "train" / pname / f"seed{seed}"
+            if (run_dir / "done.json").exists():
+                n = suite.observation.n_object_points + suite.observation.n_background_points
+                agent = load_trained(pname, run_dir, n, hyper, seed, device)
+            else:
+                agent = train_agent(
+                    pname,
+                    lambda: make_env(suite, t.backend),
+                    cfg,
+                    run_dir,
+                    hyper,
+                    seed=seed,
+                    device=device,
+                    resume=resume,
+                    progress=progress,
+                )
+            trained.setdefault(pname, []).append((seed, agent))
+    if trained:
+        write_learning_curves(out_dir, trained)
+    return trained
+
+
+def write_learning_curves(out_dir: Path, trained: dict[str, list]) -> None:
+    """learning_curves.csv (agent, seed, step, success) and a plot of the mean over seeds with a
+    95% bootstrap interval."""
+    import csv
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from sgmp_bench.stats import bootstrap_ci
+
+    rows = []
+    for pname, runs in trained.items():
+        for seed, _ in runs:
+            path = out_dir / "train" / pname / f"seed{seed}" / "curve.csv"
+            with open(path) as f:
+                for r in csv.DictReader(f):
+                    rows.append(
+                        {
+                            "agent": pname,
+                            "seed": seed,
+                            "step": int(float(r["step"])),
+                            "success_rate": float(r["success_rate"]),
+                        }
+                    )
+    with open(out_dir / "learning_curves.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=["agent", "seed", "step", "success_rate"])
+        w.writeheader()
+        w.writerows(rows)
+    fig, ax = plt.subplots(figsize=(6, 3.8))
+    for pname in trained:
+        steps = sorted({r["step"] for r in rows if r["agent"] == pname})
+        mean, lo, hi = [], [], []
+        for st in steps:
+            v = [r["success_rate"] for r in rows if r["agent"] == pname and r["step"] == st]
+            mean.append(float(np.mean(v)))
+            a, b = bootstrap_ci(v)
+            lo.append(a)
+            hi.append(b)
+        ax.plot(steps, mean, label=pname)
+        ax.fill_between(steps, lo, hi, alpha=0.2)
+    ax.set(xlabel="environment steps", ylabel="success rate (held-out seeds)", ylim=(-0.02, 1.02))
+    ax.grid(alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(out_dir / "learning_curves.png", dpi=120)
+    plt.close(fig)
+
+
+def run_suite(
+    suite: Suite, out_dir: Path, progress: bool = True, resume: bool = False
+) -> dict[str, Any]:
+    """Train the suite's learning agents, then run every (backend, policy); write the run
+    folder; return the summary."""
     from tqdm import tqdm
+
+    from sgmp_bench.train import AgentPolicy
 
     out_dir.mkdir(parents=True, exist_ok=True)
     (out_dir / "suite.yaml").write_text(yaml.safe_dump(suite.to_dict(), sort_keys=False))
+    trained = train_learning_agents(suite, out_dir, progress, resume)
     summary: dict[str, Any] = {
         "suite": suite.name,
         "version": __version__,
@@ -149,46 +262,57 @@ def run_suite(suite: Suite, out_dir: Path, progress: bool = True) -> dict[str, A
             env = make_env(suite, backend)
             try:
                 for pname in suite.policies:
-                    policy = registry.resolve("policy", pname)(seed=suite.seed)
-                    cell = Cell(suite.task, backend, pname)
+                    if pname in trained:
+                        runs = [(s, AgentPolicy(a)) for s, a in trained[pname]]
+                        train_backend = suite.train.backend
+                    else:
+                        runs = [(None, registry.resolve("policy", pname)(seed=suite.seed))]
+                        train_backend = None
+                    cell = Cell(suite.task, backend, pname, train_backend)
                     cells.append(cell)
-                    bar = tqdm(
-                        range(suite.episodes),
-                        desc=f"{backend}/{pname}",
-                        disable=not progress,
-                        file=sys.stderr,
-                    )
-                    for ep in bar:
-                        seed = suite.seed + ep
-                        try:
-                            rec = run_episode(env, policy, seed)
-                        except Exception as exc:  # an engine fault fails the episode, not the run
+                    for train_seed, policy in runs:
+                        label = pname if train_seed is None else f"{pname}/s{train_seed}"
+                        bar = tqdm(
+                            range(suite.episodes),
+                            desc=f"{backend}/{label}",
+                            disable=not progress,
+                            file=sys.stderr,
+                        )
+                        for ep in bar:
+                            rec = _episode_record(env, policy, suite.seed + ep)
                             rec = {
-                                "seed": seed,
-                                "success": False,
-                                "return": 0.0,
-                                "final_distance": None,
-                                "steps": 0,
-                                "primitives": [],
-                                "error": f"{type(exc).__name__}: {exc}",
-                                "step_wall_s": 0.0,
-                                "wall_s": 0.0,
+                                "task": suite.task,
+                                "backend": backend,
+                                "policy": pname,
+                                "train_backend": train_backend,
+                                "train_seed": train_seed,
+                                **rec,
                             }
-                            traceback.print_exc(file=sys.stderr)
-                        rec = {
-                            "task": suite.task,
-                            "backend": backend,
-                            "policy": pname,
-                            "train_backend": None,
-                            **rec,
-                        }
-                        cell.records.append(rec)
-                        log.write(json.dumps(rec) + "\n")
-                        log.flush()
-                        summary["results"] = [c.row() for c in cells]
-                        write_json_atomic(out_dir / "summary.json", summary)
-                        done = cell.row()
-                        bar.set_postfix(success=f"{done['success_rate']:.2f}")
+                            cell.records.append(rec)
+                            log.write(json.dumps(rec) + "\n")
+                            log.flush()
+                            summary["results"] = [c.row() for c in cells]
+                            write_json_atomic(out_dir / "summary.json", summary)
+                            bar.set_postfix(success=f"{cell.row()['success_rate']:.2f}")
             finally:
                 env.close()
     return summary
+
+
+def _episode_record(env, policy, seed: int) -> dict[str, Any]:
+    """run_episode, with an engine fault recorded as a failed episode instead of ending the run."""
+    try:
+        return run_episode(env, policy, seed)
+    except Exception as exc:  # an engine fault fails the episode, not the run
+        traceback.print_exc(file=sys.stderr)
+        return {
+            "seed": seed,
+            "success": False,
+            "return": 0.0,
+            "final_distance": None,
+            "steps": 0,
+            "primitives": [],
+            "error": f"{type(exc).__name__}: {exc}",
+            "step_wall_s": 0.0,
+            "wall_s": 0.0,
+        }

@@ -69,3 +69,15 @@ register("backend", "sapien", "backends.sapien:SapienBackend", requires=("sapien
 register("task", "DoubleBin-v0", "sgmp_bench.tasks.doublebin:DoubleBinTask", tags=("goal_pose",))
 register("policy", "random", "policies.random:RandomPolicy")
 register("policy", "scripted", "policies.scripted:ScriptedPolicy")
+for _name, _target in (
+    ("hacman_pp", "policies.hacman_pp:HacmanPP"),
+    ("pdqn", "policies.pdqn:PDQN"),
+    ("raps", "policies.raps:RAPS"),
+    ("hacman_logit", "policies.hacman_logit:HacmanLogit"),
+):
+    register("policy", _name, _target, requires=("torch==2.13.0",), tags=("learning",))
+
+
+def is_learning(policy: str) -> bool:
+    """Whether a registered policy is trained (a learning agent) rather than scripted."""
+    return "learning" in POLICIES[policy].tags

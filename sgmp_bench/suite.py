@@ -38,6 +38,23 @@ class ObservationOptions:
 
 
 @dataclass(frozen=True)
+class TrainOptions:
+    """How the learning agents listed in `policies` are trained (scripted ones are not)."""
+
+    backend: str = "mujoco"
+    steps: int = 2000
+    random_steps: int = 500
+    updates_per_step: float = 1.0
+    buffer_size: int = 100_000
+    eval_every: int = 500
+    eval_episodes: int = 10
+    checkpoint_every: int = 500
+    seeds: tuple[int, ...] = (0,)
+    device: Literal["auto", "cpu", "cuda"] = "auto"
+    torch_threads: int = 1
+
+
+@dataclass(frozen=True)
 class Suite:
     name: str
     description: str = ""
@@ -48,13 +65,32 @@ class Suite:
     policies: tuple[str, ...] = ("scripted",)
     episodes: int = 10
     seed: int = 0
+    train: TrainOptions = field(default_factory=TrainOptions)
+    agent_options: dict[str, dict] = field(default_factory=dict)  # policy -> Hyper overrides
 
     def to_dict(self) -> dict[str, Any]:
-        d = dataclasses.asdict(self)
-        return {k: list(v) if isinstance(v, tuple) else v for k, v in d.items()}
+        def plain(v):
+            if isinstance(v, dict):
+                return {k: plain(x) for k, x in v.items()}
+            return list(v) if isinstance(v, tuple) else v
+
+        return plain(dataclasses.asdict(self))
 
 
-_POSITIVE = {"episodes", "episode_length", "camera_size", "n_object_points", "n_background_points"}
+_POSITIVE = {
+    "episodes",
+    "episode_length",
+    "camera_size",
+    "n_object_points",
+    "n_background_points",
+    "steps",
+    "buffer_size",
+    "eval_every",
+    "eval_episodes",
+    "checkpoint_every",
+    "torch_threads",
+    "batch_size",
+}
 
 
 # ---- YAML with line numbers ------------------------------------------------------------------
@@ -99,6 +135,11 @@ def _check(value: Any, tp: Any, path: str, source: str, lines: dict[str, int]) -
             raise SuiteError(f"{where}: {path!r} must be a list, got {value!r}")
         item = typing.get_args(tp)[0]
         return tuple(_check(v, item, f"{path}[{i}]", source, lines) for i, v in enumerate(value))
+    if origin is dict:
+        if not isinstance(value, dict):
+            raise SuiteError(f"{where}: {path!r} must be a mapping, got {value!r}")
+        vt = typing.get_args(tp)[1]
+        return {k: _check(v, vt, f"{path}.{k}", source, lines) for k, v in value.items()}
     if origin in (typing.Union, types.UnionType):
         raise SuiteError(f"{where}: unions are not supported in the schema ({path})")
     if tp is float and isinstance(value, int) and not isinstance(value, bool):
@@ -169,6 +210,21 @@ def _check_names(suite: Suite, source: str, lines: dict[str, int]) -> None:
         raise SuiteError(f"{source}: 'backends' and 'policies' must not be empty")
     from sgmp_bench.objects import CATALOGUE
 
+    if suite.train.backend not in registry.names("backend"):
+        raise SuiteError(
+            f"{_where(source, lines, 'train.backend')}: unknown backend {suite.train.backend!r}; "
+            f"allowed: {', '.join(registry.names('backend'))}"
+        )
+    from sgmp_bench.hyper import Hyper
+
+    for agent, opts in suite.agent_options.items():
+        path = f"agent_options.{agent}"
+        if agent not in suite.policies or not registry.is_learning(agent):
+            raise SuiteError(
+                f"{_where(source, lines, path)}: {agent!r} is not a learning agent "
+                f"of this suite's policies {list(suite.policies)}"
+            )
+        _build(Hyper, opts, path, source, lines)
     if suite.task_options.object not in CATALOGUE:
         raise SuiteError(
             f"{_where(source, lines, 'task_options.object')}: unknown object "

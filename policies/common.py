@@ -1,0 +1,353 @@
+"""What the four learning agents share: observation tensors, the replay buffer, the TD3 core.
+
+Batches are NamedTuples. The TD3 machinery (twin critics, target networks, target smoothing,
+delayed actor updates, Polyak averaging) is written once in `TD3Agent.update`; each agent says only
+how it scores the stored action (`q_taken`), what its target value is (`target_value`) and what
+its actor maximises (`actor_objective`).
+
+The twin critics share one point-cloud backbone and differ in their heads (as the twin Q heads of
+DrQ and SAC-AE share their encoder): on two CPU cores a backbone pass is the expensive part.
+"""
+
+from __future__ import annotations
+
+import copy
+from typing import Any, NamedTuple
+
+import numpy as np
+import torch
+
+from policies.networks import GEOMETRY_KEYS, NET_SIZES, NetConfig, compute_geometry
+from sgmp_bench.hyper import Hyper
+from sgmp_bench.primitives import PRIMITIVES
+
+K = len(PRIMITIVES)
+N_FEATS = 4  # mask + goal flow
+GROUNDING = np.array([p.grounding for p in PRIMITIVES])
+
+
+class ObsBatch(NamedTuple):
+    pos: torch.Tensor  # (B, N, 3)
+    feats: torch.Tensor  # (B, N, 4): mask, goal flow
+    is_obj: torch.Tensor  # (B, N) bool
+    valid: torch.Tensor  # (B, K) bool
+    geom: dict[str, torch.Tensor]
+
+
+class Batch(NamedTuple):
+    obs: ObsBatch
+    k: torch.Tensor  # (B,) long
+    i: torch.Tensor  # (B,) long
+    cont: torch.Tensor  # (B, D) the agent's continuous action as stored
+    reward: torch.Tensor  # (B,)
+    done: torch.Tensor  # (B,) 1 where the episode terminated (not truncated)
+    next_obs: ObsBatch
+
+
+def obs_arrays(obs: dict[str, np.ndarray], cfg: NetConfig) -> dict[str, np.ndarray]:
+    """The compact stored form of one observation, geometry included."""
+    pos = torch.as_tensor(obs["points"], dtype=torch.float32)[None]
+    geom = compute_geometry(pos, cfg)
+    out = {
+        "pos": obs["points"].astype(np.float16),
+        "feats": np.concatenate([obs["mask"][:, None], obs["goal_flow"]], 1).astype(np.float16),
+        "is_obj": obs["mask"] > 0.5,
+        "valid": obs["valid_primitives"].astype(bool),
+    }
+    for key in GEOMETRY_KEYS:
+        g = geom[key][0].numpy()
+        out[key] = g.astype(np.float16) if key.startswith("w") else g.astype(np.int16)
+    return out
+
+
+def to_obs_batch(arrs: dict[str, np.ndarray], device: torch.device) -> ObsBatch:
+    """Stacked stored observations (leading batch dim) -> tensors."""
+    t = {k: torch.as_tensor(np.asarray(v)) for k, v in arrs.items()}
+    geom = {
+        k: (t[k].float() if k.startswith("w") else t[k].long()).to(device) for k in GEOMETRY_KEYS
+    }
+    return ObsBatch(
+        pos=t["pos"].float().to(device),
+        feats=t["feats"].float().to(device),
+        is_obj=t["is_obj"].bool().to(device),
+        valid=t["valid"].bool().to(device),
+        geom=geom,
+    )
+
+
+def single(obs: dict[str, np.ndarray], cfg: NetConfig, device) -> ObsBatch:
+    a = obs_arrays(obs, cfg)
+    return to_obs_batch({k: v[None] for k, v in a.items()}, device)
+
+
+def pair_mask(ob: ObsBatch) -> torch.Tensor:
+    """(B, N, K) admissible (point, primitive) pairs: valid primitive, matching grounding; the
+    primitives grounded nowhere get one entry (point 0) so that they are not counted N times."""
+    b, n = ob.is_obj.shape
+    m = torch.zeros(b, n, K, dtype=torch.bool, device=ob.pos.device)
+    for k in range(K):
+        if GROUNDING[k] == "object":
+            m[:, :, k] = ob.is_obj
+        elif GROUNDING[k] == "background":
+            m[:, :, k] = ~ob.is_obj
+        else:
+            m[:, 0, k] = True
+    return m & ob.valid[:, None, :]
+
+
+def pair_mask_np(obs: dict[str, np.ndarray]) -> np.ndarray:
+    """`pair_mask` of one raw observation, in numpy (N, K)."""
+    is_obj = obs["mask"] > 0.5
+    valid = obs["valid_primitives"].astype(bool)
+    m = np.zeros((len(is_obj), K), bool)
+    for k in range(K):
+        if GROUNDING[k] == "object":
+            m[:, k] = is_obj
+        elif GROUNDING[k] == "background":
+            m[:, k] = ~is_obj
+        else:
+            m[0, k] = True
+    return m & valid[None, :]
+
+
+def masked_softmax_expectation(q: torch.Tensor, mask: torch.Tensor, beta: float) -> torch.Tensor:
+    """sum over admissible entries of softmax(q / beta) * q, per batch row (q, mask: (B, ...))."""
+    flat_q, flat_m = q.flatten(1), mask.flatten(1)
+    logits = torch.where(flat_m, flat_q / beta, torch.full_like(flat_q, -torch.inf))
+    p = torch.softmax(logits, dim=1)
+    return (p * torch.where(flat_m, flat_q, torch.zeros_like(flat_q))).sum(1)
+
+
+def sample_masked(
+    scores: torch.Tensor,
+    mask: torch.Tensor,
+    beta: float,
+    epsilon: float,
+    rng: np.random.Generator,
+    greedy: bool,
+) -> int:
+    """One flat index into scores (1, ...): argmax when greedy; else epsilon-uniform over the
+    admissible entries, otherwise a draw from softmax(scores / beta)."""
+    s = scores.flatten().double()
+    m = mask.flatten()
+    allowed = torch.nonzero(m).flatten().cpu().numpy()
+    if len(allowed) == 0:
+        raise RuntimeError("no admissible action in this observation")
+    if greedy:
+        return int(torch.where(m, s, torch.full_like(s, -torch.inf)).argmax())
+    if rng.random() < epsilon:
+        return int(rng.choice(allowed))
+    logits = (s[m] / beta).cpu().numpy()
+    p = np.exp(logits - logits.max())
+    return int(allowed[rng.choice(len(allowed), p=p / p.sum())])
+
+
+def snap_location(loc: np.ndarray, k: int, obs: dict[str, np.ndarray]) -> int:
+    """Map a regressed location in (-1, 1)^3 into the object's bounding box (object primitives)
+    or the workspace (background primitives) and return the nearest observed point of that
+    kind (the P-DQN / RAPS baselines). Primitives grounded nowhere get point 0."""
+    mask = obs["mask"] > 0.5
+    pts = obs["points"]
+    g = GROUNDING[k]
+    if g == "none":
+        return 0
+    pool = np.flatnonzero(mask if g == "object" else ~mask)
+    lo, hi = pts[pool].min(0), pts[pool].max(0)
+    target = lo + (np.clip(loc, -1, 1) + 1) / 2 * (hi - lo)
+    return int(pool[np.argmin(np.linalg.norm(pts[pool] - target, axis=1))])
+
+
+class TD3Agent:
+    """Twin critics, targets, target smoothing and delayed actor updates for any agent.
+
+    Subclasses build `self.actor` and `self.critic` (twin heads on one backbone) in `build()` and
+    implement `q_taken` (both critics' values of the stored action), `target_value`,
+    `actor_objective`, `act` and `random_action`.
+    """
+
+    name = "td3"
+    cont_dim = 0
+
+    def __init__(
+        self,
+        n_points: int,
+        hyper: Hyper | None = None,
+        seed: int = 0,
+        device: str | torch.device = "cpu",
+    ):
+        self.hp = hyper or Hyper()
+        if self.hp.net not in NET_SIZES:
+            raise ValueError(f"unknown net size {self.hp.net!r}; have {sorted(NET_SIZES)}")
+        self.cfg = NET_SIZES[self.hp.net]
+        self.n_points = n_points
+        self.device = torch.device(device)
+        torch.manual_seed(seed)
+        self.rng = np.random.default_rng(seed)
+        self.build()
+        self.actor.to(self.device)
+        self.critic.to(self.device)
+        self.actor_target = copy.deepcopy(self.actor)
+        self.critic_target = copy.deepcopy(self.critic)
+        for p in list(self.actor_target.parameters()) + list(self.critic_target.parameters()):
+            p.requires_grad_(False)
+        self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=self.hp.lr)
+        self.critic_opt = torch.optim.Adam(self.critic.parameters(), lr=self.hp.lr)
+        self.updates = 0
+
+    # ---- to implement ------------------------------------------------------------------------
+    def build(self) -> None:
+        raise NotImplementedError
+
+    def q_taken(self, ob: ObsBatch, k, i, cont) -> tuple[torch.Tensor, torch.Tensor]:
+        raise NotImplementedError
+
+    def target_value(self, ob: ObsBatch) -> torch.Tensor:
+        raise NotImplementedError
+
+    def actor_objective(self, ob: ObsBatch) -> torch.Tensor:
+        raise NotImplementedError
+
+    def act(self, obs: dict[str, np.ndarray], explore: bool) -> tuple[dict, np.ndarray]:
+        raise NotImplementedError
+
+    def random_action(self, obs: dict[str, np.ndarray]) -> tuple[dict, np.ndarray]:
+        raise NotImplementedError
+
+    # ---- shared ------------------------------------------------------------------------------
+    def _autocast(self):
+        return torch.autocast(self.device.type, dtype=torch.bfloat16, enabled=self.hp.bf16)
+
+    def smoothed(self, a: torch.Tensor) -> torch.Tensor:
+        """Target policy smoothing: clipped Gaussian noise, then back into (-1, 1)."""
+        noise = (torch.randn_like(a) * self.hp.target_noise).clamp(
+            -self.hp.target_noise_clip, self.hp.target_noise_clip
+        )
+        return (a + noise).clamp(-1.0, 1.0)
+
+    def td_loss(self, b: Batch) -> torch.Tensor:
+        with torch.no_grad(), self._autocast():
+            y = b.reward + self.hp.gamma * (1.0 - b.done) * self.target_value(b.next_obs).float()
+        with self._autocast():
+            q1, q2 = self.q_taken(b.obs, b.k, b.i, b.cont)
+        return ((q1.float() - y) ** 2).mean() + ((q2.float() - y) ** 2).mean()
+
+    def update(self, b: Batch) -> dict[str, float]:
+        """One TD3 update. Returns the losses and the mean Q of the taken actions."""
+        loss = self.td_loss(b)
+        self.critic_opt.zero_grad(set_to_none=True)
+        loss.backward()
+        self.critic_opt.step()
+        self.updates += 1
+        out = {"critic_loss": float(loss.detach())}
+        if self.updates % self.hp.actor_update_interval == 0:
+            with self._autocast():
+                actor_loss = -self.actor_objective(b.obs).float().mean()
+            self.actor_opt.zero_grad(set_to_none=True)
+            actor_loss.backward()
+            self.actor_opt.step()
+            out["actor_loss"] = float(actor_loss.detach())
+        if self.updates % self.hp.target_update_interval == 0:
+            self._polyak()
+        return out
+
+    @torch.no_grad()
+    def _polyak(self) -> None:
+        tau = self.hp.tau
+        for net, tgt in ((self.actor, self.actor_target), (self.critic, self.critic_target)):
+            for p, pt in zip(net.parameters(), tgt.parameters(), strict=True):
+                pt.mul_(1 - tau).add_(p, alpha=tau)
+
+    def state_dict(self) -> dict[str, Any]:
+        return {
+            "actor": self.actor.state_dict(),
+            "critic": self.critic.state_dict(),
+            "actor_target": self.actor_target.state_dict(),
+            "critic_target": self.critic_target.state_dict(),
+            "actor_opt": self.actor_opt.state_dict(),
+            "critic_opt": self.critic_opt.state_dict(),
+            "updates": self.updates,
+            "rng": self.rng.bit_generator.state,
+            "hyper": self.hp.__dict__,
+        }
+
+    def load_state_dict(self, d: dict[str, Any]) -> None:
+        self.actor.load_state_dict(d["actor"])
+        self.critic.load_state_dict(d["critic"])
+        self.actor_target.load_state_dict(d["actor_target"])
+        self.critic_target.load_state_dict(d["critic_target"])
+        self.actor_opt.load_state_dict(d["actor_opt"])
+        self.critic_opt.load_state_dict(d["critic_opt"])
+        self.updates = int(d["updates"])
+        self.rng.bit_generator.state = d["rng"]
+
+    # the Policy interface used by the evaluation runner
+    def reset(self, seed: int | None = None) -> None:
+        pass
+
+    def policy_action(self, obs, env=None):
+        return self.act(obs, explore=False)[0]
+
+
+class ReplayBuffer:
+    """Fixed-capacity ring buffer of transitions in their compact stored form (float16 points,
+    int16 geometry indices). Saved and loaded with numpy (`save`/`load`)."""
+
+    def __init__(self, capacity: int, cont_dim: int):
+        self.capacity = int(capacity)
+        self.cont_dim = cont_dim
+        self.size = 0
+        self.pos = 0
+        self.store: dict[str, np.ndarray] = {}
+
+    def _alloc(self, example: dict[str, np.ndarray]) -> None:
+        for prefix in ("obs_", "next_"):
+            for k, v in example.items():
+                self.store[prefix + k] = np.zeros((self.capacity, *v.shape), v.dtype)
+        self.store["k"] = np.zeros(self.capacity, np.int16)
+        self.store["i"] = np.zeros(self.capacity, np.int16)
+        self.store["cont"] = np.zeros((self.capacity, self.cont_dim), np.float32)
+        self.store["reward"] = np.zeros(self.capacity, np.float32)
+        self.store["done"] = np.zeros(self.capacity, np.float32)
+
+    def add(self, obs_a, k: int, i: int, cont: np.ndarray, reward: float, done: bool, next_a):
+        if not self.store:
+            self._alloc(obs_a)
+        j = self.pos
+        for key, v in obs_a.items():
+            self.store["obs_" + key][j] = v
+        for key, v in next_a.items():
+            self.store["next_" + key][j] = v
+        self.store["k"][j], self.store["i"][j] = k, i
+        self.store["cont"][j] = cont
+        self.store["reward"][j], self.store["done"][j] = reward, float(done)
+        self.pos = (j + 1) % self.capacity
+        self.size = min(self.size + 1, self.capacity)
+
+    def sample(self, n: int, rng: np.random.Generator, device) -> Batch:
+        idx = rng.integers(0, self.size, size=n)
+        s = self.store
+        obs = {k[4:]: v[idx] for k, v in s.items() if k.startswith("obs_")}
+        nxt = {k[5:]: v[idx] for k, v in s.items() if k.startswith("next_")}
+        t = lambda a, dt=torch.float32: torch.as_tensor(a[idx], dtype=dt, device=device)  # noqa: E731
+        return Batch(
+            obs=to_obs_batch(obs, device),
+            k=t(s["k"], torch.long),
+            i=t(s["i"], torch.long),
+            cont=t(s["cont"]),
+            reward=t(s["reward"]),
+            done=t(s["done"]),
+            next_obs=to_obs_batch(nxt, device),
+        )
+
+    def save(self, path) -> None:
+        np.savez(
+            path, size=self.size, pos=self.pos, **{k: v[: self.size] for k, v in self.store.items()}
+        )
+
+    def load(self, path) -> None:
+        with np.load(path) as d:
+            self.size, self.pos = int(d["size"]), int(d["pos"])
+            example = {k[4:]: d[k][0] for k in d.files if k.startswith("obs_")}
+            self._alloc(example)
+            for k in self.store:
+                self.store[k][: self.size] = d[k]

@@ -1,0 +1,111 @@
+"""HACMan++: the hybrid actor-critic map (the paper's method).
+
+Actor map: a segmentation PointNet++ gives per-point actor features; one MLP per primitive maps
+them to that primitive's parameters, a_m[i, k] in (-1, 1)^5. Critic map: a second PointNet++
+gives per-point critic features f_i; per primitive, an MLP on [f_i, a_m[i, k]] gives Q[i, k]
+(two critics, TD3). Inadmissible (point, primitive) pairs are masked. Training samples (k, i) from
+softmax(Q / beta) with epsilon-greedy exploration and Gaussian noise on the parameters;
+evaluation takes the argmax. The TD target is the expectation of the target critics' minimum
+under that softmax over the next observation's admissible pairs.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+from torch import nn
+
+from policies.common import (
+    N_FEATS,
+    K,
+    ObsBatch,
+    TD3Agent,
+    masked_softmax_expectation,
+    pair_mask,
+    pair_mask_np,
+    sample_masked,
+    single,
+)
+from policies.networks import GroupedMLP, PointNet2
+from sgmp_bench.primitives import PARAM_DIM
+
+
+class ActorMap(nn.Module):
+    def __init__(self, cfg):
+        super().__init__()
+        self.backbone = PointNet2(N_FEATS, cfg)
+        d, h = cfg.point_dim, cfg.head_hidden
+        self.heads = GroupedMLP(K, (d, h, PARAM_DIM))  # one MLP per primitive
+
+    def forward(self, ob: ObsBatch) -> torch.Tensor:
+        f, _ = self.backbone(ob.pos, ob.feats, ob.geom)
+        return torch.tanh(self.heads(f[:, :, None].expand(-1, -1, K, -1)))  # (B, N, K, 5)
+
+
+class CriticMap(nn.Module):
+    """Per-point critic features and, per critic of the twin, one MLP per primitive."""
+
+    def __init__(self, cfg):
+        super().__init__()
+        self.backbone = PointNet2(N_FEATS, cfg)
+        d, h = cfg.point_dim, cfg.head_hidden
+        self.heads = nn.ModuleList([GroupedMLP(K, (d + PARAM_DIM, h, h, 1)) for _ in range(2)])
+
+    def features(self, ob: ObsBatch) -> torch.Tensor:
+        return self.backbone(ob.pos, ob.feats, ob.geom)[0]
+
+    def q_map(self, f: torch.Tensor, params: torch.Tensor, twin: int) -> torch.Tensor:
+        """f (..., D), params (..., K, 5) -> Q (..., K) of critic `twin` (0 or 1)."""
+        x = torch.cat([f[..., None, :].expand(*params.shape[:-1], -1), params], -1)
+        return self.heads[twin](x)[..., 0]
+
+
+class HacmanPP(TD3Agent):
+    name = "hacman_pp"
+    cont_dim = PARAM_DIM
+
+    def build(self) -> None:
+        self.actor = ActorMap(self.cfg)
+        self.critic = CriticMap(self.cfg)
+
+    def q_taken(self, ob, k, i, cont):
+        fi = self.critic.features(ob)[torch.arange(len(k)), i]  # (B, D)
+        a = cont[:, None].expand(-1, K, -1)
+        return tuple(self.critic.q_map(fi, a, t).gather(1, k[:, None])[:, 0] for t in (0, 1))
+
+    def target_value(self, ob) -> torch.Tensor:
+        a = self.smoothed(self.actor_target(ob))
+        f = self.critic_target.features(ob)
+        q = torch.minimum(self.critic_target.q_map(f, a, 0), self.critic_target.q_map(f, a, 1))
+        return masked_softmax_expectation(q, pair_mask(ob), self.hp.temperature)
+
+    def actor_objective(self, ob) -> torch.Tensor:
+        q = self.critic.q_map(self.critic.features(ob), self.actor(ob), 0)
+        m = pair_mask(ob).float()
+        return (q * m).flatten(1).sum(1) / m.flatten(1).sum(1).clamp(min=1)
+
+    @torch.no_grad()
+    def critic_map(self, obs: dict[str, np.ndarray]) -> tuple[torch.Tensor, torch.Tensor, ObsBatch]:
+        """Q (N, K), parameters (N, K, 5) and the batch of one observation."""
+        ob = single(obs, self.cfg, self.device)
+        a = self.actor(ob)
+        return self.critic.q_map(self.critic.features(ob), a, 0)[0], a[0], ob
+
+    def act(self, obs, explore: bool):
+        q, a, ob = self.critic_map(obs)
+        mask = pair_mask(ob)[0]
+        flat = sample_masked(
+            q, mask, self.hp.temperature, self.hp.epsilon, self.rng, greedy=not explore
+        )
+        i, k = divmod(flat, K)
+        params = a[i, k].cpu().numpy()
+        if explore:
+            params = np.clip(params + self.rng.normal(0, self.hp.action_noise, PARAM_DIM), -1, 1)
+        params = params.astype(np.float32)
+        return {"primitive": k, "point": i, "params": params}, params
+
+    def random_action(self, obs):
+        pairs = np.argwhere(pair_mask_np(obs))
+        i, k = pairs[self.rng.integers(len(pairs))]
+        params = self.rng.uniform(-1, 1, PARAM_DIM).astype(np.float32)
+        return {"primitive": int(k), "point": int(i), "params": params}, params

@@ -1,0 +1,102 @@
+"""P-DQN baseline: global features, per-primitive parameters and a regressed location.
+
+A classification PointNet++ gives a global actor feature; the actor outputs, per primitive, its
+5 parameters and a location in (-1, 1)^3 that is mapped into the object's bounding box (object
+primitives) or the workspace (background primitives) and snapped to the nearest observed point.
+The critic scores all K primitives from a global critic feature and all primitives' parameters;
+the agent takes the argmax of the K scores (softmax with epsilon-greedy while exploring).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+from torch import nn
+
+from policies.common import N_FEATS, K, TD3Agent, sample_masked, single, snap_location
+from policies.networks import PointNet2, mlp
+from sgmp_bench.primitives import PARAM_DIM
+
+X_DIM = PARAM_DIM + 3  # parameters + regressed location, per primitive
+
+
+class GlobalActor(nn.Module):
+    def __init__(self, cfg, out_dim: int):
+        super().__init__()
+        self.backbone = PointNet2(N_FEATS, cfg)
+        h = cfg.head_hidden
+        self.head = mlp((cfg.global_dim, h, h, out_dim), last_act=False)
+
+    def forward(self, ob):
+        return torch.tanh(self.head(self.backbone(ob.pos, ob.feats, ob.geom)[1]))
+
+
+class GlobalCritic(nn.Module):
+    """Twin heads on one global critic feature: (B, G) and an action (B, A) -> (B, out) each."""
+
+    def __init__(self, cfg, act_dim: int, out_dim: int):
+        super().__init__()
+        self.backbone = PointNet2(N_FEATS, cfg)
+        h = cfg.head_hidden
+        self.heads = nn.ModuleList(
+            [mlp((cfg.global_dim + act_dim, h, h, out_dim), last_act=False) for _ in range(2)]
+        )
+
+    def features(self, ob):
+        return self.backbone(ob.pos, ob.feats, ob.geom)[1]
+
+    def q(self, g, a, twin: int):
+        return self.heads[twin](torch.cat([g, a], -1))
+
+    def forward(self, ob, a):
+        g = self.features(ob)
+        return self.q(g, a, 0), self.q(g, a, 1)
+
+
+def _masked_max(q: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
+    return torch.where(valid, q, torch.full_like(q, -torch.inf)).amax(-1)
+
+
+class PDQN(TD3Agent):
+    name = "pdqn"
+    default_hyper = {"actor_update_interval": 1, "target_update_interval": 1}
+    cont_dim = K * X_DIM
+
+    def build(self) -> None:
+        self.actor = GlobalActor(self.cfg, K * X_DIM)
+        self.critic = GlobalCritic(self.cfg, K * X_DIM, K)
+
+    def q_taken(self, ob, k, i, cont):
+        return tuple(q.gather(1, k[:, None])[:, 0] for q in self.critic(ob, cont))
+
+    def target_value(self, ob):
+        a = self.smoothed(self.actor_target(ob))
+        return _masked_max(torch.minimum(*self.critic_target(ob, a)), ob.valid)
+
+    def actor_objective(self, ob):
+        q = self.critic.q(self.critic.features(ob), self.actor(ob), 0)
+        return (q * ob.valid.float()).sum(1)
+
+    @torch.no_grad()
+    def act(self, obs, explore: bool):
+        ob = single(obs, self.cfg, self.device)
+        x = self.actor(ob)
+        q = self.critic.q(self.critic.features(ob), x, 0)[0]
+        x = x[0].cpu().numpy()
+        if explore:
+            x = np.clip(x + self.rng.normal(0, self.hp.action_noise, x.shape), -1, 1)
+        k = sample_masked(
+            q, ob.valid[0], self.hp.temperature, self.hp.epsilon, self.rng, greedy=not explore
+        )
+        return self._env_action(obs, k, x), x.astype(np.float32)
+
+    def _env_action(self, obs, k: int, x: np.ndarray) -> dict:
+        xk = x.reshape(K, X_DIM)[k]
+        i = snap_location(xk[PARAM_DIM:], k, obs)
+        return {"primitive": int(k), "point": i, "params": xk[:PARAM_DIM].astype(np.float32)}
+
+    def random_action(self, obs):
+        valid = np.flatnonzero(obs["valid_primitives"])
+        k = int(self.rng.choice(valid))
+        x = self.rng.uniform(-1, 1, K * X_DIM).astype(np.float32)
+        return self._env_action(obs, k, x), x

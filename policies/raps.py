@@ -1,0 +1,63 @@
+"""RAPS baseline: one global actor emits K logits and every primitive's parameters and
+regressed location; a TD3 critic scores the whole vector. Execution takes the argmax of the
+admissible logits (a softmax draw with epsilon-greedy while exploring)."""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from policies.common import K, TD3Agent, single, snap_location
+from policies.pdqn import X_DIM, GlobalActor, GlobalCritic
+from sgmp_bench.primitives import PARAM_DIM
+
+A_DIM = K + K * X_DIM
+LOGIT_SCALE = 3.0
+
+
+class RAPS(TD3Agent):
+    name = "raps"
+    default_hyper = {"actor_update_interval": 1, "target_update_interval": 1}
+    cont_dim = A_DIM
+
+    def build(self) -> None:
+        self.actor = GlobalActor(self.cfg, A_DIM)
+        self.critic = GlobalCritic(self.cfg, A_DIM, 1)
+
+    def q_taken(self, ob, k, i, cont):
+        return tuple(q[:, 0] for q in self.critic(ob, cont))
+
+    def target_value(self, ob):
+        a = self.smoothed(self.actor_target(ob))
+        return torch.minimum(*self.critic_target(ob, a))[:, 0]
+
+    def actor_objective(self, ob):
+        return self.critic.q(self.critic.features(ob), self.actor(ob), 0)[:, 0]
+
+    def _primitive(self, logits: np.ndarray, valid: np.ndarray, explore: bool) -> int:
+        allowed = np.flatnonzero(valid)
+        if not explore:
+            return int(allowed[np.argmax(logits[allowed])])
+        if self.rng.random() < self.hp.epsilon:
+            return int(self.rng.choice(allowed))
+        z = LOGIT_SCALE * logits[allowed]
+        p = np.exp(z - z.max())
+        return int(allowed[self.rng.choice(len(allowed), p=p / p.sum())])
+
+    @torch.no_grad()
+    def act(self, obs, explore: bool):
+        a = self.actor(single(obs, self.cfg, self.device))[0].cpu().numpy()
+        if explore:
+            a = np.clip(a + self.rng.normal(0, self.hp.action_noise, A_DIM), -1, 1)
+        k = self._primitive(a[:K], obs["valid_primitives"].astype(bool), explore)
+        return self._env_action(obs, k, a), a.astype(np.float32)
+
+    def _env_action(self, obs, k: int, a: np.ndarray) -> dict:
+        xk = a[K:].reshape(K, X_DIM)[k]
+        i = snap_location(xk[PARAM_DIM:], k, obs)
+        return {"primitive": int(k), "point": i, "params": xk[:PARAM_DIM].astype(np.float32)}
+
+    def random_action(self, obs):
+        a = self.rng.uniform(-1, 1, A_DIM).astype(np.float32)
+        k = self._primitive(a[:K], obs["valid_primitives"].astype(bool), explore=True)
+        return self._env_action(obs, k, a), a

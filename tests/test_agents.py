@@ -1,0 +1,103 @@
+"""The four learning agents: shapes, masking, save/load, TD loss, and the toy task."""
+
+import numpy as np
+import pytest
+import torch
+
+from policies.common import ReplayBuffer, obs_arrays, pair_mask_np
+from sgmp_bench.primitives import PARAM_DIM, PRIMITIVES
+from sgmp_bench.toy import ToyPointEnv
+from sgmp_bench.train import make_agent
+
+AGENTS = ["hacman_pp", "pdqn", "raps", "hacman_logit"]
+
+
+def _grasped_obs(obs):
+    """The same observation as if the object were grasped (move_to, move_delta, open valid)."""
+    o = dict(obs)
+    o["valid_primitives"] = np.array([0, 0, 1, 1, 1], np.int8)
+    return o
+
+
+def _filled_buffer(agent, env, n=96, seed=0):
+    buf = ReplayBuffer(256, agent.cont_dim)
+    obs, _ = env.reset(seed=seed)
+    for _ in range(n):
+        action, cont = agent.random_action(obs)
+        nxt, r, term, trunc, _ = env.step(action)
+        buf.add(
+            obs_arrays(obs, agent.cfg),
+            action["primitive"],
+            action["point"],
+            cont,
+            r,
+            term,
+            obs_arrays(nxt, agent.cfg),
+        )
+        obs = nxt
+    return buf
+
+
+@pytest.fixture(params=AGENTS)
+def agent_env(request):
+    env = ToyPointEnv(24, 24)
+    return make_agent(request.param, env.n_points, {"batch_size": 32}, seed=0), env
+
+
+def test_actions_are_well_formed_and_admissible(agent_env):
+    agent, env = agent_env
+    obs, _ = env.reset(seed=1)
+    for o in (obs, _grasped_obs(obs)):
+        pairs = pair_mask_np(o)
+        for explore in (True, False, True):
+            for _ in range(5):
+                action, cont = agent.act(o, explore=explore)
+                k, i = action["primitive"], action["point"]
+                assert o["valid_primitives"][k] == 1, "an invalid primitive was chosen"
+                if PRIMITIVES[k].grounding != "none":
+                    assert pairs[i, k], "the point does not suit the primitive"
+                assert action["params"].shape == (PARAM_DIM,)
+                assert np.all(np.abs(action["params"]) <= 1.0)
+                assert cont.shape == (agent.cont_dim,) and np.all(np.isfinite(cont))
+        action, cont = agent.random_action(o)
+        assert o["valid_primitives"][action["primitive"]] == 1
+
+
+def test_save_load_round_trip_gives_identical_actions(agent_env):
+    agent, env = agent_env
+    buf = _filled_buffer(agent, env)
+    for _ in range(3):
+        agent.update(buf.sample(32, np.random.default_rng(0), agent.device))
+    clone = make_agent(agent.name, env.n_points, {"batch_size": 32}, seed=123)
+    clone.load_state_dict(agent.state_dict())
+    obs, _ = env.reset(seed=5)
+    a, _ = agent.act(obs, explore=False)
+    b, _ = clone.act(obs, explore=False)
+    assert a["primitive"] == b["primitive"] and a["point"] == b["point"]
+    np.testing.assert_allclose(a["params"], b["params"], rtol=0, atol=1e-6)
+
+
+def test_training_steps_lower_the_td_loss_on_a_fixed_batch(agent_env):
+    agent, env = agent_env
+    buf = _filled_buffer(agent, env)
+    batch = buf.sample(32, np.random.default_rng(1), agent.device)
+    torch.manual_seed(0)
+    with torch.no_grad():
+        before = float(agent.td_loss(batch))
+    for _ in range(25):
+        agent.update(batch)
+    torch.manual_seed(0)
+    with torch.no_grad():
+        after = float(agent.td_loss(batch))
+    assert after < before, f"{agent.name}: TD loss {before:.4f} -> {after:.4f}"
+
+
+def test_replay_buffer_save_load(tmp_path, agent_env):
+    agent, env = agent_env
+    buf = _filled_buffer(agent, env, n=40)
+    buf.save(tmp_path / "b.npz")
+    other = ReplayBuffer(256, agent.cont_dim)
+    other.load(tmp_path / "b.npz")
+    assert other.size == 40 and other.pos == buf.pos
+    for k in buf.store:
+        np.testing.assert_array_equal(other.store[k][:40], buf.store[k][:40])

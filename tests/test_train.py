@@ -1,0 +1,99 @@
+"""The shared training loop: a known-optimum toy task, checkpoints, interruption and resume."""
+
+import csv
+import json
+import os
+import signal
+
+import pytest
+import torch
+
+from sgmp_bench.toy import ToyPointEnv
+from sgmp_bench.train import TrainConfig, TrainingInterrupted, evaluate_agent, train_agent
+
+TOY_HYPER = {
+    "lr": 1e-3,
+    "batch_size": 32,
+    "actor_update_interval": 2,
+    "target_update_interval": 1,
+    "tau": 0.01,
+}
+
+
+@pytest.fixture
+def one_thread():
+    """Tiny networks run faster on one thread (less dispatch overhead); as trials do in suites."""
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n)
+
+
+def test_hacman_pp_solves_the_toy_task(tmp_path, one_thread):
+    cfg = TrainConfig(
+        steps=1200,
+        random_steps=100,
+        updates_per_step=2,
+        eval_every=600,
+        eval_episodes=50,
+        checkpoint_every=1200,
+    )
+    agent = train_agent(
+        "hacman_pp",
+        lambda: ToyPointEnv(8, 8, 0.05),
+        cfg,
+        tmp_path,
+        TOY_HYPER,
+        seed=0,
+        progress=False,
+    )
+    result = evaluate_agent(agent, ToyPointEnv(8, 8, 0.05), 200, seed0=555)
+    assert result["success_rate"] >= 0.95, result
+    rows = list(csv.DictReader(open(tmp_path / "curve.csv")))
+    assert [int(float(r["step"])) for r in rows] == [600, 1200]
+    assert (tmp_path / "curve.png").stat().st_size > 0
+    assert any(p.name.startswith("events") for p in (tmp_path / "tb").iterdir())
+
+
+class InterruptingToy(ToyPointEnv):
+    """Sends this process SIGINT at its `at`-th step, as Ctrl-C would."""
+
+    def __init__(self, at: int | None):
+        super().__init__(8, 8)
+        self.at = at
+        self.calls = 0
+
+    def step(self, action):
+        self.calls += 1
+        if self.calls == self.at:
+            os.kill(os.getpid(), signal.SIGINT)
+        return super().step(action)
+
+
+def test_interrupt_and_resume_continue_the_same_run(tmp_path):
+    cfg = TrainConfig(
+        steps=60, random_steps=10, eval_every=20, eval_episodes=3, checkpoint_every=20
+    )
+    hyper = {"batch_size": 8}
+    ref = train_agent(
+        "pdqn", lambda: InterruptingToy(None), cfg, tmp_path / "ref", hyper, progress=False
+    )
+    with pytest.raises(TrainingInterrupted, match="step 35"):
+        train_agent(
+            "pdqn", lambda: InterruptingToy(35), cfg, tmp_path / "run", hyper, progress=False
+        )
+    assert not (tmp_path / "run" / "done.json").exists()
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # handler restored
+    resumed = train_agent(
+        "pdqn",
+        lambda: InterruptingToy(None),
+        cfg,
+        tmp_path / "run",
+        hyper,
+        resume=True,
+        progress=False,
+    )
+    assert json.loads((tmp_path / "run" / "done.json").read_text())["step"] == 60
+    assert resumed.updates == ref.updates
+    steps = [int(float(r["step"])) for r in csv.DictReader(open(tmp_path / "run" / "curve.csv"))]
+    assert steps == [20, 40, 60]
