@@ -172,12 +172,7 @@ class MujocoBackend:
                     condim=4,
                 )
         for jname in _HAND_JOINTS + _FINGER_JOINTS:
-            if jname in _FINGER_JOINTS:
-                kp, kv, frc = h.kp_finger, h.kv_finger, h.finger_force
-            elif jname == "hand_yaw":
-                kp, kv, frc = h.kp_yaw, h.kv_yaw, 0.0
-            else:
-                kp, kv, frc = h.kp_xyz, h.kv_xyz, 0.0
+            kp, kv, frc = h.drive(jname)
             a = spec.add_actuator(name=jname, target=jname, trntype=mujoco.mjtTrn.mjTRN_JOINT)
             a.set_to_position(kp=kp, kv=kv)
             if frc:

@@ -200,13 +200,8 @@ class SapienBackend:
         order = [j.name for j in self.hand.get_active_joints()]
         self._qidx = np.array([order.index(n) for n in _HAND_JOINTS + _FINGERS])
         for n in _HAND_JOINTS + _FINGERS:
-            if n in _FINGERS:
-                kp, kv, f = h.kp_finger, h.kv_finger, h.finger_force
-            elif n == "hand_yaw":
-                kp, kv, f = h.kp_yaw, h.kv_yaw, 1e4
-            else:
-                kp, kv, f = h.kp_xyz, h.kv_xyz, 1e4
-            joints[n].set_drive_properties(kp, kv, f, "force")
+            kp, kv, f = h.drive(n)
+            joints[n].set_drive_properties(kp, kv, 1e4 if f is None else f, "force")
         for link in self.hand.get_links():
             link.disable_gravity = True
             self._label_of[link.entity.per_scene_id] = SEG_HAND

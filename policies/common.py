@@ -111,11 +111,15 @@ def pair_mask_np(obs: dict[str, np.ndarray]) -> np.ndarray:
 
 
 def masked_softmax_expectation(q: torch.Tensor, mask: torch.Tensor, beta: float) -> torch.Tensor:
-    """sum over admissible entries of softmax(q / beta) * q, per batch row (q, mask: (B, ...))."""
+    """sum over admissible entries of softmax(q / beta) * q, per batch row (q, mask: (B, ...)).
+    A row with no admissible entry (the zero observation after a simulation error) gives 0."""
     flat_q, flat_m = q.flatten(1), mask.flatten(1)
+    any_ok = flat_m.any(1, keepdim=True)
+    flat_m = flat_m | ~any_ok  # keep softmax finite; the row is zeroed below
     logits = torch.where(flat_m, flat_q / beta, torch.full_like(flat_q, -torch.inf))
     p = torch.softmax(logits, dim=1)
-    return (p * torch.where(flat_m, flat_q, torch.zeros_like(flat_q))).sum(1)
+    v = (p * torch.where(flat_m, flat_q, torch.zeros_like(flat_q))).sum(1)
+    return torch.where(any_ok[:, 0], v, torch.zeros_like(v))
 
 
 def sample_masked(
@@ -133,6 +137,8 @@ def sample_masked(
     allowed = torch.nonzero(m).flatten().cpu().numpy()
     if len(allowed) == 0:
         raise RuntimeError("no admissible action in this observation")
+    if not torch.isfinite(s[m]).all():
+        raise FloatingPointError("non-finite action scores: training diverged (lower the lr?)")
     if greedy:
         return int(torch.where(m, s, torch.full_like(s, -torch.inf)).argmax())
     if rng.random() < epsilon:
@@ -226,7 +232,9 @@ class TD3Agent:
 
     def td_loss(self, b: Batch) -> torch.Tensor:
         with torch.no_grad(), self._autocast():
-            y = b.reward + self.hp.gamma * (1.0 - b.done) * self.target_value(b.next_obs).float()
+            v = self.target_value(b.next_obs).float()
+            # where instead of a product: a terminal next state's value may be undefined
+            y = b.reward + self.hp.gamma * torch.where(b.done > 0, torch.zeros_like(v), v)
         with self._autocast():
             q1, q2 = self.q_taken(b.obs, b.k, b.i, b.cont)
         return ((q1.float() - y) ** 2).mean() + ((q2.float() - y) ** 2).mean()
@@ -234,6 +242,8 @@ class TD3Agent:
     def update(self, b: Batch) -> dict[str, float]:
         """One TD3 update. Returns the losses and the mean Q of the taken actions."""
         loss = self.td_loss(b)
+        if not torch.isfinite(loss):
+            raise FloatingPointError(f"{self.name}: non-finite TD loss at update {self.updates}")
         self.critic_opt.zero_grad(set_to_none=True)
         loss.backward()
         self.critic_opt.step()

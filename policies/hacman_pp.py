@@ -35,11 +35,33 @@ class ActorMap(nn.Module):
         super().__init__()
         self.backbone = PointNet2(N_FEATS, cfg)
         d, h = cfg.point_dim, cfg.head_hidden
-        self.heads = GroupedMLP(K, (d, h, PARAM_DIM))  # one MLP per primitive
+        # one MLP per primitive: their first layers as one matmul, then per-primitive outputs
+        self.hidden = nn.Linear(d, K * h)
+        self.out = GroupedMLP(K, (h, PARAM_DIM))
+        self.h = h
 
     def forward(self, ob: ObsBatch) -> torch.Tensor:
         f, _ = self.backbone(ob.pos, ob.feats, ob.geom)
-        return torch.tanh(self.heads(f[:, :, None].expand(-1, -1, K, -1)))  # (B, N, K, 5)
+        hid = torch.relu(self.hidden(f).unflatten(-1, (K, self.h)))
+        return torch.tanh(self.out(hid))  # (B, N, K, 5)
+
+
+class QHeads(nn.Module):
+    """One MLP per primitive on [f_i, a_m[i, k]] with one hidden layer, its first layer split
+    into a feature part (one matmul for all K primitives) and a parameter part: the same
+    function as concatenating, without materialising K copies of the features."""
+
+    def __init__(self, d: int, h: int):
+        super().__init__()
+        self.w_f = nn.Linear(d, K * h)
+        self.w_a = GroupedMLP(K, (PARAM_DIM, h))
+        self.out = GroupedMLP(K, (h, 1))
+        self.h = h
+
+    def forward(self, f: torch.Tensor, params: torch.Tensor) -> torch.Tensor:
+        """f (..., D), params (..., K, 5) -> (..., K)."""
+        hf = self.w_f(f).unflatten(-1, (K, self.h))
+        return self.out(torch.relu(hf + self.w_a(params)))[..., 0]
 
 
 class CriticMap(nn.Module):
@@ -48,16 +70,14 @@ class CriticMap(nn.Module):
     def __init__(self, cfg):
         super().__init__()
         self.backbone = PointNet2(N_FEATS, cfg)
-        d, h = cfg.point_dim, cfg.head_hidden
-        self.heads = nn.ModuleList([GroupedMLP(K, (d + PARAM_DIM, h, h, 1)) for _ in range(2)])
+        self.heads = nn.ModuleList([QHeads(cfg.point_dim, cfg.head_hidden) for _ in range(2)])
 
     def features(self, ob: ObsBatch) -> torch.Tensor:
         return self.backbone(ob.pos, ob.feats, ob.geom)[0]
 
     def q_map(self, f: torch.Tensor, params: torch.Tensor, twin: int) -> torch.Tensor:
         """f (..., D), params (..., K, 5) -> Q (..., K) of critic `twin` (0 or 1)."""
-        x = torch.cat([f[..., None, :].expand(*params.shape[:-1], -1), params], -1)
-        return self.heads[twin](x)[..., 0]
+        return self.heads[twin](f, params)
 
 
 class HacmanPP(TD3Agent):

@@ -54,7 +54,9 @@ class GlobalCritic(nn.Module):
 
 
 def _masked_max(q: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
-    return torch.where(valid, q, torch.full_like(q, -torch.inf)).amax(-1)
+    """Max over the valid primitives; 0 for a row with none (zero observation after an error)."""
+    m = torch.where(valid, q, torch.full_like(q, -torch.inf)).amax(-1)
+    return torch.where(valid.any(-1), m, torch.zeros_like(m))
 
 
 class PDQN(TD3Agent):

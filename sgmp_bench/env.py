@@ -44,6 +44,31 @@ from sgmp_bench.spec import default_rig
 from sgmp_bench.tasks.base import goal_flow, object_pose
 
 
+def observation_space(n: int) -> spaces.Dict:
+    """The observation of N = n sampled points (see the module docstring)."""
+    return spaces.Dict(
+        {
+            # points lie in the cropped workspace; flows are bounded by the world's size
+            "points": spaces.Box(-1.0, 1.0, (n, 3), np.float32),
+            "normals": spaces.Box(-1.0, 1.0, (n, 3), np.float32),
+            "mask": spaces.Box(0.0, 1.0, (n,), np.float32),
+            "goal_flow": spaces.Box(-4.0, 4.0, (n, 3), np.float32),
+            "valid_primitives": spaces.MultiBinary(K),
+        }
+    )
+
+
+def action_space(n: int) -> spaces.Dict:
+    """(primitive, point, parameters) over n points."""
+    return spaces.Dict(
+        {
+            "primitive": spaces.Discrete(K),
+            "point": spaces.Discrete(n),
+            "params": spaces.Box(-1.0, 1.0, (PARAM_DIM,), np.float32),
+        }
+    )
+
+
 class SgmpEnv(gym.Env):
     """One task on one backend. `backend` is a registry name: 'mujoco', ..."""
 
@@ -69,24 +94,8 @@ class SgmpEnv(gym.Env):
         self.invalid_penalty = float(invalid_penalty)
         self.object = self.task.object
         self.n_points = n_object_points + n_background_points
-        n = self.n_points
-        self.observation_space = spaces.Dict(
-            {
-                # points lie in the cropped workspace; flows are bounded by the world's size
-                "points": spaces.Box(-1.0, 1.0, (n, 3), np.float32),
-                "normals": spaces.Box(-1.0, 1.0, (n, 3), np.float32),
-                "mask": spaces.Box(0.0, 1.0, (n,), np.float32),
-                "goal_flow": spaces.Box(-4.0, 4.0, (n, 3), np.float32),
-                "valid_primitives": spaces.MultiBinary(K),
-            }
-        )
-        self.action_space = spaces.Dict(
-            {
-                "primitive": spaces.Discrete(K),
-                "point": spaces.Discrete(n),
-                "params": spaces.Box(-1.0, 1.0, (PARAM_DIM,), np.float32),
-            }
-        )
+        self.observation_space = observation_space(self.n_points)
+        self.action_space = action_space(self.n_points)
         self.executor.reset()
         self._initial_state = self.backend.save_state()
         self._cloud: PointCloud | None = None

@@ -137,6 +137,15 @@ class HandSpec:
     finger_force: float = 30.0
     home: tuple[float, float, float, float] = (0.0, 0.0, 0.55, 0.0)
 
+    def drive(self, joint: str) -> tuple[float, float, float | None]:
+        """(stiffness, damping, force limit or None) of a hand joint's position servo. Joints:
+        'hand_x', 'hand_y', 'hand_z', 'hand_yaw', 'left_finger', 'right_finger'."""
+        if joint.endswith("finger"):
+            return self.kp_finger, self.kv_finger, self.finger_force
+        if joint == "hand_yaw":
+            return self.kp_yaw, self.kv_yaw, None
+        return self.kp_xyz, self.kv_xyz, None
+
     @property
     def finger_bottom(self) -> float:
         """Distance from the TCP down to the fingertips' lowest point."""

@@ -12,9 +12,9 @@ from __future__ import annotations
 
 import gymnasium as gym
 import numpy as np
-from gymnasium import spaces
 
-from sgmp_bench.primitives import PARAM_DIM, PRIMITIVE_NAMES, K
+from sgmp_bench.env import action_space, observation_space
+from sgmp_bench.primitives import PARAM_DIM, PRIMITIVE_NAMES
 
 POKE, GRASP = PRIMITIVE_NAMES.index("poke"), PRIMITIVE_NAMES.index("grasp")
 
@@ -27,22 +27,8 @@ class ToyPointEnv(gym.Env):
         n = self.n_obj + self.n_bg
         self.radius = radius
         self.n_points = n
-        self.observation_space = spaces.Dict(
-            {
-                "points": spaces.Box(-1.0, 1.0, (n, 3), np.float32),
-                "normals": spaces.Box(-1.0, 1.0, (n, 3), np.float32),
-                "mask": spaces.Box(0.0, 1.0, (n,), np.float32),
-                "goal_flow": spaces.Box(-4.0, 4.0, (n, 3), np.float32),
-                "valid_primitives": spaces.MultiBinary(K),
-            }
-        )
-        self.action_space = spaces.Dict(
-            {
-                "primitive": spaces.Discrete(K),
-                "point": spaces.Discrete(n),
-                "params": spaces.Box(-1.0, 1.0, (PARAM_DIM,), np.float32),
-            }
-        )
+        self.observation_space = observation_space(n)
+        self.action_space = action_space(n)
         self.task = None
 
     def _obs(self):

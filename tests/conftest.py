@@ -42,3 +42,25 @@ def sim(backend_name, scene):
 @pytest.fixture
 def rng():
     return np.random.default_rng(0)
+
+
+def filled_buffer(agent, env, n: int = 96, seed: int = 0, capacity: int = 256):
+    """A replay buffer holding `n` transitions of the agent's random actions in `env`."""
+    from policies.common import ReplayBuffer, obs_arrays
+
+    buf = ReplayBuffer(capacity, agent.cont_dim)
+    obs, _ = env.reset(seed=seed)
+    for _ in range(n):
+        action, cont = agent.random_action(obs)
+        nxt, r, term, _, _ = env.step(action)
+        buf.add(
+            obs_arrays(obs, agent.cfg),
+            action["primitive"],
+            action["point"],
+            cont,
+            r,
+            term,
+            obs_arrays(nxt, agent.cfg),
+        )
+        obs = nxt
+    return buf

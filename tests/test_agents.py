@@ -4,10 +4,11 @@ import numpy as np
 import pytest
 import torch
 
-from policies.common import ReplayBuffer, obs_arrays, pair_mask_np
+from policies.common import ReplayBuffer, pair_mask_np
 from sgmp_bench.primitives import PARAM_DIM, PRIMITIVES
 from sgmp_bench.toy import ToyPointEnv
 from sgmp_bench.train import make_agent
+from tests.conftest import filled_buffer
 
 AGENTS = ["hacman_pp", "pdqn", "raps", "hacman_logit"]
 
@@ -17,25 +18,6 @@ def _grasped_obs(obs):
     o = dict(obs)
     o["valid_primitives"] = np.array([0, 0, 1, 1, 1], np.int8)
     return o
-
-
-def _filled_buffer(agent, env, n=96, seed=0):
-    buf = ReplayBuffer(256, agent.cont_dim)
-    obs, _ = env.reset(seed=seed)
-    for _ in range(n):
-        action, cont = agent.random_action(obs)
-        nxt, r, term, trunc, _ = env.step(action)
-        buf.add(
-            obs_arrays(obs, agent.cfg),
-            action["primitive"],
-            action["point"],
-            cont,
-            r,
-            term,
-            obs_arrays(nxt, agent.cfg),
-        )
-        obs = nxt
-    return buf
 
 
 @pytest.fixture(params=AGENTS)
@@ -65,7 +47,7 @@ def test_actions_are_well_formed_and_admissible(agent_env):
 
 def test_save_load_round_trip_gives_identical_actions(agent_env):
     agent, env = agent_env
-    buf = _filled_buffer(agent, env)
+    buf = filled_buffer(agent, env)
     for _ in range(3):
         agent.update(buf.sample(32, np.random.default_rng(0), agent.device))
     clone = make_agent(agent.name, env.n_points, {"batch_size": 32}, seed=123)
@@ -79,7 +61,7 @@ def test_save_load_round_trip_gives_identical_actions(agent_env):
 
 def test_training_steps_lower_the_td_loss_on_a_fixed_batch(agent_env):
     agent, env = agent_env
-    buf = _filled_buffer(agent, env)
+    buf = filled_buffer(agent, env)
     batch = buf.sample(32, np.random.default_rng(1), agent.device)
     torch.manual_seed(0)
     with torch.no_grad():
@@ -94,10 +76,21 @@ def test_training_steps_lower_the_td_loss_on_a_fixed_batch(agent_env):
 
 def test_replay_buffer_save_load(tmp_path, agent_env):
     agent, env = agent_env
-    buf = _filled_buffer(agent, env, n=40)
+    buf = filled_buffer(agent, env, n=40)
     buf.save(tmp_path / "b.npz")
     other = ReplayBuffer(256, agent.cont_dim)
     other.load(tmp_path / "b.npz")
     assert other.size == 40 and other.pos == buf.pos
     for k in buf.store:
         np.testing.assert_array_equal(other.store[k][:40], buf.store[k][:40])
+
+
+def test_a_zero_terminal_observation_does_not_poison_the_target(agent_env):
+    """After a simulation error the env returns an all-zero observation (no valid primitive)."""
+    agent, env = agent_env
+    buf = filled_buffer(agent, env, n=40)
+    buf.store["next_valid"][:40] = False
+    buf.store["done"][:40] = 1.0
+    batch = buf.sample(32, np.random.default_rng(0), agent.device)
+    with torch.no_grad():
+        assert np.isfinite(float(agent.td_loss(batch)))

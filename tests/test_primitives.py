@@ -5,37 +5,12 @@ import math
 import numpy as np
 import pytest
 
-from sgmp_bench.grasp import is_grasped, pads_touch
+from sgmp_bench.grasp import is_grasped
+from sgmp_bench.parity import grasp_success, place_flat_cube, top_grasp
 from sgmp_bench.primitives import PRIMITIVE_NAMES, valid_primitives, yaw_from_params
-from sgmp_bench.spec import yaw_quat
 from sgmp_bench.tasks.base import settle
 
 GRASP, POKE, OPEN = (PRIMITIVE_NAMES.index(n) for n in ("grasp", "poke", "open_gripper"))
-
-
-def _place_cube(backend, scene, rng):
-    """A flat 5 cm cube at a random pose inside a random bin, settled."""
-    b = scene.bins[rng.integers(2)]
-    lo, hi = b.inner_bounds(0.06)
-    yaw = rng.uniform(-math.pi, math.pi)
-    backend.set_object_pose(
-        "object", np.r_[rng.uniform(lo, hi), b.floor_z + 0.026], np.array(yaw_quat(yaw))
-    )
-    settle(backend, "object")
-    pos, _ = backend.get_object_pose("object")
-    return pos, yaw
-
-
-def _top_grasp(ex, scene, pos, yaw):
-    obj = scene.objects[0]
-    top = pos + [0, 0, obj.max_dimension / 2]
-    return ex.execute(
-        GRASP,
-        np.array([math.sin(yaw), math.cos(yaw), 0, 0, 0]),
-        obj,
-        top,
-        np.array([0.0, 0.0, 1.0]),
-    )
 
 
 def test_validity_masks():
@@ -45,34 +20,24 @@ def test_validity_masks():
 
 
 def test_top_grasp_success_rate(sim, scene):
-    backend, ex = sim
-    rng = np.random.default_rng(7)
-    start = backend.save_state()
-    tries, ok = 40, 0
-    for _ in range(tries):
-        backend.restore_state(start)
-        ex.reset()
-        pos, yaw = _place_cube(backend, scene, rng)
-        res = _top_grasp(ex, scene, pos, yaw)
-        lifted = backend.get_object_pose("object")[0][2] - pos[2]
-        ok += bool(res.grasped and pads_touch(backend, "object") and lifted > 0.10)
-    print(f"top grasp {ok}/{tries}")
-    assert ok / tries >= 0.95, f"top grasp succeeded {ok}/{tries}"
+    backend, _ = sim
+    rate = grasp_success(backend, scene, tries=40)
+    assert rate >= 0.95, f"top grasp succeeded in {rate:.0%} of 40 tries"
 
 
 def test_air_grasp_is_not_grasped(sim, scene):
     backend, ex = sim
     backend.set_object_pose("object", np.array([0.1, -0.13, 0.036]), np.array([1.0, 0, 0, 0]))
     settle(backend, "object")
-    res = _top_grasp(ex, scene, np.array([-0.1, 0.15, 0.036]), 0.0)
+    res = top_grasp(ex, scene, np.array([-0.1, 0.15, 0.036]), 0.0)
     assert not res.grasped and not is_grasped(backend, scene.objects[0])
     assert "grasp missed" in res.notes
 
 
 def test_open_releases(sim, scene):
     backend, ex = sim
-    pos, yaw = _place_cube(backend, scene, np.random.default_rng(3))
-    assert _top_grasp(ex, scene, pos, yaw).grasped
+    pos, yaw = place_flat_cube(backend, scene, np.random.default_rng(3))
+    assert top_grasp(ex, scene, pos, yaw).grasped
     res = ex.execute(OPEN, np.zeros(5), scene.objects[0])
     assert not res.grasped
     settle(backend, "object")

@@ -107,3 +107,29 @@ def test_cli_smoke_run_writes_summary(tmp_path):
         "wall_s",
     } <= set(episodes[0])
     assert (out / "suite.yaml").exists()
+
+
+def test_cli_trains_learning_agents_and_tags_their_rows(tmp_path):
+    out = tmp_path / "run"
+    assert main(["run", str(SUITES / "smoke-train.yaml"), "--out", str(out), "--quiet"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    rows = {r["policy"]: r for r in summary["results"]}
+    assert set(rows) == {"hacman_pp", "pdqn", "raps", "hacman_logit"}
+    for r in rows.values():
+        assert r["train_backend"] == "mujoco" and r["train_seeds"] == [0]
+        assert r["episodes"] == 2
+    for agent in rows:
+        run = out / "train" / agent / "seed0"
+        assert (run / "done.json").exists() and (run / "agent.pt").exists()
+    assert (out / "learning_curves.png").exists()
+    # a finished run resumes by loading the trained agents instead of training again
+    assert main(["run", "--resume", str(out), "--quiet"]) == 0
+
+
+def test_agent_options_are_validated(tmp_path):
+    text = "name: x\npolicies: [hacman_pp]\nagent_options:\n  hacman_pp: {lr: fast}\n"
+    with pytest.raises(SuiteError, match=r":4: 'agent_options.hacman_pp.lr' must be float"):
+        load_suite(_write(tmp_path, text))
+    text = "name: x\npolicies: [scripted]\nagent_options:\n  scripted: {lr: 0.1}\n"
+    with pytest.raises(SuiteError, match="'scripted' is not a learning agent"):
+        load_suite(_write(tmp_path, text))
