@@ -189,8 +189,8 @@ def train_learning_agents(suite: Suite, out_dir: Path, progress: bool, resume: b
 
 
 def write_learning_curves(out_dir: Path, trained: dict[str, list]) -> None:
-    """learning_curves.csv (agent, seed, step, success) and a plot of the mean over seeds with a
-    95% bootstrap interval."""
+    """learning_curves.csv (agent, seed, step, success, return) and a plot of the mean over seeds
+    with a 95% bootstrap interval, for the success rate and the mean return."""
     import csv
 
     import matplotlib
@@ -212,27 +212,30 @@ def write_learning_curves(out_dir: Path, trained: dict[str, list]) -> None:
                             "seed": seed,
                             "step": int(float(r["step"])),
                             "success_rate": float(r["success_rate"]),
+                            "mean_return": float(r["mean_return"]),
                         }
                     )
     with open(out_dir / "learning_curves.csv", "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=["agent", "seed", "step", "success_rate"])
+        w = csv.DictWriter(f, fieldnames=["agent", "seed", "step", "success_rate", "mean_return"])
         w.writeheader()
         w.writerows(rows)
-    fig, ax = plt.subplots(figsize=(6, 3.8))
-    for pname in trained:
-        steps = sorted({r["step"] for r in rows if r["agent"] == pname})
-        mean, lo, hi = [], [], []
-        for st in steps:
-            v = [r["success_rate"] for r in rows if r["agent"] == pname and r["step"] == st]
-            mean.append(float(np.mean(v)))
-            a, b = bootstrap_ci(v)
-            lo.append(a)
-            hi.append(b)
-        ax.plot(steps, mean, label=pname)
-        ax.fill_between(steps, lo, hi, alpha=0.2)
-    ax.set(xlabel="environment steps", ylabel="success rate (held-out seeds)", ylim=(-0.02, 1.02))
-    ax.grid(alpha=0.3)
-    ax.legend()
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
+    for ax, key, label in (
+        (axes[0], "success_rate", "success rate"),
+        (axes[1], "mean_return", "mean return"),
+    ):
+        for pname in trained:
+            steps = sorted({r["step"] for r in rows if r["agent"] == pname})
+            vals = [
+                [r[key] for r in rows if r["agent"] == pname and r["step"] == st] for st in steps
+            ]
+            ci = [bootstrap_ci(v) for v in vals]
+            ax.plot(steps, [float(np.mean(v)) for v in vals], marker="o", label=pname)
+            ax.fill_between(steps, [c[0] for c in ci], [c[1] for c in ci], alpha=0.2)
+        ax.set(xlabel="environment steps", ylabel=f"{label} (held-out seeds)")
+        ax.grid(alpha=0.3)
+    axes[0].set_ylim(-0.02, 1.02)
+    axes[0].legend()
     fig.tight_layout()
     fig.savefig(out_dir / "learning_curves.png", dpi=120)
     plt.close(fig)

@@ -1,0 +1,35 @@
+name: doublebin
+description: DoubleBin (cube, se2 goals) on MuJoCo; short HACMan++ and P-DQN training,
+  oracle, random
+task: DoubleBin-v0
+task_options:
+  object: cube5
+  goal_mode: se2
+  episode_length: 10
+observation:
+  camera_size: 128
+  n_object_points: 100
+  n_background_points: 300
+backends:
+- mujoco
+policies:
+- hacman_pp
+- pdqn
+- scripted
+- random
+episodes: 30
+seed: 0
+train:
+  backend: mujoco
+  steps: 1500
+  random_steps: 300
+  updates_per_step: 1.0
+  buffer_size: 100000
+  eval_every: 500
+  eval_episodes: 10
+  checkpoint_every: 500
+  seeds:
+  - 0
+  device: auto
+  torch_threads: 2
+agent_options: {}
