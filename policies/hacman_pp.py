@@ -16,6 +16,7 @@ import torch
 from torch import nn
 
 from policies.common import (
+    GROUNDING,
     N_FEATS,
     K,
     ObsBatch,
@@ -63,6 +64,13 @@ class QHeads(nn.Module):
         hf = self.w_f(f).unflatten(-1, (K, self.h))
         return self.out(torch.relu(hf + self.w_a(params)))[..., 0]
 
+    def one(self, k: int, f: torch.Tensor, a: torch.Tensor) -> torch.Tensor:
+        """Primitive k's head alone: f (..., D), a (..., 5) -> (...); equal to forward()[..., k]."""
+        sl = slice(k * self.h, (k + 1) * self.h)
+        hf = nn.functional.linear(f, self.w_f.weight[sl], self.w_f.bias[sl])
+        ha = a @ self.w_a.weights[0][k] + self.w_a.biases[0][k]
+        return (torch.relu(hf + ha) @ self.out.weights[0][k])[..., 0] + self.out.biases[0][k, 0]
+
 
 class CriticMap(nn.Module):
     """Per-point critic features and, per critic of the twin, one MLP per primitive."""
@@ -78,6 +86,28 @@ class CriticMap(nn.Module):
     def q_map(self, f: torch.Tensor, params: torch.Tensor, twin: int) -> torch.Tensor:
         """f (..., D), params (..., K, 5) -> Q (..., K) of critic `twin` (0 or 1)."""
         return self.heads[twin](f, params)
+
+    def q_admissible(
+        self, f: torch.Tensor, params: torch.Tensor, twin: int, n_obj: int
+    ) -> torch.Tensor:
+        """Q (B, N, K) computed only where a primitive can be grounded: object primitives on the
+        object points (the first n_obj), background ones on the rest, the others on point 0;
+        zero elsewhere (those entries are masked by every caller). 3-4x fewer head evaluations
+        than `q_map` on DoubleBin observations."""
+        b, n, _ = f.shape
+        q = f.new_zeros(b, n, K)
+        for k, g in enumerate(GROUNDING):
+            sl = {"object": slice(0, n_obj), "background": slice(n_obj, n)}.get(g, slice(0, 1))
+            q[:, sl, k] = self.heads[twin].one(k, f[:, sl], params[:, sl, k])
+        return q
+
+
+def n_object_points(ob: ObsBatch) -> int:
+    """Observations list their object points first; the count is the same across a batch."""
+    n_obj = int(ob.is_obj[0].sum())
+    if not (ob.is_obj[:, :n_obj].all() and not ob.is_obj[:, n_obj:].any()):
+        raise ValueError("HACMan++ expects object points first, the same count in every row")
+    return n_obj
 
 
 class HacmanPP(TD3Agent):
@@ -95,12 +125,14 @@ class HacmanPP(TD3Agent):
 
     def target_value(self, ob) -> torch.Tensor:
         a = self.smoothed(self.actor_target(ob))
-        f = self.critic_target.features(ob)
-        q = torch.minimum(self.critic_target.q_map(f, a, 0), self.critic_target.q_map(f, a, 1))
+        c, n_obj = self.critic_target, n_object_points(ob)
+        f = c.features(ob)
+        q = torch.minimum(c.q_admissible(f, a, 0, n_obj), c.q_admissible(f, a, 1, n_obj))
         return masked_softmax_expectation(q, pair_mask(ob), self.hp.temperature)
 
     def actor_objective(self, ob) -> torch.Tensor:
-        q = self.critic.q_map(self.critic.features(ob), self.actor(ob), 0)
+        f = self.critic.features(ob)
+        q = self.critic.q_admissible(f, self.actor(ob), 0, n_object_points(ob))
         m = pair_mask(ob).float()
         return (q * m).flatten(1).sum(1) / m.flatten(1).sum(1).clamp(min=1)
 
@@ -109,7 +141,8 @@ class HacmanPP(TD3Agent):
         """Q (N, K), parameters (N, K, 5) and the batch of one observation."""
         ob = single(obs, self.cfg, self.device)
         a = self.actor(ob)
-        return self.critic.q_map(self.critic.features(ob), a, 0)[0], a[0], ob
+        q = self.critic.q_admissible(self.critic.features(ob), a, 0, n_object_points(ob))
+        return q[0], a[0], ob
 
     def act(self, obs, explore: bool):
         q, a, ob = self.critic_map(obs)

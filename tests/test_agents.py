@@ -94,3 +94,23 @@ def test_a_zero_terminal_observation_does_not_poison_the_target(agent_env):
     batch = buf.sample(32, np.random.default_rng(0), agent.device)
     with torch.no_grad():
         assert np.isfinite(float(agent.td_loss(batch)))
+
+
+def test_hacman_pp_admissible_q_equals_the_full_critic_map():
+    env = ToyPointEnv(12, 20)
+    agent = make_agent("hacman_pp", env.n_points, {}, seed=0)
+    buf = filled_buffer(agent, env, n=8)
+    ob = buf.sample(4, np.random.default_rng(0), agent.device).obs
+    c = agent.critic
+    with torch.no_grad():
+        f, a = c.features(ob), agent.actor(ob)
+        full = c.q_map(f, a, 1)
+        fast = c.q_admissible(f, a, 1, 12)
+    from policies.common import pair_mask
+
+    m = pair_mask(ob)
+    # the primitives grounded nowhere are evaluated at point 0 only; the rest on their points
+    torch.testing.assert_close(fast[:, :12, :2], full[:, :12, :2])
+    torch.testing.assert_close(fast[:, 12:, 2], full[:, 12:, 2])
+    torch.testing.assert_close(fast[:, 0, 3:], full[:, 0, 3:])
+    assert m.sum() > 0
