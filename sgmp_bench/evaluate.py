@@ -140,18 +140,11 @@ def _device(choice: str) -> str:
     return "cuda" if torch.cuda.is_available() else "cpu"
 
 
-def train_learning_agents(suite: Suite, out_dir: Path, progress: bool, resume: bool):
-    """Train (or, when finished before, load) every learning agent of the suite, per seed.
-
-    Returns {policy: [(seed, agent), ...]}; run folders are out_dir/train/<policy>/seed<k>/."""
-    import torch
-
-    from sgmp_bench.train import TrainConfig, load_trained, train_agent
+def _train_config(suite: Suite):
+    from sgmp_bench.train import TrainConfig
 
     t = suite.train
-    torch.set_num_threads(t.torch_threads)
-    device = _device(t.device)
-    cfg = TrainConfig(
+    return TrainConfig(
         steps=t.steps,
         random_steps=t.random_steps,
         updates_per_step=t.updates_per_step,
@@ -160,29 +153,68 @@ def train_learning_agents(suite: Suite, out_dir: Path, progress: bool, resume: b
         eval_episodes=t.eval_episodes,
         checkpoint_every=t.checkpoint_every,
     )
+
+
+def _train_trial(
+    suite: Suite, pname: str, seed: int, run_dir: Path, resume: bool, progress: bool
+) -> None:
+    """One (agent, seed) trial; also the body of a worker process."""
+    import torch
+
+    from sgmp_bench.train import train_agent
+
+    t = suite.train
+    torch.set_num_threads(t.torch_threads)
+    train_agent(
+        pname,
+        lambda: make_env(suite, t.backend),
+        _train_config(suite),
+        run_dir,
+        dict(suite.agent_options.get(pname, {})),
+        seed=seed,
+        device=_device(t.device),
+        resume=resume,
+        progress=progress,
+    )
+
+
+def train_learning_agents(suite: Suite, out_dir: Path, progress: bool, resume: bool):
+    """Train (or, when finished before, load) every learning agent of the suite, per seed.
+
+    Trials are independent: with `train.workers` > 1 they run in that many processes at once
+    (each with `train.torch_threads` threads). Returns {policy: [(seed, agent), ...]}; run
+    folders are out_dir/train/<policy>/seed<k>/."""
+    import torch
+
+    from sgmp_bench.train import load_trained
+
+    t = suite.train
+    torch.set_num_threads(t.torch_threads)
+    device = _device(t.device)
+    trials = [
+        (pname, seed, out_dir / "train" / pname / f"seed{seed}")
+        for pname in suite.policies
+        if registry.is_learning(pname)
+        for seed in t.seeds
+    ]
+    todo = [tr for tr in trials if not (tr[2] / "done.json").exists()]
+    if t.workers > 1 and len(todo) > 1:
+        import multiprocessing as mp
+        from concurrent.futures import ProcessPoolExecutor
+
+        with ProcessPoolExecutor(t.workers, mp_context=mp.get_context("spawn")) as pool:
+            futures = [pool.submit(_train_trial, suite, p, s, d, resume, False) for p, s, d in todo]
+            for f in futures:
+                f.result()  # re-raises a worker's failure or interruption here
+    else:
+        for pname, seed, run_dir in todo:
+            _train_trial(suite, pname, seed, run_dir, resume, progress)
+    n = suite.observation.n_object_points + suite.observation.n_background_points
     trained: dict[str, list] = {}
-    for pname in suite.policies:
-        if not registry.is_learning(pname):
-            continue
+    for pname, seed, run_dir in trials:
         hyper = dict(suite.agent_options.get(pname, {}))
-        for seed in t.seeds:
-            run_dir = out_dir / "train" / pname / f"seed{seed}"
-            if (run_dir / "done.json").exists():
-                n = suite.observation.n_object_points + suite.observation.n_background_points
-                agent = load_trained(pname, run_dir, n, hyper, seed, device)
-            else:
-                agent = train_agent(
-                    pname,
-                    lambda: make_env(suite, t.backend),
-                    cfg,
-                    run_dir,
-                    hyper,
-                    seed=seed,
-                    device=device,
-                    resume=resume,
-                    progress=progress,
-                )
-            trained.setdefault(pname, []).append((seed, agent))
+        agent = load_trained(pname, run_dir, n, hyper, seed, device)
+        trained.setdefault(pname, []).append((seed, agent))
     if trained:
         write_learning_curves(out_dir, trained)
     return trained

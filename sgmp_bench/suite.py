@@ -52,6 +52,7 @@ class TrainOptions:
     seeds: tuple[int, ...] = (0,)
     device: Literal["auto", "cpu", "cuda"] = "auto"
     torch_threads: int = 1
+    workers: int = 1  # trials (agent x seed) trained in parallel processes
 
 
 @dataclass(frozen=True)

@@ -16,6 +16,7 @@ train:
   eval_episodes: 2
   checkpoint_every: 12
   seeds: [0]
+  workers: 2
 agent_options:
   hacman_pp: {batch_size: 8}
   pdqn: {batch_size: 8}
