@@ -89,7 +89,7 @@ class PybulletBackend:
         self.teleport_hand(np.asarray(scene.hand.home), scene.hand.finger_range)
 
     # ---- building ----------------------------------------------------------------------------
-    def _box_shapes(self, boxes: tuple[BoxSpec, ...], margin: float):
+    def _box_shapes(self, boxes: tuple[BoxSpec, ...]):
         p = self.p
         half = [[s / 2 for s in b.size] for b in boxes]
         col = p.createCollisionShapeArray(
@@ -183,14 +183,14 @@ class PybulletBackend:
     def _hand(self, scene: SceneSpec) -> int:
         p, h = self.p, scene.hand
         palm = h.palm_box()
-        col_palm, vis_palm = self._box_shapes((BoxSpec("palm", palm.size, palm.pos),), 0.0)
+        col_palm, vis_palm = self._box_shapes((BoxSpec("palm", palm.size, palm.pos),))
         shapes = []
         for sign in (1.0, -1.0):
             f, pad = h.finger_box(), h.pad_box()
             fb = BoxSpec("finger", f.size, (f.pos[0], sign * f.pos[1], f.pos[2]))
             pb_ = BoxSpec("pad", pad.size, (pad.pos[0], sign * pad.pos[1], pad.pos[2]))
-            shapes.append(self._box_shapes((fb,), 0.0))
-            shapes.append(self._box_shapes((pb_,), 0.0))
+            shapes.append(self._box_shapes((fb,)))
+            shapes.append(self._box_shapes((pb_,)))
         (cl, vl), (clp, vlp), (cr, vr), (crp, vrp) = shapes
         tiny = 0.01
         links = [  # (mass, col, vis, parent, type, axis)
