@@ -118,3 +118,22 @@ def test_gymnasium_make_and_env_checker():
         check_env(env.unwrapped, skip_render_check=True)
     finally:
         env.close()
+
+
+def test_a_simulation_blow_up_ends_the_episode_as_a_failure(monkeypatch):
+    env = SgmpEnv(backend="mujoco", **SMALL)
+    try:
+        env.reset(seed=0)
+        real = env.backend.get_object_pose
+
+        def exploded(name):
+            pos, quat = real(name)
+            return np.full(3, np.nan), quat
+
+        monkeypatch.setattr(env.backend, "get_object_pose", exploded)
+        poke = PRIMITIVE_NAMES.index("poke")
+        obs, reward, term, trunc, info = env.step((poke, 0, np.zeros(5)))
+        assert term and not info["success"] and "not finite" in info["sim_error"]
+        assert env.observation_space.contains(obs)
+    finally:
+        env.close()

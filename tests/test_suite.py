@@ -133,3 +133,38 @@ def test_agent_options_are_validated(tmp_path):
     text = "name: x\npolicies: [scripted]\nagent_options:\n  scripted: {lr: 0.1}\n"
     with pytest.raises(SuiteError, match="'scripted' is not a learning agent"):
         load_suite(_write(tmp_path, text))
+
+
+def test_an_engine_fault_fails_one_episode_and_the_run_goes_on(tmp_path, monkeypatch):
+    from sgmp_bench.env import SgmpEnv
+
+    real_step, calls = SgmpEnv.step, {"n": 0}
+
+    def flaky(self, action):
+        calls["n"] += 1
+        if calls["n"] == 2:
+            raise RuntimeError("engine fault")
+        return real_step(self, action)
+
+    monkeypatch.setattr(SgmpEnv, "step", flaky)
+    out = tmp_path / "run"
+    assert (
+        main(
+            [
+                "run",
+                str(SUITES / "smoke.yaml"),
+                "--out",
+                str(out),
+                "--quiet",
+                "--set",
+                "policies=[scripted]",
+                "--set",
+                "episodes=3",
+            ]
+        )
+        == 0
+    )
+    row = json.loads((out / "summary.json").read_text())["results"][0]
+    assert row["episodes"] == 3 and row["errors"] == 1
+    lines = [json.loads(x) for x in (out / "episodes.jsonl").read_text().splitlines()]
+    assert [r["error"] is not None for r in lines] == [True, False, False]
