@@ -237,6 +237,7 @@ class TD3Agent:
             y = b.reward + self.hp.gamma * torch.where(b.done > 0, torch.zeros_like(v), v)
         with self._autocast():
             q1, q2 = self.q_taken(b.obs, b.k, b.i, b.cont)
+        self._last_q = float(q1.detach().float().mean())
         return ((q1.float() - y) ** 2).mean() + ((q2.float() - y) ** 2).mean()
 
     def update(self, b: Batch) -> dict[str, float]:
@@ -248,7 +249,7 @@ class TD3Agent:
         loss.backward()
         self.critic_opt.step()
         self.updates += 1
-        out = {"critic_loss": float(loss.detach())}
+        out = {"critic_loss": float(loss.detach()), "q_mean": self._last_q}
         if self.updates % self.hp.actor_update_interval == 0:
             with self._autocast():
                 actor_loss = -self.actor_objective(b.obs).float().mean()

@@ -229,7 +229,8 @@ def train_agent(
                     losses = agent.update(buffer.sample(agent.hp.batch_size, rng, agent.device))
                     if agent.updates % 50 == 0:
                         for k, v in losses.items():
-                            writer.add_scalar(f"loss/{k}", v, step)
+                            tag = "q/mean_taken" if k == "q_mean" else f"loss/{k}"
+                            writer.add_scalar(tag, v, step)
             if step % cfg.eval_every == 0 or step == cfg.steps:
                 eval_env = eval_env or make_env()
                 row = evaluate_agent(agent, eval_env, cfg.eval_episodes, cfg.eval_seed)
