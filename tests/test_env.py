@@ -137,3 +137,27 @@ def test_a_simulation_blow_up_ends_the_episode_as_a_failure(monkeypatch):
         assert env.observation_space.contains(obs)
     finally:
         env.close()
+
+
+@pytest.mark.parametrize("name", BACKENDS)
+def test_se3_goal_is_a_resting_pose_in_the_other_bin(name):
+    env = SgmpEnv(backend=name, task_options={"goal_mode": "se3"}, **SMALL)
+    try:
+        for seed in (0, 1):
+            env.reset(seed=seed)
+            start = object_pose(env.backend, "object")
+            goal = env.task.goal
+            other = env.scene.bins[1 - env.task.start_bin]
+            lo, hi = other.inner_bounds()
+            assert np.all(goal.pos[:2] > lo) and np.all(goal.pos[:2] < hi)
+            # a 5 cm cube at rest on a face: its centre is half an edge above the floor
+            assert goal.pos[2] == pytest.approx(other.floor_z + 0.025, abs=0.003)
+            # sampling the goal (a drop in the other bin, then a state restore) left the cube
+            # resting in its start bin
+            own = env.scene.bins[env.task.start_bin]
+            lo, hi = own.inner_bounds()
+            assert np.all(start.pos[:2] > lo) and np.all(start.pos[:2] < hi)
+            assert start.pos[2] == pytest.approx(own.floor_z + 0.025, abs=0.003)
+            assert env.task.distance(start) > 0.1
+    finally:
+        env.close()
