@@ -114,3 +114,20 @@ def test_hacman_pp_admissible_q_equals_the_full_critic_map():
     torch.testing.assert_close(fast[:, 12:, 2], full[:, 12:, 2])
     torch.testing.assert_close(fast[:, 0, 3:], full[:, 0, 3:])
     assert m.sum() > 0
+
+
+def test_dense_and_gathered_interpolation_agree():
+    from policies import networks
+
+    torch.manual_seed(0)
+    coarse = torch.randn(3, 10, 6)
+    fine = torch.rand(3, 40, 3)
+    idx, w = networks.three_nn(fine, torch.rand(3, 10, 3))
+    dense = networks._interpolate(coarse, idx, w)
+    old = networks.DENSE_INTERP_MAX
+    networks.DENSE_INTERP_MAX = 0
+    try:
+        gathered = networks._interpolate(coarse, idx, w)
+    finally:
+        networks.DENSE_INTERP_MAX = old
+    torch.testing.assert_close(dense, gathered)
