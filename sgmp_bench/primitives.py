@@ -84,7 +84,7 @@ class MotionConfig:
     yaw_speed: float = 4.0  # rad/s
     # durations in seconds of simulated time, turned into steps of the backend's timestep
     control_period: float = 0.01  # between servo-target updates
-    settle_time: float = 0.08  # after a move that ends near an object
+    settle_time: float = 0.05  # after a move that ends near an object (~4 / servo bandwidth)
     gripper_time: float = 0.24  # for the fingers to close or open
     workspace_lo: tuple[float, float, float] = (-0.35, -0.35, 0.0)
     workspace_hi: tuple[float, float, float] = (0.35, 0.35, 0.6)
