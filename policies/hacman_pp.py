@@ -103,9 +103,12 @@ class CriticMap(nn.Module):
 
 
 def n_object_points(ob: ObsBatch) -> int:
-    """Observations list their object points first; the count is the same across a batch."""
-    n_obj = int(ob.is_obj[0].sum())
-    if not (ob.is_obj[:, :n_obj].all() and not ob.is_obj[:, n_obj:].any()):
+    """Observations list their object points first, the same count in every row; a row with no
+    object point at all (the zero observation after a simulation error) is allowed."""
+    counts = ob.is_obj.sum(1)
+    n_obj = int(counts.max())
+    layout = ob.is_obj[:, :n_obj].all(1) & ~ob.is_obj[:, n_obj:].any(1)
+    if not bool((layout | (counts == 0)).all()):
         raise ValueError("HACMan++ expects object points first, the same count in every row")
     return n_obj
 

@@ -90,6 +90,7 @@ def test_a_zero_terminal_observation_does_not_poison_the_target(agent_env):
     agent, env = agent_env
     buf = filled_buffer(agent, env, n=40)
     buf.store["next_valid"][:40] = False
+    buf.store["next_is_obj"][:20] = False  # the env's error observation has no object points
     buf.store["done"][:40] = 1.0
     batch = buf.sample(32, np.random.default_rng(0), agent.device)
     with torch.no_grad():

@@ -17,3 +17,18 @@ policies:
 - scripted
 episodes: 100
 seed: 2000
+train:
+  backend: mujoco
+  steps: 2000
+  random_steps: 500
+  updates_per_step: 1.0
+  buffer_size: 100000
+  eval_every: 500
+  eval_episodes: 10
+  checkpoint_every: 500
+  seeds:
+  - 0
+  device: auto
+  torch_threads: 1
+  workers: 1
+agent_options: {}
