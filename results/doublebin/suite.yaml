@@ -32,4 +32,5 @@ train:
   - 0
   device: auto
   torch_threads: 2
+  workers: 1
 agent_options: {}
