@@ -29,7 +29,7 @@ run: $(STAMP)
 	$(PYTHON) -m sgmp_bench run $(SUITE)
 
 test: $(STAMP)
-	$(VENV)/bin/ruff check sgmp_bench backends policies tests
+	$(VENV)/bin/ruff check sgmp_bench backends policies tests scripts
 	$(PYTHON) -m pytest tests --ignore=tests/bench -rs
 	$(PYTHON) -m pytest tests/bench --benchmark-disable -rs
 
@@ -41,7 +41,7 @@ bench: $(STAMP)
 	$(TASKSET) $(PYTHON) -m pytest tests/bench --benchmark-only --benchmark-json=results/bench/latest.json
 
 lint: $(STAMP)
-	$(VENV)/bin/ruff check sgmp_bench backends policies tests
+	$(VENV)/bin/ruff check sgmp_bench backends policies tests scripts
 
 clean:
 	rm -rf $(VENV)

@@ -24,16 +24,24 @@ HYPER = {"lr": 1e-3, "batch_size": 32, "tau": 0.01, "target_update_interval": 1}
 def trial(agent: str, seed: int, steps: int, out: Path) -> dict:
     import torch
 
+    from sgmp_bench.suite import TrainOptions
     from sgmp_bench.toy import ToyPointEnv
-    from sgmp_bench.train import TrainConfig, evaluate_agent, train_agent
+    from sgmp_bench.train import evaluate_agent, train_agent
 
     torch.set_num_threads(1)
-    cfg = TrainConfig(steps=steps, random_steps=100, updates_per_step=2, eval_every=steps // 4,
-                      eval_episodes=100, checkpoint_every=steps)
+    cfg = TrainOptions(
+        steps=steps,
+        random_steps=100,
+        updates_per_step=2,
+        eval_every=steps // 4,
+        eval_episodes=100,
+        checkpoint_every=steps,
+    )
     hyper = dict(HYPER, actor_update_interval=2 if agent == "hacman_pp" else 1)
     run = out / "runs" / agent / f"seed{seed}"
-    a = train_agent(agent, lambda: ToyPointEnv(8, 8, 0.05), cfg, run, hyper, seed=seed,
-                    progress=False)
+    a = train_agent(
+        agent, lambda: ToyPointEnv(8, 8, 0.05), cfg, run, hyper, seed=seed, progress=False
+    )
     final = evaluate_agent(a, ToyPointEnv(8, 8, 0.05), 500, seed0=777_000)
     with open(run / "curve.csv") as f:
         curve = [(int(float(r["step"])), float(r["success_rate"])) for r in csv.DictReader(f)]
@@ -51,11 +59,17 @@ def main() -> None:
     out.mkdir(parents=True, exist_ok=True)
     jobs = [(a, s) for a in AGENTS for s in args.seeds]
     with ProcessPoolExecutor(args.workers, mp_context=mp.get_context("spawn")) as pool:
-        results = list(pool.map(trial, *zip(*jobs), [args.steps] * len(jobs), [out] * len(jobs)))
+        futures = [pool.submit(trial, a, s, args.steps, out) for a, s in jobs]
+        results = [f.result() for f in futures]
     from sgmp_bench.stats import bootstrap_ci
 
-    summary = {"task": "toy (8 object + 8 background points, radius 0.05)", "steps": args.steps,
-               "seeds": args.seeds, "eval_episodes": 500, "agents": {}}
+    summary = {
+        "task": "toy (8 object + 8 background points, radius 0.05)",
+        "steps": args.steps,
+        "seeds": args.seeds,
+        "eval_episodes": 500,
+        "agents": {},
+    }
     with open(out / "curves.csv", "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["agent", "seed", "step", "success_rate"])
@@ -65,8 +79,11 @@ def main() -> None:
     for agent in AGENTS:
         finals = [r["final_success"] for r in results if r["agent"] == agent]
         lo, hi = bootstrap_ci(finals)
-        summary["agents"][agent] = {"final_success_per_seed": finals,
-                                    "mean": float(np.mean(finals)), "ci95_over_seeds": [lo, hi]}
+        summary["agents"][agent] = {
+            "final_success_per_seed": finals,
+            "mean": float(np.mean(finals)),
+            "ci95_over_seeds": [lo, hi],
+        }
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     import matplotlib
 
@@ -80,8 +97,12 @@ def main() -> None:
         vals = np.array([[v for _, v in c] for c in curves])
         ax.plot(steps, vals.mean(0), marker="o", label=agent)
         ax.fill_between(steps, vals.min(0), vals.max(0), alpha=0.15)
-    ax.set(xlabel="environment steps", ylabel="success (held-out seeds)", ylim=(-0.02, 1.02),
-           title="toy grounding task: mean and range over seeds")
+    ax.set(
+        xlabel="environment steps",
+        ylabel="success (held-out seeds)",
+        ylim=(-0.02, 1.02),
+        title="toy grounding task: mean and range over seeds",
+    )
     ax.grid(alpha=0.3)
     ax.legend()
     fig.tight_layout()

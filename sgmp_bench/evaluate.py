@@ -140,21 +140,6 @@ def _device(choice: str) -> str:
     return "cuda" if torch.cuda.is_available() else "cpu"
 
 
-def _train_config(suite: Suite):
-    from sgmp_bench.train import TrainConfig
-
-    t = suite.train
-    return TrainConfig(
-        steps=t.steps,
-        random_steps=t.random_steps,
-        updates_per_step=t.updates_per_step,
-        buffer_size=t.buffer_size,
-        eval_every=t.eval_every,
-        eval_episodes=t.eval_episodes,
-        checkpoint_every=t.checkpoint_every,
-    )
-
-
 def _train_trial(
     suite: Suite, pname: str, seed: int, run_dir: Path, resume: bool, progress: bool
 ) -> None:
@@ -168,7 +153,7 @@ def _train_trial(
     train_agent(
         pname,
         lambda: make_env(suite, t.backend),
-        _train_config(suite),
+        t,
         run_dir,
         dict(suite.agent_options.get(pname, {})),
         seed=seed,

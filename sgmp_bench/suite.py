@@ -53,6 +53,7 @@ class TrainOptions:
     device: Literal["auto", "cpu", "cuda"] = "auto"
     torch_threads: int = 1
     workers: int = 1  # trials (agent x seed) trained in parallel processes
+    eval_seed: int = 1_000_000  # held-out evaluation seeds: eval_seed, eval_seed + 1, ...
 
 
 @dataclass(frozen=True)

@@ -18,7 +18,6 @@ import sys
 import time
 from collections import Counter
 from collections.abc import Callable
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -27,24 +26,13 @@ import numpy as np
 from sgmp_bench import registry
 from sgmp_bench.primitives import PRIMITIVE_NAMES
 from sgmp_bench.stats import wilson_interval
+from sgmp_bench.suite import TrainOptions
 
 CURVE_FIELDS = ("step", "episodes", "success_rate", "ci_lo", "ci_hi", "mean_return", "wall_s")
 
 
 class TrainingInterrupted(KeyboardInterrupt):
     """Raised after the checkpoint is written when SIGINT or SIGTERM arrives."""
-
-
-@dataclass(frozen=True)
-class TrainConfig:
-    steps: int
-    random_steps: int = 10_000
-    updates_per_step: float = 1.0
-    buffer_size: int = 100_000
-    eval_every: int = 2_000
-    eval_episodes: int = 20
-    checkpoint_every: int = 2_000
-    eval_seed: int = 1_000_000  # held-out evaluation seeds: eval_seed, eval_seed + 1, ...
 
 
 class AgentPolicy:
@@ -130,7 +118,7 @@ def _write_curve(path: Path, rows: list[dict]) -> None:
 def train_agent(
     agent_name: str,
     make_env: Callable[[], Any],
-    cfg: TrainConfig,
+    cfg: TrainOptions,
     run_dir: Path,
     hyper: dict[str, Any] | None = None,
     seed: int = 0,
@@ -138,7 +126,9 @@ def train_agent(
     resume: bool = False,
     progress: bool = True,
 ):
-    """Train one agent with one seed; returns the trained agent."""
+    """Train one agent with one seed on the env `make_env` builds; returns the trained agent.
+    `cfg` is a suite's `train:` block (its backend, seeds, device, threads and workers are the
+    caller's business)."""
     import torch
     from torch.utils.tensorboard import SummaryWriter
     from tqdm import tqdm

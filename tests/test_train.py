@@ -8,8 +8,9 @@ import signal
 import pytest
 import torch
 
+from sgmp_bench.suite import TrainOptions
 from sgmp_bench.toy import ToyPointEnv
-from sgmp_bench.train import TrainConfig, TrainingInterrupted, evaluate_agent, train_agent
+from sgmp_bench.train import TrainingInterrupted, evaluate_agent, train_agent
 
 TOY_HYPER = {
     "lr": 1e-3,
@@ -30,7 +31,7 @@ def one_thread():
 
 
 def test_hacman_pp_solves_the_toy_task(tmp_path, one_thread):
-    cfg = TrainConfig(
+    cfg = TrainOptions(
         steps=1200,
         random_steps=100,
         updates_per_step=2,
@@ -71,7 +72,7 @@ class InterruptingToy(ToyPointEnv):
 
 
 def test_interrupt_and_resume_continue_the_same_run(tmp_path):
-    cfg = TrainConfig(
+    cfg = TrainOptions(
         steps=60, random_steps=10, eval_every=20, eval_episodes=3, checkpoint_every=20
     )
     hyper = {"batch_size": 8}
