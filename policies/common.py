@@ -80,34 +80,26 @@ def single(obs: dict[str, np.ndarray], cfg: NetConfig, device) -> ObsBatch:
     return to_obs_batch({k: v[None] for k, v in a.items()}, device)
 
 
+NOWHERE = GROUNDING == "none"  # (K,) the primitives whose location is ignored
+
+
+def _pair_mask(is_obj, valid, xp):
+    """is_obj (..., N), valid (..., K) -> (..., N, K), for xp = numpy or torch."""
+    point0 = xp.zeros_like(is_obj)
+    point0[..., 0] = True
+    column = {"object": is_obj, "background": ~is_obj, "none": point0}
+    return xp.stack([column[g] for g in GROUNDING], -1) & valid[..., None, :]
+
+
 def pair_mask(ob: ObsBatch) -> torch.Tensor:
     """(B, N, K) admissible (point, primitive) pairs: valid primitive, matching grounding; the
     primitives grounded nowhere get one entry (point 0) so that they are not counted N times."""
-    b, n = ob.is_obj.shape
-    m = torch.zeros(b, n, K, dtype=torch.bool, device=ob.pos.device)
-    for k in range(K):
-        if GROUNDING[k] == "object":
-            m[:, :, k] = ob.is_obj
-        elif GROUNDING[k] == "background":
-            m[:, :, k] = ~ob.is_obj
-        else:
-            m[:, 0, k] = True
-    return m & ob.valid[:, None, :]
+    return _pair_mask(ob.is_obj, ob.valid, torch)
 
 
 def pair_mask_np(obs: dict[str, np.ndarray]) -> np.ndarray:
     """`pair_mask` of one raw observation, in numpy (N, K)."""
-    is_obj = obs["mask"] > 0.5
-    valid = obs["valid_primitives"].astype(bool)
-    m = np.zeros((len(is_obj), K), bool)
-    for k in range(K):
-        if GROUNDING[k] == "object":
-            m[:, k] = is_obj
-        elif GROUNDING[k] == "background":
-            m[:, k] = ~is_obj
-        else:
-            m[0, k] = True
-    return m & valid[None, :]
+    return _pair_mask(obs["mask"] > 0.5, obs["valid_primitives"].astype(bool), np)
 
 
 def masked_softmax_expectation(q: torch.Tensor, mask: torch.Tensor, beta: float) -> torch.Tensor:
@@ -146,6 +138,26 @@ def sample_masked(
     logits = (s[m] / beta).cpu().numpy()
     p = np.exp(logits - logits.max())
     return int(allowed[rng.choice(len(allowed), p=p / p.sum())])
+
+
+def sample_logits(
+    logits: np.ndarray,
+    allowed: np.ndarray,
+    scale: float,
+    epsilon: float,
+    rng: np.random.Generator,
+    greedy: bool,
+) -> int:
+    """A primitive from logits (K,) over the `allowed` ones: argmax when greedy; else
+    epsilon-uniform, otherwise a draw from softmax(scale * logits)."""
+    idx = np.flatnonzero(allowed)
+    if greedy:
+        return int(idx[np.argmax(logits[idx])])
+    if epsilon > 0 and rng.random() < epsilon:
+        return int(rng.choice(idx))
+    z = scale * logits[idx]
+    p = np.exp(z - z.max())
+    return int(idx[rng.choice(len(idx), p=p / p.sum())])
 
 
 def snap_location(loc: np.ndarray, k: int, obs: dict[str, np.ndarray]) -> int:

@@ -14,11 +14,13 @@ from torch import nn
 
 from policies.common import (
     N_FEATS,
+    NOWHERE,
     K,
     TD3Agent,
     masked_softmax_expectation,
     pair_mask,
     pair_mask_np,
+    sample_logits,
     sample_masked,
     single,
 )
@@ -84,13 +86,6 @@ class HacmanLogit(TD3Agent):
         m = _point_mask(ob).float()
         return (q * m).sum(1) / m.sum(1).clamp(min=1)
 
-    def _primitive(self, logits: np.ndarray, allowed: np.ndarray, greedy: bool) -> int:
-        z = np.where(allowed, LOGIT_SCALE * logits, -np.inf)
-        if greedy:
-            return int(np.argmax(z))
-        p = np.exp(z - z.max())
-        return int(self.rng.choice(K, p=p / p.sum()))
-
     @torch.no_grad()
     def act(self, obs, explore: bool):
         ob = single(obs, self.cfg, self.device)
@@ -107,8 +102,12 @@ class HacmanLogit(TD3Agent):
         ai = a[0, i].cpu().numpy()
         if explore:
             ai = np.clip(ai + self.rng.normal(0, self.hp.action_noise, A_DIM), -1, 1)
-        allowed = pair_mask_np(obs)[i] | (pair_mask_np(obs).any(0) & _nowhere())
-        k = self._primitive(ai[K * PARAM_DIM :], allowed, greedy=not explore)
+        pm = pair_mask_np(obs)
+        allowed = pm[i] | (pm.any(0) & NOWHERE)
+        # the primitive is drawn from the point's logits (no epsilon: that is the location's)
+        k = sample_logits(
+            ai[K * PARAM_DIM :], allowed, LOGIT_SCALE, 0.0, self.rng, greedy=not explore
+        )
         params = ai[k * PARAM_DIM : (k + 1) * PARAM_DIM].astype(np.float32)
         return {"primitive": k, "point": int(i), "params": params}, ai.astype(np.float32)
 
@@ -116,14 +115,7 @@ class HacmanLogit(TD3Agent):
         pm = pair_mask_np(obs)
         pts = np.flatnonzero(pm.any(1))
         i = int(self.rng.choice(pts))
-        allowed = np.flatnonzero(pm[i] | (pm.any(0) & _nowhere()))
+        allowed = np.flatnonzero(pm[i] | (pm.any(0) & NOWHERE))
         k = int(self.rng.choice(allowed))
         ai = self.rng.uniform(-1, 1, A_DIM).astype(np.float32)
         return {"primitive": k, "point": i, "params": ai[k * PARAM_DIM : (k + 1) * PARAM_DIM]}, ai
-
-
-def _nowhere() -> np.ndarray:
-    """Primitives grounded nowhere are usable at any point."""
-    from policies.common import GROUNDING
-
-    return GROUNDING == "none"

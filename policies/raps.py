@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from policies.common import K, TD3Agent, single, snap_location
+from policies.common import K, TD3Agent, sample_logits, single, snap_location
 from policies.pdqn import X_DIM, GlobalActor, GlobalCritic
 from sgmp_bench.primitives import PARAM_DIM
 
@@ -35,14 +35,9 @@ class RAPS(TD3Agent):
         return self.critic.q(self.critic.features(ob), self.actor(ob), 0)[:, 0]
 
     def _primitive(self, logits: np.ndarray, valid: np.ndarray, explore: bool) -> int:
-        allowed = np.flatnonzero(valid)
-        if not explore:
-            return int(allowed[np.argmax(logits[allowed])])
-        if self.rng.random() < self.hp.epsilon:
-            return int(self.rng.choice(allowed))
-        z = LOGIT_SCALE * logits[allowed]
-        p = np.exp(z - z.max())
-        return int(allowed[self.rng.choice(len(allowed), p=p / p.sum())])
+        return sample_logits(
+            logits, valid, LOGIT_SCALE, self.hp.epsilon, self.rng, greedy=not explore
+        )
 
     @torch.no_grad()
     def act(self, obs, explore: bool):
