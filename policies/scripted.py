@@ -33,7 +33,20 @@ def relative_yaw(r_from: np.ndarray, r_to: np.ndarray) -> float:
     return math.atan2(r[1, 0], r[0, 0])
 
 
+# The other tasks' oracles, by task id (lazy "module:Class", like the registry).
+TASK_ORACLES = {
+    "LiftCube-v0": "policies.oracles:LiftCubeOracle",
+    "StackCube-v0": "policies.oracles:StackCubeOracle",
+    "PegInsertion-v0": "policies.oracles:PegInsertionOracle",
+    "PickPlace-v0": "policies.oracles:PickPlaceOracle",
+    "Door-v0": "policies.oracles:DoorOracle",
+}
+
+
 class ScriptedPolicy:
+    """The scripted solution of whichever task the env runs (DoubleBin here, the rest in
+    `policies.oracles`)."""
+
     name = "scripted"
 
     def __init__(self, seed: int = 0, place_clearance: float = 0.004, poke_max_error: float = 0.03):
@@ -41,12 +54,27 @@ class ScriptedPolicy:
         self.poke_max_error = poke_max_error
         self.motion = MotionConfig()
         self._last = None
+        self._oracles: dict[str, object] = {}
 
     def reset(self, seed: int | None = None) -> None:
         self._last = None
+        for o in self._oracles.values():
+            o.reset()
+
+    def _oracle(self, task_id: str):
+        if task_id not in self._oracles:
+            import importlib
+
+            if task_id not in TASK_ORACLES:
+                raise KeyError(f"no scripted solution for task {task_id!r}")
+            module, _, cls = TASK_ORACLES[task_id].partition(":")
+            self._oracles[task_id] = getattr(importlib.import_module(module), cls)()
+        return self._oracles[task_id]
 
     def act(self, obs, env):
         env = env.unwrapped
+        if env.task.id != "DoubleBin-v0":
+            return self._oracle(env.task.id).act(obs, env)
         pose = object_pose(env.backend, env.object.name)
         goal = env.task.goal
         mask = obs["mask"] > 0.5

@@ -51,7 +51,16 @@ class Backend(Protocol):
         ...
 
     def get_object_pose(self, name: str) -> tuple[np.ndarray, np.ndarray]:
-        """World position (3,) and orientation quaternion (4,) (w, x, y, z) of an object frame."""
+        """World position (3,) and orientation quaternion (4,) (w, x, y, z) of an object frame, or
+        of an articulation link's frame (an articulation's name means its first link)."""
+        ...
+
+    def joint_position(self, link: str) -> float:
+        """Angle (radians) of the joint that moves articulation link `link`."""
+        ...
+
+    def set_joint_position(self, link: str, q: float) -> None:
+        """Teleport that joint to angle `q` with zero velocity."""
         ...
 
     def set_object_pose(self, name: str, pos: np.ndarray, quat: np.ndarray) -> None:
@@ -59,8 +68,9 @@ class Backend(Protocol):
         ...
 
     def in_contact(self, a: str, b: str) -> bool:
-        """Whether two named bodies touch now. Names: an object's name, 'left_pad', 'right_pad',
-        'hand' (any hand geometry), 'table', 'bin0', 'bin1'."""
+        """Whether two named bodies touch now. Names: an object's name, an articulation's (any of
+        its links) or a link's, 'left_pad', 'right_pad', 'hand' (any hand geometry), 'table',
+        a bin's name."""
         ...
 
     def render(self, camera: CameraSpec) -> tuple[np.ndarray, np.ndarray]:

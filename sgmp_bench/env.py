@@ -86,21 +86,32 @@ class SgmpEnv(gym.Env):
         motion: MotionConfig | None = None,
     ):
         self.task = registry.resolve("task", task)(**(task_options or {}))
-        self.scene = self.task.scene(default_rig(camera_size, camera_size))
+        self.cameras = default_rig(camera_size, camera_size)
         self.backend_name = backend
-        self.backend = registry.resolve("backend", backend)(self.scene)
+        self._backend_cls = registry.resolve("backend", backend)
         self.pc_cfg = PointCloudConfig(n_object=n_object_points, n_background=n_background_points)
-        self.executor = PrimitiveExecutor(self.backend, self.scene, motion)
+        self.motion = motion
         self.invalid_penalty = float(invalid_penalty)
-        self.object = self.task.object
         self.n_points = n_object_points + n_background_points
         self.observation_space = observation_space(self.n_points)
         self.action_space = action_space(self.n_points)
-        self.executor.reset()
-        self._initial_state = self.backend.save_state()
+        self.backend = None
+        self._build(self.task.scene(self.cameras))
         self._cloud: PointCloud | None = None
         self._steps = 0
         self.grasped = False
+
+    def _build(self, scene) -> None:
+        """(Re)build the engine for `scene`: at construction, and at a reset whose sampled
+        episode changes the scene itself (another object or scale)."""
+        if self.backend is not None:
+            self.backend.close()
+        self.scene = scene
+        self.backend = self._backend_cls(scene)
+        self.executor = PrimitiveExecutor(self.backend, scene, self.motion)
+        self.object = self.task.object
+        self.executor.reset()
+        self._initial_state = self.backend.save_state()
 
     # ---- observation -------------------------------------------------------------------------
     def _observe(self) -> dict[str, np.ndarray]:
@@ -113,7 +124,8 @@ class SgmpEnv(gym.Env):
         obj = cloud.is_object
         if cloud.n_object_observed:
             pose = object_pose(self.backend, self.object.name)
-            flow[obj] = goal_flow(cloud.points[obj].astype(np.float64), pose, self.task.goal)
+            goal = self.task.goal_pose(self.backend)
+            flow[obj] = goal_flow(cloud.points[obj].astype(np.float64), pose, goal)
         return {
             "points": cloud.points,
             "normals": cloud.normals,
@@ -125,14 +137,19 @@ class SgmpEnv(gym.Env):
     # ---- gymnasium API -----------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
-        self.backend.restore_state(self._initial_state)
-        self.executor.reset()
+        self.task.sample(self.np_random)
+        scene = self.task.scene(self.cameras)
+        if scene != self.scene:
+            self._build(scene)
+        else:
+            self.backend.restore_state(self._initial_state)
+            self.executor.reset()
         self.task.reset(self.backend, self.scene, self.np_random)
         self._steps = 0
         self.grasped = is_grasped(self.backend, self.object)
         obs = self._observe()
-        pose = object_pose(self.backend, self.object.name)
-        return obs, {"distance": self.task.distance(pose), "success": self.task.success(pose)}
+        out = self.task.evaluate(self.backend, self.grasped)
+        return obs, {"distance": out.distance, "success": out.success}
 
     def _parse(self, action) -> tuple[int, int, np.ndarray]:
         if isinstance(action, dict):
@@ -190,21 +207,21 @@ class SgmpEnv(gym.Env):
                 info["physics_steps"] = res.physics_steps
                 info["notes"] = res.notes
                 self.grasped = res.grasped
-            pose = object_pose(self.backend, self.object.name)
+            object_pose(self.backend, self.object.name)  # raises if the engine blew up
             obs = self._observe()
+            out = self.task.evaluate(self.backend, self.grasped)
         except SimulationError as exc:
             info.update(
                 sim_error=str(exc), success=False, distance=float("nan"), grasped=self.grasped
             )
             obs = self._last_obs_or_zeros()
             return obs, -1.0, True, False, info
-        dist = self.task.distance(pose)
-        success = dist < self.task.cfg.success_threshold
-        reward = -dist - penalty
+        success = out.success
+        reward = out.reward - penalty
         truncated = self._steps >= self.task.episode_length and not success
         info.update(
             success=success,
-            distance=dist,
+            distance=out.distance,
             grasped=self.grasped,
             object_visible=self._cloud.n_object_observed > 0,
         )

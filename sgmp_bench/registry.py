@@ -67,6 +67,11 @@ register("backend", "mujoco", "backends.mujoco:MujocoBackend", requires=("mujoco
 register("backend", "pybullet", "backends.pybullet:PybulletBackend", requires=("pybullet==3.2.7",))
 register("backend", "sapien", "backends.sapien:SapienBackend", requires=("sapien==3.0.3",))
 register("task", "DoubleBin-v0", "sgmp_bench.tasks.doublebin:DoubleBinTask", tags=("goal_pose",))
+register("task", "LiftCube-v0", "sgmp_bench.tasks.lift_cube:LiftCubeTask")
+register("task", "StackCube-v0", "sgmp_bench.tasks.stack_cube:StackCubeTask", tags=("goal_pose",))
+register("task", "PegInsertion-v0", "sgmp_bench.tasks.peg_insertion:PegInsertionTask")
+register("task", "PickPlace-v0", "sgmp_bench.tasks.pick_place:PickPlaceTask", tags=("goal_pose",))
+register("task", "Door-v0", "sgmp_bench.tasks.door:DoorTask")
 register("policy", "random", "policies.random:RandomPolicy")
 register("policy", "scripted", "policies.scripted:ScriptedPolicy")
 for _name, _target in (

@@ -79,6 +79,42 @@ class ObjectSpec:
 
 
 @dataclass(frozen=True)
+class LinkSpec:
+    """One moving link of an articulation, on a revolute joint to its parent.
+
+    The link frame is the joint frame: at q = 0 its origin is `joint_pos` in the parent's frame
+    and its axes are the parent's (no rest rotation). `boxes` are in the link frame. The joint
+    turns by q about `axis` (a unit vector, parent frame), within `limits` (radians)."""
+
+    name: str
+    parent: str | None  # None: the articulation's fixed base
+    joint_pos: Vec3
+    axis: Vec3
+    boxes: tuple[BoxSpec, ...]
+    mass: float = 0.5
+    limits: tuple[float, float] = (-math.pi, math.pi)
+    damping: float = 0.1  # N m s / rad
+    friction: float = 1.0
+
+
+@dataclass(frozen=True)
+class ArticulationSpec:
+    """A fixed-base chain or tree of revolute links (a door and its handle). Its base frame is at
+    `pos` with the world's orientation; links are listed parents first. All links share one
+    segmentation label; an articulation's pose is its first link's."""
+
+    name: str
+    pos: Vec3
+    links: tuple[LinkSpec, ...]
+
+    def link(self, name: str) -> LinkSpec:
+        for link in self.links:
+            if link.name == name:
+                return link
+        raise KeyError(f"articulation {self.name!r} has no link {name!r}")
+
+
+@dataclass(frozen=True)
 class BinSpec:
     """An open box on the table: inner size (x, y, height), wall thickness, centre on the table."""
 
@@ -207,23 +243,35 @@ class SceneSpec:
     hand: HandSpec = field(default_factory=HandSpec)
     cameras: tuple[CameraSpec, ...] = ()
     physics: PhysicsSpec = field(default_factory=PhysicsSpec)
+    fixtures: tuple[BoxSpec, ...] = ()  # further static world-frame boxes (a door frame, ...)
+    articulations: tuple[ArticulationSpec, ...] = ()
 
     def static_boxes(self) -> tuple[BoxSpec, ...]:
-        """Table and bins as world-frame boxes."""
+        """Table, bins and fixtures as world-frame boxes."""
         tx, ty, tz = self.table_size
         table = BoxSpec("table", (tx, ty, tz), (0.0, 0.0, -tz / 2))
-        return (table,) + tuple(b for bn in self.bins for b in bn.boxes())
+        return (table,) + tuple(b for bn in self.bins for b in bn.boxes()) + self.fixtures
 
     def static_label(self, box_name: str) -> int:
         return SEG_TABLE if box_name == "table" else SEG_BIN
 
     def object_label(self, name: str) -> int:
+        """Segmentation label of an object, an articulation or one of its links."""
         for k, o in enumerate(self.objects):
             if o.name == name:
                 return SEG_OBJECT + k
-        raise KeyError(
-            f"no object named {name!r} in the scene; have {[o.name for o in self.objects]}"
-        )
+        for j, a in enumerate(self.articulations):
+            if a.name == name or any(link.name == name for link in a.links):
+                return SEG_OBJECT + len(self.objects) + j
+        have = [o.name for o in self.objects] + [a.name for a in self.articulations]
+        raise KeyError(f"no object named {name!r} in the scene; have {have}")
+
+    def articulation_of(self, link_name: str) -> ArticulationSpec | None:
+        """The articulation that has a link named `link_name`, or None."""
+        for a in self.articulations:
+            if any(link.name == link_name for link in a.links):
+                return a
+        return None
 
     def camera(self, name: str) -> CameraSpec:
         for c in self.cameras:

@@ -1,13 +1,29 @@
-"""What every task shares: pose maths on model points, settling, and sanity checks."""
+"""What every task shares: the task contract, pose maths on model points, settling, checks.
+
+A task is one object per module under `sgmp_bench.tasks`, registered with a versioned id. The
+environment talks to it only through `Task` (below):
+
+  sample(rng)                  draw episode-level variation that changes the scene itself
+                               (which object, its scale) before the backend is (re)built
+  scene(cameras) -> SceneSpec  the world of the current episode
+  reset(backend, scene, rng)   place everything from the episode RNG and fix the goal
+  goal_pose(backend) -> Pose   the object's goal (goal flow); the current pose when the task
+                               has none (the paper's convention, e.g. for Door)
+  evaluate(backend, grasped)   reward (non-positive, 0 at success), success, distance to success
+
+`object` is the manipulated object: its points form the observation's object mask, and the
+primitives' grasped state and move distances refer to it.
+"""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 
 from sgmp_bench.backend import Backend, SimulationError
-from sgmp_bench.spec import quat_to_matrix
+from sgmp_bench.spec import CameraSpec, ObjectSpec, SceneSpec, quat_to_matrix
 
 WORLD_LIMIT = 2.0  # metres from the origin; beyond it an object has left the world
 
@@ -24,6 +40,45 @@ class Pose:
     def inverse_apply(self, world: np.ndarray) -> np.ndarray:
         """World points (M, 3) -> object frame."""
         return (world - self.pos) @ quat_to_matrix(self.quat)
+
+
+@dataclass(frozen=True)
+class Outcome:
+    """What a task says about the state after a step."""
+
+    reward: float  # non-positive; 0 at success
+    success: bool
+    distance: float  # task-specific distance to success (metres, radians...); 0 when solved
+
+
+@runtime_checkable
+class Task(Protocol):
+    id: str
+    object: ObjectSpec
+
+    @property
+    def episode_length(self) -> int: ...
+
+    def sample(self, rng: np.random.Generator) -> None: ...
+
+    def scene(self, cameras: tuple[CameraSpec, ...]) -> SceneSpec: ...
+
+    def reset(self, backend: Backend, scene: SceneSpec, rng: np.random.Generator) -> Pose: ...
+
+    def goal_pose(self, backend: Backend) -> Pose: ...
+
+    def evaluate(self, backend: Backend, grasped: bool) -> Outcome: ...
+
+
+class TaskBase:
+    """Defaults for the optional parts of the contract."""
+
+    def sample(self, rng: np.random.Generator) -> None:
+        """Nothing in the scene varies per episode."""
+
+    def goal_pose(self, backend: Backend) -> Pose:
+        """No goal pose: the goal is the current pose, so the goal flow is zero."""
+        return object_pose(backend, self.object.name)  # type: ignore[attr-defined]
 
 
 def object_pose(backend: Backend, name: str) -> Pose:

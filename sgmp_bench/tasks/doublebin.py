@@ -18,7 +18,7 @@ from scipy.spatial.transform import Rotation
 from sgmp_bench.backend import Backend
 from sgmp_bench.objects import get_object, surface_points
 from sgmp_bench.spec import CameraSpec, ObjectSpec, SceneSpec, quat_mul, yaw_quat
-from sgmp_bench.tasks.base import Pose, mean_distance, object_pose, settle
+from sgmp_bench.tasks.base import Outcome, Pose, TaskBase, mean_distance, object_pose, settle
 
 GoalMode = Literal["se2", "se3"]
 
@@ -34,7 +34,7 @@ class DoubleBinConfig:
     n_model_points: int = 256
 
 
-class DoubleBinTask:
+class DoubleBinTask(TaskBase):
     """Reset distribution, goal, reward and success of DoubleBin-v0."""
 
     id = "DoubleBin-v0"
@@ -114,6 +114,14 @@ class DoubleBinTask:
 
     def success(self, pose: Pose) -> bool:
         return self.distance(pose) < self.cfg.success_threshold
+
+    def goal_pose(self, backend: Backend) -> Pose:
+        assert self.goal is not None, "reset() first"
+        return self.goal
+
+    def evaluate(self, backend: Backend, grasped: bool) -> Outcome:
+        d = self.distance(object_pose(backend, self.object.name))
+        return Outcome(-d, d < self.cfg.success_threshold, d)
 
 
 def _random_quat(rng: np.random.Generator) -> np.ndarray:
