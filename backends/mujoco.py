@@ -25,6 +25,7 @@ from scipy.spatial import ConvexHull  # noqa: E402
 from sgmp_bench.camera import camera_to_world, opencv_to_opengl_rotation  # noqa: E402
 from sgmp_bench.spec import (  # noqa: E402
     SEG_HAND,
+    ArticulationSpec,
     BoxSpec,
     CameraSpec,
     SceneSpec,
@@ -75,11 +76,22 @@ class MujocoBackend:
             jid = m.joint(o.name + "_free").id
             self._obj_q[o.name] = m.jnt_qposadr[jid]
             self._obj_d[o.name] = m.jnt_dofadr[jid]
+        self._link_body = {}
+        self._link_joint = {}
+        for art in scene.articulations:
+            for link in art.links:
+                self._link_body[link.name] = m.body(link.name).id
+                self._link_joint[link.name] = m.joint(link.name + "_joint").id
+            self._link_body.setdefault(art.name, self._link_body[art.links[0].name])
         self._group_masks = {}
         for gname, ids in self._collect_groups().items():
             mask = np.zeros(m.ngeom, dtype=bool)
             mask[ids] = True
             self._group_masks[gname] = mask
+        for art in scene.articulations:  # an articulation's name means all its links
+            self._group_masks[art.name] = np.any(
+                [self._group_masks[link.name] for link in art.links], axis=0
+            )
         self._seg_lut = self._segmentation_lut()
         self._renderers: dict[tuple[int, int], mujoco.Renderer] = {}
         self._scene_opt = mujoco.MjvOption()
@@ -90,6 +102,7 @@ class MujocoBackend:
         ph = scene.physics
         spec = mujoco.MjSpec()
         spec.modelname = "sgmp_scene"
+        spec.compiler.degree = False  # joint ranges are radians, as everywhere in the core
         spec.option.timestep = ph.timestep
         spec.option.gravity = list(ph.gravity)
         spec.option.iterations = ph.solver_iterations
@@ -129,6 +142,8 @@ class MujocoBackend:
                     condim=4,
                     margin=ph.contact_margin,
                 )
+        for art in scene.articulations:
+            self._add_articulation(world, art, ph.contact_margin)
         for cam in scene.cameras:
             t = camera_to_world(cam)
             r_gl = t[:3, :3] @ opencv_to_opengl_rotation()
@@ -139,6 +154,30 @@ class MujocoBackend:
                 fovy=cam.fovy_deg,
             )
         return spec
+
+    @staticmethod
+    def _add_articulation(world, art: ArticulationSpec, margin: float) -> None:
+        bodies = {}
+        for link in art.links:
+            parent = world if link.parent is None else bodies[link.parent]
+            pos = np.asarray(link.joint_pos, float)
+            if link.parent is None:
+                pos = pos + np.asarray(art.pos, float)
+            body = parent.add_body(name=link.name, pos=list(pos))
+            body.add_joint(
+                name=link.name + "_joint",
+                type=mujoco.mjtJoint.mjJNT_HINGE,
+                axis=list(link.axis),
+                range=list(link.limits),
+                limited=mujoco.mjtLimited.mjLIMITED_TRUE,
+                damping=link.damping,
+            )
+            vols = [float(np.prod(b.size)) for b in link.boxes]
+            for b, v in zip(link.boxes, vols, strict=True):
+                _add_box(
+                    body, b, link.friction, mass=link.mass * v / sum(vols), condim=4, margin=margin
+                )
+            bodies[link.name] = body
 
     def _add_hand(self, spec: mujoco.MjSpec, scene: SceneSpec) -> None:
         h = scene.hand
@@ -203,7 +242,7 @@ class MujocoBackend:
         lut[: self.model.ngeom][self._group_masks["hand"]] = SEG_HAND
         for box in self.scene.static_boxes():
             lut[self.model.geom(box.name).id] = self.scene.static_label(box.name)
-        for o in self.scene.objects:
+        for o in self.scene.objects + self.scene.articulations:
             lut[: self.model.ngeom][self._group_masks[o.name]] = self.scene.object_label(o.name)
         return lut
 
@@ -239,9 +278,21 @@ class MujocoBackend:
         mujoco.mj_forward(self.model, self.data)
 
     def get_object_pose(self, name: str) -> tuple[np.ndarray, np.ndarray]:
+        if name in self._link_body:
+            b = self._link_body[name]
+            return self.data.xpos[b].copy(), self.data.xquat[b].copy()
         a = self._obj_q[name]
         q = self.data.qpos
         return q[a : a + 3].copy(), q[a + 3 : a + 7].copy()
+
+    def joint_position(self, link: str) -> float:
+        return float(self.data.qpos[self.model.jnt_qposadr[self._link_joint[link]]])
+
+    def set_joint_position(self, link: str, q: float) -> None:
+        j = self._link_joint[link]
+        self.data.qpos[self.model.jnt_qposadr[j]] = q
+        self.data.qvel[self.model.jnt_dofadr[j]] = 0.0
+        mujoco.mj_forward(self.model, self.data)
 
     def set_object_pose(self, name: str, pos: np.ndarray, quat: np.ndarray) -> None:
         a, d = self._obj_q[name], self._obj_d[name]

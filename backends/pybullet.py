@@ -17,7 +17,7 @@ from pybullet_utils import bullet_client
 from scipy.spatial import ConvexHull
 
 from sgmp_bench.camera import camera_to_world
-from sgmp_bench.spec import SEG_HAND, BoxSpec, CameraSpec, SceneSpec
+from sgmp_bench.spec import SEG_HAND, ArticulationSpec, BoxSpec, CameraSpec, SceneSpec
 
 # link indices of the hand multibody (base = -1 is fixed at the world origin)
 _X, _Y, _Z, _YAW, _LEFT, _LEFT_PAD, _RIGHT, _RIGHT_PAD = range(8)
@@ -79,6 +79,15 @@ class PybulletBackend:
             self._objects[o.name] = bid
             self._label_of[bid] = scene.object_label(o.name)
             self._group[o.name] = [(bid, None)]
+        self._links: dict[str, tuple[int, int]] = {}  # link or articulation -> (body, link)
+        for art in scene.articulations:
+            bid = self._articulation(art, ph.contact_margin)
+            self._label_of[bid] = scene.object_label(art.name)
+            self._group[art.name] = [(bid, None)]
+            for i, link in enumerate(art.links):
+                self._links[link.name] = (bid, i)
+                self._group[link.name] = [(bid, i)]
+            self._links.setdefault(art.name, (bid, 0))
         self.hand_id = self._hand(scene)
         self._label_of[self.hand_id] = SEG_HAND
         self._group["hand"] = [(self.hand_id, None)]
@@ -178,6 +187,56 @@ class PybulletBackend:
                 restitution=0.0,
                 collisionMargin=margin,
             )
+        return bid
+
+    def _articulation(self, art: ArticulationSpec, margin: float) -> int:
+        """A fixed, shapeless base at `art.pos` and one revolute link per LinkSpec; the link
+        frame is the joint frame, so link positions are the joint origins."""
+        p = self.p
+        index = {link.name: i for i, link in enumerate(art.links)}
+        cols, viss, coms = [], [], []
+        for link in art.links:
+            col, vis = self._box_shapes(link.boxes)
+            vols = np.array([np.prod(b.size) for b in link.boxes])
+            centres = np.array([b.pos for b in link.boxes], float)
+            cols.append(col)
+            viss.append(vis)
+            coms.append((vols @ centres / vols.sum()).tolist())
+        n = len(art.links)
+        bid = p.createMultiBody(
+            baseMass=0.0,
+            baseCollisionShapeIndex=-1,
+            baseVisualShapeIndex=-1,
+            basePosition=list(art.pos),
+            baseOrientation=[0, 0, 0, 1],
+            linkMasses=[link.mass for link in art.links],
+            linkCollisionShapeIndices=cols,
+            linkVisualShapeIndices=viss,
+            linkPositions=[list(link.joint_pos) for link in art.links],
+            linkOrientations=[[0, 0, 0, 1]] * n,
+            linkInertialFramePositions=coms,
+            linkInertialFrameOrientations=[[0, 0, 0, 1]] * n,
+            linkParentIndices=[0 if k.parent is None else index[k.parent] + 1 for k in art.links],
+            linkJointTypes=[pb.JOINT_REVOLUTE] * n,
+            linkJointAxis=[list(link.axis) for link in art.links],
+        )
+        for i, link in enumerate(art.links):
+            lo, hi = link.limits
+            p.changeDynamics(
+                bid,
+                i,
+                lateralFriction=link.friction,
+                spinningFriction=0.005,
+                restitution=0.0,
+                collisionMargin=margin,
+                jointLowerLimit=lo,
+                jointUpperLimit=hi,
+                jointDamping=link.damping,
+                linearDamping=0.0,
+                angularDamping=0.0,
+            )
+            # PyBullet drives every joint with a velocity motor by default; switch it off
+            p.setJointMotorControl2(bid, i, pb.VELOCITY_CONTROL, targetVelocity=0.0, force=0.0)
         return bid
 
     def _hand(self, scene: SceneSpec) -> int:
@@ -299,8 +358,17 @@ class PybulletBackend:
         self.set_hand_target(pose, width)
 
     def get_object_pose(self, name: str) -> tuple[np.ndarray, np.ndarray]:
+        if name in self._links:
+            state = self.p.getLinkState(*self._links[name], computeForwardKinematics=True)
+            return np.array(state[4]), _wxyz(state[5])
         pos, orn = self.p.getBasePositionAndOrientation(self._objects[name])
         return np.array(pos), _wxyz(orn)
+
+    def joint_position(self, link: str) -> float:
+        return float(self.p.getJointState(*self._links[link])[0])
+
+    def set_joint_position(self, link: str, q: float) -> None:
+        self.p.resetJointState(*self._links[link], float(q), 0.0)
 
     def set_object_pose(self, name: str, pos: np.ndarray, quat: np.ndarray) -> None:
         q = np.asarray(quat, float)

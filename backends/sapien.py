@@ -25,7 +25,14 @@ import sapien  # noqa: E402
 from scipy.spatial import ConvexHull  # noqa: E402
 
 from sgmp_bench.camera import camera_to_world  # noqa: E402
-from sgmp_bench.spec import SEG_HAND, BoxSpec, CameraSpec, SceneSpec, matrix_to_quat  # noqa: E402
+from sgmp_bench.spec import (  # noqa: E402
+    SEG_HAND,
+    ArticulationSpec,
+    BoxSpec,
+    CameraSpec,
+    SceneSpec,
+    matrix_to_quat,
+)
 
 _ALONG_X = sapien.Pose()
 _ALONG_Y = sapien.Pose(q=[math.cos(math.pi / 4), 0, 0, math.sin(math.pi / 4)])  # x -> y
@@ -37,6 +44,19 @@ _FINGERS = ("left_finger", "right_finger")
 
 def _pose(pos, quat=(1.0, 0.0, 0.0, 0.0)) -> sapien.Pose:
     return sapien.Pose(p=np.asarray(pos, np.float32), q=np.asarray(quat, np.float32))
+
+
+def _x_to(axis) -> sapien.Pose:
+    """A rotation taking the x axis onto the unit vector `axis`."""
+    a = np.asarray(axis, float)
+    a = a / np.linalg.norm(a)
+    x = np.array([1.0, 0.0, 0.0])
+    c = float(x @ a)
+    if c < -1 + 1e-9:
+        return sapien.Pose(q=[0.0, 0.0, 0.0, 1.0])  # half turn about z
+    v = np.cross(x, a)
+    q = np.r_[1.0 + c, v]
+    return sapien.Pose(q=(q / np.linalg.norm(q)).astype(np.float32))
 
 
 class SapienBackend:
@@ -72,6 +92,10 @@ class SapienBackend:
             self._objects[o.name] = body
             self._label_of[ent.per_scene_id] = scene.object_label(o.name)
             self._group[o.name] = {ent.name}
+        self._arts: dict[str, tuple[sapien.physx.PhysxArticulation, int]] = {}  # link -> (art, q)
+        self._link_entity: dict[str, sapien.Entity] = {}
+        for art in scene.articulations:
+            self._build_articulation(art)
         self._build_hand(scene)
         self._cams = {c.name: self._add_camera(c) for c in scene.cameras}
         self._targets = np.r_[scene.hand.home, scene.hand.finger_range]
@@ -142,6 +166,52 @@ class SapienBackend:
         ent.set_pose(_pose([0, 0, 0.5]))
         self.s.add_entity(ent)
         return ent, body
+
+    def _build_articulation(self, art: ArticulationSpec) -> None:
+        ab = self.s.create_articulation_builder()
+        root = ab.create_link_builder()
+        root.set_name(art.name + "_base")
+        builders = {}
+        for link in art.links:
+            lb = ab.create_link_builder(root if link.parent is None else builders[link.parent])
+            lb.set_name(link.name)
+            lb.set_joint_name(link.name + "_joint")
+            frame = _x_to(link.axis)  # PhysX revolute joints turn about their frame's x axis
+            lb.set_joint_properties(
+                "revolute",
+                [list(link.limits)],
+                sapien.Pose(p=np.asarray(link.joint_pos, np.float32), q=frame.q),
+                frame,
+            )
+            vols = np.array([np.prod(b.size) for b in link.boxes])
+            density = link.mass / vols.sum()
+            for b in link.boxes:
+                g = _pose(b.pos, b.quat)
+                half = np.asarray(b.size) / 2
+                lb.add_box_collision(
+                    g, half, material=self._material(link.friction), density=float(density)
+                )
+                lb.add_box_visual(g, half)
+            builders[link.name] = lb
+        a = ab.build(fix_root_link=True)
+        a.set_root_pose(_pose(art.pos))
+        label = self.scene.object_label(art.name)
+        order = [j.name for j in a.get_active_joints()]
+        joints = {j.name: j for j in a.get_active_joints()}
+        for link in art.links:
+            self._arts[link.name] = (a, order.index(link.name + "_joint"))
+            # a damper: a drive with no stiffness and a zero velocity target
+            joints[link.name + "_joint"].set_drive_properties(0.0, link.damping, 1e4, "force")
+        self._arts.setdefault(art.name, self._arts[art.links[0].name])
+        names = set()
+        for lk in a.get_links():
+            self._label_of[lk.entity.per_scene_id] = label
+            self._link_entity[lk.entity.name] = lk.entity
+            if lk.entity.name != art.name + "_base":
+                names.add(lk.entity.name)
+                self._group[lk.entity.name] = {lk.entity.name}
+        self._group[art.name] = names
+        self._link_entity.setdefault(art.name, self._link_entity[art.links[0].name])
 
     def _build_hand(self, scene: SceneSpec) -> None:
         h = scene.hand
@@ -247,8 +317,20 @@ class SapienBackend:
         self.set_hand_target(pose, width)
 
     def get_object_pose(self, name: str) -> tuple[np.ndarray, np.ndarray]:
-        p = self._objects[name].entity.pose
+        ent = self._link_entity[name] if name in self._link_entity else self._objects[name].entity
+        p = ent.pose
         return np.asarray(p.p, float), np.asarray(p.q, float)
+
+    def joint_position(self, link: str) -> float:
+        a, i = self._arts[link]
+        return float(a.get_qpos()[i])
+
+    def set_joint_position(self, link: str, q: float) -> None:
+        a, i = self._arts[link]
+        qpos, qvel = a.get_qpos(), a.get_qvel()
+        qpos[i], qvel[i] = q, 0.0
+        a.set_qpos(qpos)
+        a.set_qvel(qvel)
 
     def set_object_pose(self, name: str, pos: np.ndarray, quat: np.ndarray) -> None:
         body = self._objects[name]
