@@ -66,21 +66,39 @@ class SapienBackend:
 
     def __init__(self, scene: SceneSpec):
         self.scene = scene
-        ph = scene.physics
         sapien.physx.set_scene_config(
-            gravity=np.asarray(ph.gravity, np.float32), enable_enhanced_determinism=True
+            gravity=np.asarray(scene.physics.gravity, np.float32),
+            enable_enhanced_determinism=True,
         )
-        sapien.physx.set_body_config(
+        self.s = sapien.Scene()
+        self._mat_cache: dict[float, sapien.physx.PhysxMaterial] = {}
+        self._cams: dict[str, tuple[CameraSpec, sapien.render.RenderCameraComponent]] = {}
+        self._populate(scene)
+
+    def rebuild(self, scene: SceneSpec) -> None:
+        """Swap in another scene (another object, randomised parameters) in place: everything but
+        the cameras is removed and built anew. Much cheaper than a new backend, whose first
+        render costs seconds of shader compilation."""
+        if scene.physics.gravity != self.scene.physics.gravity:
+            raise ValueError("rebuild cannot change gravity; build a new backend")
+        keep = {cam.entity for _, cam in self._cams.values()}
+        for ent in list(self.s.entities):
+            if ent not in keep:
+                self.s.remove_entity(ent)
+        self._populate(scene)
+
+    def _populate(self, scene: SceneSpec) -> None:
+        self.scene = scene
+        ph = scene.physics
+        sapien.physx.set_body_config(  # applies to the bodies built below
             solver_position_iterations=ph.solver_iterations, solver_velocity_iterations=1
         )
         # PhysX generates contacts within contact_offset; 2 mm keeps fast fingers from tunnelling
         self._offset = max(ph.contact_margin, 0.002)
         sapien.physx.set_shape_config(contact_offset=self._offset, rest_offset=0.0)
-        self.s = sapien.Scene()
         self.s.set_timestep(ph.timestep)
         self._label_of: dict[int, int] = {}  # entity per_scene_id -> segmentation label
         self._group: dict[str, set[str]] = {}  # contact group -> entity names
-        self._mat_cache: dict[float, sapien.physx.PhysxMaterial] = {}
         for box in scene.static_boxes():
             ent = self._build_static(box, ph.table_friction)
             self._label_of[ent.per_scene_id] = scene.static_label(box.name)
@@ -97,7 +115,7 @@ class SapienBackend:
         for art in scene.articulations:
             self._build_articulation(art)
         self._build_hand(scene)
-        self._cams = {c.name: self._add_camera(c) for c in scene.cameras}
+        self._place_cameras(scene.cameras)
         self._targets = np.r_[scene.hand.home, scene.hand.finger_range]
         self.teleport_hand(np.asarray(scene.hand.home), scene.hand.finger_range)
 
@@ -280,15 +298,34 @@ class SapienBackend:
         self._group["left_pad"] = {"left_pad"}
         self._group["right_pad"] = {"right_pad"}
 
-    def _add_camera(self, cam: CameraSpec):
-        c = self.s.add_camera(
-            cam.name, cam.width, cam.height, math.radians(cam.fovy_deg), cam.near, cam.far
-        )
-        t = camera_to_world(cam)
-        # SAPIEN camera entity axes: x forward, y left, z up = OpenCV (z, -x, -y)
-        r = np.stack([t[:3, 2], -t[:3, 0], -t[:3, 1]], axis=1)
-        c.entity.set_pose(_pose(t[:3, 3], matrix_to_quat(r)))
-        return c
+    def _place_cameras(self, cams: tuple[CameraSpec, ...]) -> None:
+        """Reuse a camera of the same name and intrinsics (only its pose may change)."""
+        for cam in cams:
+            old = self._cams.get(cam.name)
+            intrinsics = (cam.width, cam.height, cam.fovy_deg, cam.near, cam.far)
+            if (
+                old is None
+                or (
+                    old[0].width,
+                    old[0].height,
+                    old[0].fovy_deg,
+                    old[0].near,
+                    old[0].far,
+                )
+                != intrinsics
+            ):
+                if old is not None:
+                    self.s.remove_entity(old[1].entity)
+                c = self.s.add_camera(
+                    cam.name, cam.width, cam.height, math.radians(cam.fovy_deg), cam.near, cam.far
+                )
+            else:
+                c = old[1]
+            t = camera_to_world(cam)
+            # SAPIEN camera entity axes: x forward, y left, z up = OpenCV (z, -x, -y)
+            r = np.stack([t[:3, 2], -t[:3, 0], -t[:3, 1]], axis=1)
+            c.entity.set_pose(_pose(t[:3, 3], matrix_to_quat(r)))
+            self._cams[cam.name] = (cam, c)
 
     # ---- the protocol ------------------------------------------------------------------------
     @property
@@ -354,7 +391,7 @@ class SapienBackend:
 
     def render(self, camera: CameraSpec) -> tuple[np.ndarray, np.ndarray]:
         self.s.update_render()
-        cam = self._cams[camera.name]
+        _, cam = self._cams[camera.name]
         cam.take_picture()
         pos = cam.get_picture("Position")
         seg = cam.get_picture("Segmentation")

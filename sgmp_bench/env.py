@@ -104,10 +104,13 @@ class SgmpEnv(gym.Env):
     def _build(self, scene) -> None:
         """(Re)build the engine for `scene`: at construction, and at a reset whose sampled
         episode changes the scene itself (another object or scale)."""
-        if self.backend is not None:
-            self.backend.close()
+        if self.backend is not None and hasattr(self.backend, "rebuild"):
+            self.backend.rebuild(scene)  # engines whose fresh start is slow (SAPIEN's renderer)
+        else:
+            if self.backend is not None:
+                self.backend.close()
+            self.backend = self._backend_cls(scene)
         self.scene = scene
-        self.backend = self._backend_cls(scene)
         self.executor = PrimitiveExecutor(self.backend, scene, self.motion)
         self.object = self.task.object
         self.executor.reset()
