@@ -24,7 +24,7 @@ import yaml
 
 from sgmp_bench import __version__, registry
 from sgmp_bench.stats import wilson_interval
-from sgmp_bench.suite import Suite
+from sgmp_bench.suite import Suite, TaskEntry
 
 _VERSIONED = ("numpy", "mujoco", "pybullet", "sapien", "torch", "gymnasium", "open3d")
 
@@ -51,14 +51,16 @@ def write_json_atomic(path: Path, obj: Any) -> None:
     os.replace(tmp, path)
 
 
-def make_env(suite: Suite, backend: str):
+def make_env(suite: Suite, backend: str, entry: TaskEntry | None = None):
+    """The env of one of the suite's tasks (its only task by default) on `backend`."""
     from sgmp_bench.env import SgmpEnv
 
     o = suite.observation
+    entry = entry or suite.entries[0]
     return SgmpEnv(
-        task=suite.task,
+        task=entry.task,
         backend=backend,
-        task_options=dict(vars(suite.task_options)),
+        task_options=dict(entry.task_options),
         camera_size=o.camera_size,
         n_object_points=o.n_object_points,
         n_background_points=o.n_background_points,
@@ -261,12 +263,8 @@ def write_learning_curves(out_dir: Path, trained: dict[str, list]) -> None:
 def run_suite(
     suite: Suite, out_dir: Path, progress: bool = True, resume: bool = False
 ) -> dict[str, Any]:
-    """Train the suite's learning agents, then run every (backend, policy); write the run
+    """Train the suite's learning agents, then run every (task, backend, policy); write the run
     folder; return the summary."""
-    from tqdm import tqdm
-
-    from sgmp_bench.train import AgentPolicy
-
     out_dir.mkdir(parents=True, exist_ok=True)
     (out_dir / "suite.yaml").write_text(yaml.safe_dump(suite.to_dict(), sort_keys=False))
     trained = train_learning_agents(suite, out_dir, progress, resume)
@@ -277,46 +275,63 @@ def run_suite(
         "results": [],
     }
     cells: list[Cell] = []
+
+    def flush() -> None:
+        log.flush()
+        summary["results"] = [c.row() for c in cells]
+        write_json_atomic(out_dir / "summary.json", summary)
+
     with open(out_dir / "episodes.jsonl", "w") as log:
-        for backend in suite.backends:
-            env = make_env(suite, backend)
-            try:
-                for pname in suite.policies:
-                    if pname in trained:
-                        runs = [(s, AgentPolicy(a)) for s, a in trained[pname]]
-                        train_backend = suite.train.backend
-                    else:
-                        runs = [(None, registry.resolve("policy", pname)(seed=suite.seed))]
-                        train_backend = None
-                    cell = Cell(suite.task, backend, pname, train_backend)
-                    cells.append(cell)
-                    for train_seed, policy in runs:
-                        label = pname if train_seed is None else f"{pname}/s{train_seed}"
-                        bar = tqdm(
-                            range(suite.episodes),
-                            desc=f"{backend}/{label}",
-                            disable=not progress,
-                            file=sys.stderr,
+        for entry in suite.entries:
+            for backend in suite.backends:
+                env = make_env(suite, backend, entry)
+                try:
+                    for pname in suite.policies:
+                        _run_cell(
+                            suite, entry, env, backend, pname, trained, log, cells, flush, progress
                         )
-                        for ep in bar:
-                            rec = _episode_record(env, policy, suite.seed + ep)
-                            rec = {
-                                "task": suite.task,
-                                "backend": backend,
-                                "policy": pname,
-                                "train_backend": train_backend,
-                                "train_seed": train_seed,
-                                **rec,
-                            }
-                            cell.records.append(rec)
-                            log.write(json.dumps(rec) + "\n")
-                            log.flush()
-                            summary["results"] = [c.row() for c in cells]
-                            write_json_atomic(out_dir / "summary.json", summary)
-                            bar.set_postfix(success=f"{cell.row()['success_rate']:.2f}")
-            finally:
-                env.close()
+                finally:
+                    env.close()
     return summary
+
+
+def _run_cell(suite, entry, env, backend, pname, trained, log, cells, flush, progress=True):
+    """All episodes of one (task, backend, policy): every trained seed, or the scripted one.
+    Each episode is appended to `log` and `flush()` rewrites the summary after it."""
+    from tqdm import tqdm
+
+    from sgmp_bench.train import AgentPolicy
+
+    if pname in trained:
+        runs = [(s, AgentPolicy(a)) for s, a in trained[pname]]
+        train_backend = suite.train.backend
+    else:
+        runs = [(None, registry.resolve("policy", pname)(seed=suite.seed))]
+        train_backend = None
+    cell = Cell(entry.name, backend, pname, train_backend)
+    cells.append(cell)
+    for train_seed, policy in runs:
+        label = pname if train_seed is None else f"{pname}/s{train_seed}"
+        bar = tqdm(
+            range(suite.episodes),
+            desc=f"{entry.name}/{backend}/{label}",
+            disable=not progress,
+            file=sys.stderr,
+        )
+        for ep in bar:
+            rec = _episode_record(env, policy, suite.seed + ep)
+            rec = {
+                "task": entry.name,
+                "backend": backend,
+                "policy": pname,
+                "train_backend": train_backend,
+                "train_seed": train_seed,
+                **rec,
+            }
+            cell.records.append(rec)
+            log.write(json.dumps(rec) + "\n")
+            flush()
+            bar.set_postfix(success=f"{cell.row()['success_rate']:.2f}")
 
 
 def _episode_record(env, policy, seed: int) -> dict[str, Any]:

@@ -24,10 +24,17 @@ class SuiteError(ValueError):
 
 
 @dataclass(frozen=True)
-class TaskOptions:
-    object: str = "cube5"
-    goal_mode: Literal["se2", "se3"] = "se2"
-    episode_length: int = 10
+class TaskEntry:
+    """One task of a multi-task suite. `task_options` are the task class's constructor
+    arguments, checked against its signature and types."""
+
+    task: str
+    task_options: dict[str, Any] = field(default_factory=dict)
+    label: str = ""  # how results name it; defaults to the task id
+
+    @property
+    def name(self) -> str:
+        return self.label or self.task
 
 
 @dataclass(frozen=True)
@@ -61,7 +68,8 @@ class Suite:
     name: str
     description: str = ""
     task: str = "DoubleBin-v0"
-    task_options: TaskOptions = field(default_factory=TaskOptions)
+    task_options: dict[str, Any] = field(default_factory=dict)
+    tasks: tuple[TaskEntry, ...] = ()  # several tasks; replaces task / task_options
     observation: ObservationOptions = field(default_factory=ObservationOptions)
     backends: tuple[str, ...] = ("mujoco",)
     policies: tuple[str, ...] = ("scripted",)
@@ -69,6 +77,11 @@ class Suite:
     seed: int = 0
     train: TrainOptions = field(default_factory=TrainOptions)
     agent_options: dict[str, dict] = field(default_factory=dict)  # policy -> Hyper overrides
+
+    @property
+    def entries(self) -> tuple[TaskEntry, ...]:
+        """The tasks this suite runs: `tasks`, or the single `task` with `task_options`."""
+        return self.tasks or (TaskEntry(self.task, dict(self.task_options)),)
 
     def to_dict(self) -> dict[str, Any]:
         def plain(v):
@@ -142,6 +155,8 @@ def _check(value: Any, tp: Any, path: str, source: str, lines: dict[str, int]) -
             raise SuiteError(f"{where}: {path!r} must be a mapping, got {value!r}")
         vt = typing.get_args(tp)[1]
         return {k: _check(v, vt, f"{path}.{k}", source, lines) for k, v in value.items()}
+    if tp is Any:
+        return value
     if origin in (typing.Union, types.UnionType):
         raise SuiteError(f"{where}: unions are not supported in the schema ({path})")
     if tp is float and isinstance(value, int) and not isinstance(value, bool):
@@ -194,8 +209,33 @@ def _apply_override(data: dict[str, Any], lines: dict[str, Any], text: str) -> N
     lines[key.strip()] = f"--set {text}"
 
 
+def _check_task_options(entry: TaskEntry, prefix: str, source: str, lines: dict) -> None:
+    """Options against the task class's constructor: names, types, then its own checks."""
+    import inspect
+
+    cls = registry.resolve("task", entry.task)
+    hints = typing.get_type_hints(cls.__init__)
+    params = [p for p in inspect.signature(cls.__init__).parameters if p != "self"]
+    for key, value in entry.task_options.items():
+        path = f"{prefix}task_options.{key}"
+        if key not in params:
+            raise SuiteError(
+                f"{_where(source, lines, path)}: unknown key {path!r} for {entry.task}; "
+                f"allowed: {', '.join(params)}"
+            )
+        if key in hints:
+            entry.task_options[key] = _check(value, hints[key], path, source, lines)
+    try:
+        cls(**entry.task_options)
+    except (ValueError, KeyError) as exc:
+        where = _where(source, lines, f"{prefix}task_options")
+        msg = exc.args[0] if exc.args else exc
+        raise SuiteError(f"{where}: {entry.task}: {msg}") from None
+
+
 def _check_names(suite: Suite, source: str, lines: dict[str, int]) -> None:
     checks = [("task", "task", [suite.task])]
+    checks += [(f"tasks[{i}].task", "task", [e.task]) for i, e in enumerate(suite.tasks)]
     checks += [
         ("backends", "backend", list(suite.backends)),
         ("policies", "policy", list(suite.policies)),
@@ -203,15 +243,23 @@ def _check_names(suite: Suite, source: str, lines: dict[str, int]) -> None:
     for key, kind, values in checks:
         for i, v in enumerate(values):
             if v not in registry.names(kind):
-                path = key if key == "task" else f"{key}[{i}]"
+                path = key if key in ("task", "tasks") or "]." in key else f"{key}[{i}]"
                 raise SuiteError(
                     f"{_where(source, lines, path)}: unknown {kind} {v!r}; "
                     f"allowed: {', '.join(registry.names(kind))}"
                 )
     if not suite.backends or not suite.policies:
         raise SuiteError(f"{source}: 'backends' and 'policies' must not be empty")
-    from sgmp_bench.objects import CATALOGUE
-
+    if suite.tasks and ("task" in lines or "task_options" in lines):
+        raise SuiteError(f"{source}: give either 'task' (+ 'task_options') or 'tasks', not both")
+    names = [e.name for e in suite.entries]
+    if len(set(names)) != len(names):
+        raise SuiteError(f"{source}: task labels must be unique, got {names}; set 'label'")
+    if len(suite.entries) > 1 and any(registry.is_learning(p) for p in suite.policies):
+        raise SuiteError(
+            f"{source}: learning agents train on one task; a suite with several 'tasks' may "
+            "list only scripted policies (make one suite per task to train)"
+        )
     if suite.train.backend not in registry.names("backend"):
         raise SuiteError(
             f"{_where(source, lines, 'train.backend')}: unknown backend {suite.train.backend!r}; "
@@ -227,11 +275,11 @@ def _check_names(suite: Suite, source: str, lines: dict[str, int]) -> None:
                 f"of this suite's policies {list(suite.policies)}"
             )
         _build(Hyper, opts, path, source, lines)
-    if suite.task_options.object not in CATALOGUE:
-        raise SuiteError(
-            f"{_where(source, lines, 'task_options.object')}: unknown object "
-            f"{suite.task_options.object!r}; allowed: {', '.join(sorted(CATALOGUE))}"
-        )
+    if suite.tasks:
+        for i, entry in enumerate(suite.tasks):
+            _check_task_options(entry, f"tasks[{i}].", source, lines)
+    else:
+        _check_task_options(TaskEntry(suite.task, suite.task_options), "", source, lines)
 
 
 def load_suite(path: str | Path, overrides: typing.Sequence[str] = ()) -> Suite:

@@ -59,7 +59,7 @@ def test_unknown_backend_policy_task_and_missing_name(tmp_path):
 def test_overrides_are_validated_too(tmp_path):
     p = _write(tmp_path, "name: x\n")
     s = load_suite(p, ["episodes=7", "task_options.goal_mode=se3"])
-    assert s.episodes == 7 and s.task_options.goal_mode == "se3"
+    assert s.episodes == 7 and s.task_options["goal_mode"] == "se3"
     with pytest.raises(SuiteError, match=r"--set episodes=lots"):
         load_suite(p, ["episodes=lots"])
 
@@ -168,3 +168,45 @@ def test_an_engine_fault_fails_one_episode_and_the_run_goes_on(tmp_path, monkeyp
     assert row["episodes"] == 3 and row["errors"] == 1
     lines = [json.loads(x) for x in (out / "episodes.jsonl").read_text().splitlines()]
     assert [r["error"] is not None for r in lines] == [True, False, False]
+
+
+def test_multi_task_suite_is_validated_per_task(tmp_path):
+    head = "name: x\npolicies: [scripted]\ntasks:\n"
+    with pytest.raises(SuiteError, match=r":5: unknown task 'Nope-v0'"):
+        load_suite(_write(tmp_path, head + "  - {task: DoubleBin-v0}\n  - {task: Nope-v0}\n"))
+    with pytest.raises(
+        SuiteError, match=r"unknown key 'tasks\[0\].task_options.goal_mode' for Door"
+    ):
+        load_suite(_write(tmp_path, head + "  - {task: Door-v0, task_options: {goal_mode: se2}}\n"))
+    with pytest.raises(SuiteError, match=r"Door-v0: open_angle must be in"):
+        load_suite(_write(tmp_path, head + "  - {task: Door-v0, task_options: {open_angle: 9}}\n"))
+    with pytest.raises(SuiteError, match="labels must be unique"):
+        load_suite(_write(tmp_path, head + "  - {task: Door-v0}\n  - {task: Door-v0}\n"))
+    with pytest.raises(SuiteError, match="either 'task'"):
+        load_suite(_write(tmp_path, "name: x\ntask: Door-v0\ntasks:\n  - {task: Door-v0}\n"))
+    with pytest.raises(SuiteError, match="learning agents train on one task"):
+        load_suite(
+            _write(
+                tmp_path,
+                "name: x\npolicies: [hacman_pp]\ntasks:\n  - {task: Door-v0}\n"
+                "  - {task: DoubleBin-v0}\n",
+            )
+        )
+
+
+def test_multi_task_run_writes_one_row_per_task(tmp_path):
+    p = _write(
+        tmp_path,
+        "name: two\npolicies: [scripted]\nepisodes: 1\n"
+        "observation: {camera_size: 64, n_object_points: 32, n_background_points: 64}\n"
+        "tasks:\n  - {task: Door-v0}\n"
+        "  - {task: DoubleBin-v0, task_options: {goal_mode: se3}, label: doublebin-se3}\n",
+    )
+    out = tmp_path / "run"
+    assert main(["run", str(p), "--out", str(out), "--quiet"]) == 0
+    rows = json.loads((out / "summary.json").read_text())["results"]
+    assert [(r["task"], r["policy"], r["episodes"]) for r in rows] == [
+        ("Door-v0", "scripted", 1),
+        ("doublebin-se3", "scripted", 1),
+    ]
+    assert rows[0]["success_rate"] == 1.0  # the door oracle opens it every time
