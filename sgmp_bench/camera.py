@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sgmp_bench.spec import SEG_BIN, SEG_TABLE, CameraSpec
+from sgmp_bench.spec import SEG_BIN, SEG_OBJECT, SEG_TABLE, CameraSpec
 
 
 def intrinsics(cam: CameraSpec) -> np.ndarray:
@@ -138,13 +138,15 @@ def make_point_cloud(
 ) -> PointCloud:
     """Segment, crop, downsample and sample the fused cloud into the fixed-size observation.
 
-    Object = points labelled `object_label`; background = table and bins. Hand points and
-    anything else are dropped. Object normals are oriented away from the object's centroid;
-    background normals upwards (z >= 0).
+    Object = points labelled `object_label`; background = table, bins, fixtures and every other
+    object or articulation (SEG_OBJECT + k for another k, e.g. StackCube's green cube). Hand
+    points and anything unlabelled are dropped. Object normals are oriented away from the
+    object's centroid; background normals upwards (z >= 0).
     """
     keep = crop(points, cfg.workspace_lo, cfg.workspace_hi)
     obj = points[keep & (labels == object_label)]
-    bg = points[keep & ((labels == SEG_TABLE) | (labels == SEG_BIN))]
+    other = (labels >= SEG_OBJECT) & (labels != object_label)
+    bg = points[keep & ((labels == SEG_TABLE) | (labels == SEG_BIN) | other)]
     obj_p, obj_n = voxel_down(obj, cfg.object_voxel, cfg.normal_radius)
     bg_p, bg_n = voxel_down(bg, cfg.background_voxel, 2 * cfg.normal_radius)
     if len(obj_p):

@@ -1,0 +1,214 @@
+"""Scripted solutions of LiftCube, StackCube, PegInsertion and PickPlace.
+
+Like the DoubleBin oracle (`policies.scripted`), they read privileged state (object poses, the
+hand's state, the task's configuration) to choose actions, but act only through the primitive
+interface: a primitive index, a point of the observation with the grounding that primitive needs
+(object points for poke and grasp, background points for move_to) and five parameters.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from policies.scripted import ScriptedPolicy, _yaw_params
+from sgmp_bench.primitives import PRIMITIVE_NAMES, MotionConfig
+from sgmp_bench.spec import quat_to_matrix, wrap_angle
+from sgmp_bench.tasks.base import object_pose
+
+POKE, GRASP, MOVE_TO, MOVE_DELTA, OPEN = (
+    PRIMITIVE_NAMES.index(n) for n in ("poke", "grasp", "move_to", "move_delta", "open_gripper")
+)
+MOTION = MotionConfig()
+
+
+def _action(primitive: int, point: int, params) -> dict:
+    p = np.zeros(5, np.float32)
+    p[: len(params)] = params
+    return {"primitive": int(primitive), "point": int(point), "params": p}
+
+
+def grasp_action(env, pts, mask, target: np.ndarray, close_dir: np.ndarray) -> dict:
+    """Grasp at the observed object point nearest `target` (world), the fingers closing along the
+    horizontal direction `close_dir` (with yaw theta the hand's closing axis is (-sin, cos))."""
+    obj = np.flatnonzero(mask)
+    i = obj[np.argmin(np.linalg.norm(pts[obj] - target, axis=1))]
+    theta = math.atan2(-close_dir[0], close_dir[1])
+    return _action(GRASP, i, _yaw_params(theta))
+
+
+def move_to_action(env, pts, mask, target_tcp: np.ndarray, theta: float) -> dict:
+    """move_to with the TCP ending at `target_tcp` and the hand at yaw `theta`: grounded on the
+    background point from which the target is reachable (|offset| <= d4 per axis) with the
+    smallest offset, or, when none reaches, the one with the smallest clipped error."""
+    bg = np.flatnonzero(~mask)
+    d4 = env.object.max_dimension
+    off = (np.asarray(target_tcp, float) - pts[bg]) / d4
+    worst = np.max(np.abs(off), axis=1)
+    if np.any(worst <= 1.0):
+        j = int(np.argmin(worst))
+    else:
+        err = np.linalg.norm(off - np.clip(off, -1.0, 1.0), axis=1)
+        j = int(np.argmin(err))
+    return _action(MOVE_TO, bg[j], np.r_[np.clip(off[j], -1.0, 1.0), _yaw_params(theta)])
+
+
+def move_delta_action(delta: np.ndarray, d_yaw: float = 0.0) -> dict:
+    """Translate the TCP by `delta` metres, turn by d_yaw. A delta beyond move_delta_scale on
+    some axis is shortened along its own direction (not clipped per axis)."""
+    p = np.asarray(delta, float) / MOTION.move_delta_scale
+    p = p / max(1.0, float(np.max(np.abs(p))))
+    return _action(MOVE_DELTA, 0, np.r_[p, _yaw_params(d_yaw)])
+
+
+def open_action() -> dict:
+    return _action(OPEN, 0, ())
+
+
+def tcp_offset(env) -> np.ndarray:
+    """Object centre minus TCP while holding (world frame, metres)."""
+    tcp, _ = env.backend.hand_state()
+    return object_pose(env.backend, env.object.name).pos - np.asarray(tcp[:3])
+
+
+class LiftCubeOracle:
+    """Grasp the cube from the top, across a pair of faces, then move_delta straight up."""
+
+    def __init__(self):
+        self._db = ScriptedPolicy()
+
+    def reset(self) -> None:
+        pass
+
+    def act(self, obs, env) -> dict:
+        env = env.unwrapped
+        mask = obs["mask"] > 0.5
+        if not env.grasped:
+            pose = object_pose(env.backend, env.object.name)
+            return self._db._grasp(env, pose, obs["points"], mask)
+        z = object_pose(env.backend, env.object.name).pos[2]
+        rise = env.task.cfg.goal_height - z + 0.03
+        return move_delta_action(np.array([0.0, 0.0, min(rise, MOTION.move_delta_scale)]))
+
+
+def _target_tcp(env, centre: np.ndarray) -> tuple[np.ndarray, float]:
+    """TCP position and yaw that put the held object's centre at `centre` (same yaw as now)."""
+    tcp, _ = env.backend.hand_state()
+    return np.asarray(centre, float) - tcp_offset(env), float(tcp[3])
+
+
+def move_to_reaches(env, pts, mask, target_tcp: np.ndarray, tol: float = 1e-3) -> bool:
+    """Whether some background point has `target_tcp` within d4 on every axis."""
+    bg = np.flatnonzero(~mask)
+    off = np.abs(np.asarray(target_tcp, float) - pts[bg])
+    return bool(np.any(np.all(off <= env.object.max_dimension - tol, axis=1)))
+
+
+def closing_axis(yaw: float) -> np.ndarray:
+    """The hand's finger-closing direction (xy) at yaw `yaw`."""
+    return np.array([-math.sin(yaw), math.cos(yaw)])
+
+
+def _aligning_turn(env, centre: np.ndarray, yaw: float) -> float:
+    """The smallest yaw change after which the hand's closing axis is perpendicular to the
+    horizontal travel that brings the held object to `centre` (the object's offset from the TCP
+    turns with the hand, so the travel depends on the turn: a few fixed-point iterations)."""
+    tcp, _ = env.backend.hand_state()
+    rel = tcp_offset(env)
+    d = 0.0
+    for _ in range(6):
+        c, s = math.cos(d), math.sin(d)
+        rel_d = np.array([c * rel[0] - s * rel[1], s * rel[0] + c * rel[1]])
+        v = np.asarray(centre[:2], float) - rel_d - np.asarray(tcp[:2])
+        # closing axis at yaw theta points along theta + pi/2: perpendicular when theta = atan2(v)
+        d = wrap_angle(math.atan2(v[1], v[0]) - yaw)
+        if abs(d) > math.pi / 2:
+            d = wrap_angle(d + math.pi)
+    return d
+
+
+def carry_action(
+    env,
+    pts,
+    mask,
+    centre: np.ndarray,
+    approach: float,
+    done_xy: float = 0.01,
+    align_tol: float = math.radians(8),
+) -> dict | None:
+    """The next move that brings the held object's centre to `centre`, ending straight down
+    from a hover pose `approach` above the target. Returns None when the object is there
+    (within `done_xy` horizontally, 6 mm vertically).
+
+    The fingers hold an object by friction across the closing axis only: along it a held
+    object can slide between the fingers when the hand accelerates (PyBullet: the two finger
+    motors push with equal saturated forces, so nothing centres it). So before a horizontal
+    travel the hand first turns (move_delta, yaw only) until the travel is perpendicular to the
+    closing axis, then travels to the hover pose (move_to when a background point reaches it,
+    else move_delta), then goes straight down; the object's offset in the hand is measured
+    anew before every move."""
+    target, yaw = _target_tcp(env, centre)
+    tcp, _ = env.backend.hand_state()
+    err = target - np.asarray(tcp[:3])
+    exy = float(np.linalg.norm(err[:2]))
+    if exy < done_xy and abs(err[2]) < 0.006:
+        return None
+    if exy < 0.6 * done_xy and err[2] <= 0.0:  # above the target: straight down
+        return move_delta_action(np.r_[0.0, 0.0, err[2]])
+    along = abs(float(closing_axis(yaw) @ err[:2])) / max(exy, 1e-9)
+    if exy >= 0.004 and along > math.sin(align_tol):
+        d = _aligning_turn(env, centre, yaw)
+        if abs(d) > align_tol / 2:
+            return move_delta_action(np.zeros(3), d)
+    hover = target + [0.0, 0.0, approach]
+    if move_to_reaches(env, pts, mask, hover):
+        return move_to_action(env, pts, mask, hover, wrap_angle(yaw))
+    return move_delta_action(hover - np.asarray(tcp[:3]))
+
+
+def cube_grasp(env, pts, mask, avoid: np.ndarray | None = None) -> dict:
+    """Grasp a box-shaped object at the top of its centre, closing along the horizontal body
+    axis that is narrowest or, between equal ones, most perpendicular to the direction towards
+    `avoid` (a world xy the fingers should stay away from)."""
+    pose = object_pose(env.backend, env.object.name)
+    r = quat_to_matrix(pose.quat)
+    size = np.asarray(env.object.boxes[0].size)
+    up = int(np.argmax(np.abs(r[2])))
+    horiz = [a for a in range(3) if a != up]
+    narrow = min(size[a] for a in horiz)
+    cands = [a for a in horiz if size[a] <= narrow + 1e-6]
+    if avoid is not None and len(cands) > 1:
+        d = np.asarray(avoid, float)[:2] - pose.pos[:2]
+        d /= max(np.linalg.norm(d), 1e-9)
+        cands.sort(key=lambda a: abs(float(r[:2, a] @ d)))
+    obj = np.flatnonzero(mask)
+    top = np.r_[pose.pos[:2], pts[obj, 2].max()]
+    return grasp_action(env, pts, mask, top, r[:, cands[0]])
+
+
+class StackCubeOracle:
+    """Grasp the red cube (fingers away from the green one), move_to centred above the green
+    cube, open."""
+
+    clearance = 0.004  # release the red cube this far above its resting height
+
+    def __init__(self):
+        self._last: int | None = None
+
+    def reset(self) -> None:
+        self._last = None
+
+    def act(self, obs, env) -> dict:
+        env = env.unwrapped
+        mask = obs["mask"] > 0.5
+        pts = obs["points"]
+        if env.grasped:
+            goal = env.task.goal_pose(env.backend)
+            centre = goal.pos + [0.0, 0.0, self.clearance]
+            a = carry_action(env, pts, mask, centre, approach=0.015) or open_action()
+        else:
+            green = object_pose(env.backend, env.task.base.name)
+            a = cube_grasp(env, pts, mask, avoid=green.pos)
+        self._last = a["primitive"]
+        return a

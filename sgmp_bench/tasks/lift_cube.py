@@ -1,0 +1,100 @@
+"""LiftCube: pick up a 4 cm cube and lift it to a goal height (ManiSkill2 LiftCube-v0).
+
+Scene: the bare table (no bins), one 4 cm cube (ManiSkill2's size).
+Reset: the cube rests on a face at a uniformly random xy in a `spawn_half`-sided square around
+the table centre (+-0.1 m) with a uniformly random yaw.
+Success: the cube's centre is at least `goal_height` (0.2 m, the paper's goal height) above the
+table. It does not have to be released (as in ManiSkill2).
+Reward: ManiSkill2's staged dense reward shifted by its maximum (2.25), so it is non-positive
+and 0 at success: reach 1 - tanh(5 |tcp - cube|) + grasped 0.25 + (if grasped) lift
+min((z - edge / 2) / (goal_height - edge / 2), 1), minus 2.25; 0 at success. (The hand is
+parked out of view whenever it holds nothing, so the reaching term matters only while holding.)
+Distance: how far the centre still is below the goal height (metres).
+Episode length: 3 primitives by default. One grasp lifts the cube by the grasp primitive's d3 =
+0.15 m, to a centre height of about 0.17 m, short of the goal: the scripted solution is grasp,
+then move_delta straight up (+0.1 m), with one step to spare for a missed grasp. (The paper
+trains LiftCube with one-step episodes; its grasp primitive reached the goal height.)
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from sgmp_bench.backend import Backend
+from sgmp_bench.spec import CameraSpec, ObjectSpec, SceneSpec
+from sgmp_bench.tasks.base import Outcome, Pose, TaskBase, object_pose
+from sgmp_bench.tasks.common import (
+    check_episode_length,
+    check_positive,
+    cube,
+    place_resting,
+    tanh_reward,
+    tcp_distance,
+)
+
+
+@dataclass(frozen=True)
+class LiftCubeConfig:
+    """Defaults of LiftCube-v0."""
+
+    cube_size: float = 0.04  # edge length, metres
+    goal_height: float = 0.2  # height of the cube's centre above the table for success
+    spawn_half: float = 0.1  # start xy uniform in [-spawn_half, spawn_half]^2
+    episode_length: int = 3
+
+
+class LiftCubeTask(TaskBase):
+    """Reset distribution, reward and success of LiftCube-v0."""
+
+    id = "LiftCube-v0"
+    REWARD_MAX = 2.25  # reach 1 + grasp 0.25 + lift 1
+
+    def __init__(
+        self,
+        episode_length: int = LiftCubeConfig.episode_length,
+        goal_height: float = LiftCubeConfig.goal_height,
+        cube_size: float = LiftCubeConfig.cube_size,
+        spawn_half: float = LiftCubeConfig.spawn_half,
+    ):
+        check_episode_length(episode_length)
+        check_positive(goal_height=goal_height, cube_size=cube_size, spawn_half=spawn_half)
+        if not 0.02 <= cube_size <= 0.07:
+            raise ValueError(
+                f"cube_size must be in [0.02, 0.07] m (the hand opens 8 cm), got {cube_size}"
+            )
+        if goal_height <= cube_size:
+            raise ValueError(f"goal_height must exceed cube_size, got {goal_height} <= {cube_size}")
+        if goal_height > 0.45:
+            raise ValueError(
+                f"goal_height must be at most 0.45 m (the cameras' crop), got {goal_height}"
+            )
+        if spawn_half > 0.3:
+            raise ValueError(f"spawn_half must be at most 0.3 m (the workspace), got {spawn_half}")
+        self.cfg = LiftCubeConfig(cube_size, goal_height, spawn_half, episode_length)
+        self.object: ObjectSpec = cube("object", cube_size)
+
+    @property
+    def episode_length(self) -> int:
+        return self.cfg.episode_length
+
+    def scene(self, cameras: tuple[CameraSpec, ...]) -> SceneSpec:
+        return SceneSpec(bins=(), objects=(self.object,), cameras=cameras)
+
+    def reset(self, backend: Backend, scene: SceneSpec, rng: np.random.Generator) -> Pose:
+        h = self.cfg.spawn_half
+        xy = rng.uniform(-h, h, 2)
+        yaw = float(rng.uniform(0.0, 2 * np.pi))
+        return place_resting(backend, self.object, xy, yaw)
+
+    def evaluate(self, backend: Backend, grasped: bool) -> Outcome:
+        pose = object_pose(backend, self.object.name)
+        z = float(pose.pos[2])
+        if z >= self.cfg.goal_height:
+            return Outcome(0.0, True, 0.0)
+        half = self.cfg.cube_size / 2
+        r = tanh_reward(tcp_distance(backend, pose.pos), 5.0)
+        if grasped:
+            r += 0.25 + min(max(z - half, 0.0) / (self.cfg.goal_height - half), 1.0)
+        return Outcome(min(r - self.REWARD_MAX, 0.0), False, self.cfg.goal_height - z)

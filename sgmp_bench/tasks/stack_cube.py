@@ -1,0 +1,148 @@
+"""StackCube: put the red cube on top of the green cube and let go (ManiSkill2 StackCube-v0).
+
+Scene: the bare table (no bins), two 4 cm cubes: the red one is the manipulated object (named
+"object"); the green one ("green") is a free object too, part of the observation's background.
+Reset: both rest on a face at uniformly random xy in the +-0.1 m square, at least
+`min_separation` (0.08 m) apart, with uniformly random yaws.
+Goal pose (goal flow): the red cube resting centred on the green cube where that is now, in the
+red cube's current orientation.
+Success: the red cube rests on the green one -- horizontal offset of the centres at most
+`xy_tolerance` (0.02 m), height difference within `z_tolerance` (0.01 m) of one cube edge --
+and is not grasped.
+Reward: ManiSkill2's staged dense reward, shifted by its maximum (15), so it is non-positive and
+0 at success. On top but still grasped: 10 + 2 * finger opening / full opening. Otherwise:
+reach 1 - tanh(3 |tcp - red|), and while grasped + 1 + 2 (1 - tanh(5 |red - goal|)) - 3 * height
+penalty (twice the amount the red cube is below its goal height or more than 2 cm above it).
+Distance: |red centre - goal centre| (metres); 0 at success.
+Episode length: 8 primitives by default; the scripted solution takes 4 or 5 (grasp; a turn of
+the hand so that the travel is across the fingers' closing axis; move_to or move_delta to just
+above the green cube; move_delta down; open_gripper).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from sgmp_bench.backend import Backend
+from sgmp_bench.spec import CameraSpec, ObjectSpec, SceneSpec
+from sgmp_bench.tasks.base import Outcome, Pose, TaskBase, object_pose, settle
+from sgmp_bench.tasks.common import (
+    check_episode_length,
+    check_positive,
+    cube,
+    place_resting,
+    tanh_reward,
+    tcp_distance,
+)
+
+
+@dataclass(frozen=True)
+class StackCubeConfig:
+    """Defaults of StackCube-v0."""
+
+    cube_size: float = 0.04  # edge of both cubes, metres
+    spawn_half: float = 0.1  # start xy of both cubes uniform in [-spawn_half, spawn_half]^2
+    min_separation: float = 0.08  # between the two start centres
+    xy_tolerance: float = 0.02  # success: horizontal offset of red from green
+    z_tolerance: float = 0.01  # success: |height difference - cube_size|
+    episode_length: int = 8
+
+
+class StackCubeTask(TaskBase):
+    """Reset distribution, goal, reward and success of StackCube-v0."""
+
+    id = "StackCube-v0"
+    REWARD_MAX = 15.0
+    BASE_NAME = "green"
+
+    def __init__(
+        self,
+        episode_length: int = StackCubeConfig.episode_length,
+        cube_size: float = StackCubeConfig.cube_size,
+        spawn_half: float = StackCubeConfig.spawn_half,
+        min_separation: float = StackCubeConfig.min_separation,
+        xy_tolerance: float = StackCubeConfig.xy_tolerance,
+        z_tolerance: float = StackCubeConfig.z_tolerance,
+    ):
+        check_episode_length(episode_length)
+        check_positive(
+            cube_size=cube_size,
+            spawn_half=spawn_half,
+            min_separation=min_separation,
+            xy_tolerance=xy_tolerance,
+            z_tolerance=z_tolerance,
+        )
+        if not 0.02 <= cube_size <= 0.07:
+            raise ValueError(
+                f"cube_size must be in [0.02, 0.07] m (the hand opens 8 cm), got {cube_size}"
+            )
+        if min_separation < cube_size * np.sqrt(2):
+            raise ValueError(
+                "min_separation must be at least cube_size * sqrt(2) = "
+                f"{cube_size * np.sqrt(2):.3f} m so the cubes cannot overlap, got {min_separation}"
+            )
+        if spawn_half > 0.3:
+            raise ValueError(f"spawn_half must be at most 0.3 m (the workspace), got {spawn_half}")
+        if min_separation > spawn_half * 2:
+            raise ValueError(
+                f"min_separation {min_separation} cannot be met in a square of side "
+                f"{2 * spawn_half}"
+            )
+        self.cfg = StackCubeConfig(
+            cube_size, spawn_half, min_separation, xy_tolerance, z_tolerance, episode_length
+        )
+        self.object: ObjectSpec = cube("object", cube_size)
+        self.base: ObjectSpec = cube(self.BASE_NAME, cube_size)
+
+    @property
+    def episode_length(self) -> int:
+        return self.cfg.episode_length
+
+    def scene(self, cameras: tuple[CameraSpec, ...]) -> SceneSpec:
+        return SceneSpec(bins=(), objects=(self.object, self.base), cameras=cameras)
+
+    def reset(self, backend: Backend, scene: SceneSpec, rng: np.random.Generator) -> Pose:
+        h = self.cfg.spawn_half
+        while True:
+            red, green = rng.uniform(-h, h, (2, 2))
+            if np.linalg.norm(red - green) >= self.cfg.min_separation:
+                break
+        yaws = rng.uniform(0.0, 2 * np.pi, 2)
+        place_resting(backend, self.base, green, float(yaws[1]), settle_after=False)
+        place_resting(backend, self.object, red, float(yaws[0]))
+        settle(backend, self.base.name)
+        return object_pose(backend, self.object.name)
+
+    # ---- goal, reward and success ------------------------------------------------------------
+    def goal_pose(self, backend: Backend) -> Pose:
+        """The red cube centred on the green one, in its current orientation."""
+        red = object_pose(backend, self.object.name)
+        green = object_pose(backend, self.base.name)
+        return Pose(green.pos + np.array([0.0, 0.0, self.cfg.cube_size]), red.quat)
+
+    def on_top(self, red: Pose, green: Pose) -> bool:
+        d = red.pos - green.pos
+        return bool(
+            np.linalg.norm(d[:2]) <= self.cfg.xy_tolerance
+            and abs(d[2] - self.cfg.cube_size) <= self.cfg.z_tolerance
+        )
+
+    def evaluate(self, backend: Backend, grasped: bool) -> Outcome:
+        red = object_pose(backend, self.object.name)
+        green = object_pose(backend, self.base.name)
+        goal = green.pos + np.array([0.0, 0.0, self.cfg.cube_size])
+        dist = float(np.linalg.norm(red.pos - goal))
+        if self.on_top(red, green):
+            if not grasped:
+                return Outcome(0.0, True, 0.0)
+            _, width = backend.hand_state()
+            r = 10.0 + 2.0 * float(np.clip(width / backend.scene.hand.finger_range, 0.0, 1.0))
+            return Outcome(r - self.REWARD_MAX, False, dist)
+        r = tanh_reward(tcp_distance(backend, red.pos), 3.0)
+        if grasped:
+            dz = goal[2] - red.pos[2]  # positive: below the goal height
+            penalty = max(2.0 * dz, 0.0, 2.0 * (-0.02 - dz))
+            r += 1.0 + 2.0 * tanh_reward(dist, 5.0) - 3.0 * penalty
+        return Outcome(min(r - self.REWARD_MAX, 0.0), False, dist)

@@ -1,0 +1,154 @@
+"""LiftCube, StackCube, PegInsertion and PickPlace on every backend: the task contract, seeded
+resets, the scripted solutions succeed, doing nothing does not.
+
+One env per (task, backend) for the whole module (SAPIEN's first render per camera costs
+seconds); small clouds keep the steps cheap.
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+from policies.base import points_for
+from policies.scripted import ScriptedPolicy
+from sgmp_bench import registry
+from sgmp_bench.env import SgmpEnv
+from sgmp_bench.evaluate import run_episode
+from sgmp_bench.primitives import PARAM_DIM, PRIMITIVE_NAMES, PRIMITIVES
+from sgmp_bench.tasks.base import Outcome, object_pose
+from tests.conftest import BACKENDS
+
+SMALL = dict(camera_size=96, n_object_points=64, n_background_points=192)
+TASKS = ["LiftCube-v0", "StackCube-v0"]
+CASES = [(t, b) for t in TASKS for b in BACKENDS]
+FIXED_START = {"PegInsertion-v0"}  # no start randomisation (the paper's simplified variant)
+MOVE_TO = PRIMITIVE_NAMES.index("move_to")
+
+
+@pytest.fixture(scope="module", params=CASES, ids=[f"{t}-{b}" for t, b in CASES])
+def env(request):
+    task, backend = request.param
+    e = SgmpEnv(task=task, backend=backend, **SMALL)
+    yield e
+    e.close()
+
+
+def _start(env, seed):
+    env.reset(seed=seed)
+    p = object_pose(env.backend, env.object.name)
+    return np.r_[p.pos, p.quat]
+
+
+# ---- the contract ----------------------------------------------------------------------------
+def test_contract_reset_and_random_valid_steps(env):
+    task = env.task
+    assert isinstance(task.id, str) and task.episode_length >= 1
+    assert env.scene.object_label(task.object.name) >= 4
+    obs, info = env.reset(seed=3)
+    assert env.observation_space.contains(obs)
+    assert obs["mask"][:64].all() and not obs["mask"][64:].any()
+    assert isinstance(info["success"], bool) and not info["success"]
+    out = task.evaluate(env.backend, env.grasped)
+    assert isinstance(out, Outcome) and math.isfinite(out.reward) and out.reward <= 0
+    rng = np.random.default_rng(0)
+    for _ in range(3):
+        k = int(rng.choice(np.flatnonzero(obs["valid_primitives"])))
+        i = int(rng.choice(points_for(PRIMITIVES[k].grounding, obs["mask"])))
+        p = rng.uniform(-1, 1, PARAM_DIM).astype(np.float32)
+        obs, r, term, trunc, info = env.step({"primitive": k, "point": i, "params": p})
+        assert info["invalid"] is None and info["sim_error"] is None
+        assert env.observation_space.contains(obs)
+        for key, space in env.observation_space.spaces.items():
+            assert obs[key].shape == space.shape and obs[key].dtype == space.dtype, key
+        assert math.isfinite(r) and r <= 0.0
+        assert isinstance(info["success"], bool) and isinstance(term, bool)
+        assert term == info["success"]
+        if term or trunc:
+            break
+
+
+def test_inadmissible_action_is_penalised_and_not_a_success(env):
+    env.reset(seed=4)
+    before = env.task.evaluate(env.backend, env.grasped)
+    _, r, term, _, info = env.step({"primitive": MOVE_TO, "point": 100, "params": np.zeros(5)})
+    assert info["invalid"] and not info["success"] and not term
+    assert r == pytest.approx(before.reward - env.invalid_penalty, abs=1e-6)
+
+
+def test_seeded_resets(env):
+    a, b = _start(env, 11), _start(env, 11)
+    np.testing.assert_array_equal(a, b)
+    starts = np.array([_start(env, s) for s in (12, 13, 14)])
+    if env.task.id in FIXED_START:
+        np.testing.assert_allclose(starts, np.repeat(a[None], 3, axis=0), atol=2e-3)
+    else:
+        assert len({tuple(np.round(s[:2], 4)) for s in starts}) == 3
+
+
+# ---- solutions -------------------------------------------------------------------------------
+def test_scripted_solution_succeeds(env):
+    pol = ScriptedPolicy()
+    recs = [run_episode(env, pol, seed) for seed in range(100, 105)]
+    wins = sum(r["success"] for r in recs)
+    assert wins >= 4, [(r["seed"], r["success"], r["primitives"]) for r in recs]
+    assert all(r["return"] <= 0 for r in recs)
+
+
+def test_doing_nothing_does_not_succeed(env):
+    for seed in (0, 1):
+        obs, info = env.reset(seed=seed)
+        assert not info["success"]
+        open_gripper = PRIMITIVE_NAMES.index("open_gripper")  # invalid while not grasped
+        for _ in range(env.task.episode_length):
+            _, r, term, trunc, info = env.step((open_gripper, 0, np.zeros(5)))
+            assert not term and not info["success"] and r < 0
+        assert trunc
+
+
+# ---- task specifics --------------------------------------------------------------------------
+def test_stack_cube_goal_is_on_the_green_cube():
+    from sgmp_bench.tasks.stack_cube import StackCubeTask
+
+    env = SgmpEnv(task="StackCube-v0", backend="mujoco", **SMALL)
+    try:
+        for seed in range(3):
+            env.reset(seed=seed)
+            red = object_pose(env.backend, "object")
+            green = object_pose(env.backend, StackCubeTask.BASE_NAME)
+            assert np.linalg.norm(red.pos[:2] - green.pos[:2]) >= 0.08
+            goal = env.task.goal_pose(env.backend)
+            np.testing.assert_allclose(goal.pos, green.pos + [0, 0, 0.04])
+            np.testing.assert_allclose(goal.quat, red.quat)
+    finally:
+        env.close()
+
+
+def test_lift_cube_needs_the_lift():
+    """One grasp lifts the cube by d3 = 0.15 m: not enough; a move_delta up finishes it."""
+    env = SgmpEnv(task="LiftCube-v0", backend="mujoco", **SMALL)
+    try:
+        obs, _ = env.reset(seed=0)
+        pol = ScriptedPolicy()
+        obs, r, term, _, info = env.step(pol.act(obs, env))
+        assert info["grasped"] and not term and -2.25 < r < 0
+        _, r, term, _, info = env.step(pol.act(obs, env))
+        assert term and info["success"] and r == 0.0
+    finally:
+        env.close()
+
+
+@pytest.mark.parametrize(
+    "task, kwargs, message",
+    [
+        ("LiftCube-v0", {"episode_length": 0}, "episode_length"),
+        ("LiftCube-v0", {"goal_height": -1.0}, "goal_height"),
+        ("LiftCube-v0", {"cube_size": 0.2}, "cube_size"),
+        ("StackCube-v0", {"min_separation": 0.01}, "min_separation"),
+        ("StackCube-v0", {"xy_tolerance": 0.0}, "xy_tolerance"),
+        ("StackCube-v0", {"spawn_half": 1.0}, "spawn_half"),
+    ],
+)
+def test_bad_task_options_raise(task, kwargs, message):
+    with pytest.raises(ValueError, match=message):
+        registry.resolve("task", task)(**kwargs)
