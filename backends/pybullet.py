@@ -17,7 +17,14 @@ from pybullet_utils import bullet_client
 from scipy.spatial import ConvexHull
 
 from sgmp_bench.camera import camera_to_world
-from sgmp_bench.spec import SEG_HAND, ArticulationSpec, BoxSpec, CameraSpec, SceneSpec
+from sgmp_bench.spec import (
+    SEG_HAND,
+    ArticulationSpec,
+    BoxSpec,
+    CameraSpec,
+    HandSpec,
+    SceneSpec,
+)
 
 # link indices of the hand multibody (base = -1 is fixed at the world origin)
 _X, _Y, _Z, _YAW, _LEFT, _LEFT_PAD, _RIGHT, _RIGHT_PAD = range(8)
@@ -313,17 +320,26 @@ class PybulletBackend:
         return self.scene.physics.timestep
 
     def _apply_targets(self) -> None:
+        # PyBullet's position motors take unitless gains; HandSpec's gains scale them relative to
+        # the spec's defaults (so randomised gains act here as on the other engines)
         p, h, t = self.p, self.scene.hand, self._targets
+        ref = HandSpec()
+        gains = (
+            (0.3 * h.kp_xyz / ref.kp_xyz, h.kv_xyz / ref.kv_xyz),
+            (0.3 * h.kp_yaw / ref.kp_yaw, h.kv_yaw / ref.kv_yaw),
+            (0.3 * h.kp_finger / ref.kp_finger, h.kv_finger / ref.kv_finger),
+        )
         forces = (400.0, 400.0, 400.0, 40.0)
         for j, v, f in zip(_HAND_JOINTS, t[:4], forces, strict=True):
+            kp, kv = gains[1] if j == _YAW else gains[0]
             p.setJointMotorControl2(
                 self.hand_id,
                 j,
                 pb.POSITION_CONTROL,
                 targetPosition=float(v),
                 force=f,
-                positionGain=0.3,
-                velocityGain=1.0,
+                positionGain=kp,
+                velocityGain=kv,
             )
         for j in (_LEFT, _RIGHT):
             p.setJointMotorControl2(
@@ -332,8 +348,8 @@ class PybulletBackend:
                 pb.POSITION_CONTROL,
                 targetPosition=float(t[4]),
                 force=h.finger_force,
-                positionGain=0.3,
-                velocityGain=1.0,
+                positionGain=gains[2][0],
+                velocityGain=gains[2][1],
             )
 
     def step(self, n: int = 1) -> None:

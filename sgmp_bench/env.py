@@ -40,6 +40,7 @@ from sgmp_bench.primitives import (
     PrimitiveExecutor,
     valid_primitives,
 )
+from sgmp_bench.randomization import RandomizeOptions, Randomizer
 from sgmp_bench.spec import default_rig
 from sgmp_bench.tasks.base import goal_flow, object_pose
 
@@ -84,6 +85,7 @@ class SgmpEnv(gym.Env):
         n_background_points: int = 1000,
         invalid_penalty: float = 0.1,
         motion: MotionConfig | None = None,
+        randomize: RandomizeOptions | None = None,
     ):
         self.task = registry.resolve("task", task)(**(task_options or {}))
         self.cameras = default_rig(camera_size, camera_size)
@@ -95,6 +97,8 @@ class SgmpEnv(gym.Env):
         self.n_points = n_object_points + n_background_points
         self.observation_space = observation_space(self.n_points)
         self.action_space = action_space(self.n_points)
+        self.randomizer = Randomizer(randomize) if randomize and randomize.enabled else None
+        self.episode_randomization: dict[str, Any] | None = None  # this episode's draw
         self.backend = None
         self._build(self.task.scene(self.cameras))
         self._cloud: PointCloud | None = None
@@ -118,7 +122,14 @@ class SgmpEnv(gym.Env):
 
     # ---- observation -------------------------------------------------------------------------
     def _observe(self) -> dict[str, np.ndarray]:
-        frames = [(c, *self.backend.render(c)) for c in self.scene.cameras]
+        # render with the scene's cameras (jittered under randomisation), back-project with the
+        # nominal rig: a camera that moved is a calibration error, as on a real robot
+        frames = []
+        for nominal, cam in zip(self.cameras, self.scene.cameras, strict=True):
+            depth, seg = self.backend.render(cam)
+            if self.randomizer is not None and self.randomizer.perturbs_images:
+                depth, seg = self.randomizer.corrupt(depth, seg, self.np_random)
+            frames.append((nominal, depth, seg))
         pts, labels, _ = fuse_rig(frames)
         label = self.scene.object_label(self.object.name)
         cloud = make_point_cloud(pts, labels, label, self.pc_cfg, self.np_random)
@@ -140,8 +151,15 @@ class SgmpEnv(gym.Env):
     # ---- gymnasium API -----------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
+        draw = None
+        if self.randomizer is not None:
+            draw = self.randomizer.sample(self.np_random, self.cameras)
+            self.task.set_object_scale(draw.values.get("object_scale", 1.0))
         self.task.sample(self.np_random)
         scene = self.task.scene(self.cameras)
+        if draw is not None:
+            scene = self.randomizer.apply(scene, draw)
+        self.episode_randomization = None if draw is None else draw.record
         if scene != self.scene:
             self._build(scene)
         else:
@@ -152,7 +170,10 @@ class SgmpEnv(gym.Env):
         self.grasped = is_grasped(self.backend, self.object)
         obs = self._observe()
         out = self.task.evaluate(self.backend, self.grasped)
-        return obs, {"distance": out.distance, "success": out.success}
+        info = {"distance": out.distance, "success": out.success}
+        if draw is not None:
+            info["randomization"] = draw.record
+        return obs, info
 
     def _parse(self, action) -> tuple[int, int, np.ndarray]:
         if isinstance(action, dict):

@@ -51,8 +51,9 @@ def write_json_atomic(path: Path, obj: Any) -> None:
     os.replace(tmp, path)
 
 
-def make_env(suite: Suite, backend: str, entry: TaskEntry | None = None):
-    """The env of one of the suite's tasks (its only task by default) on `backend`."""
+def make_env(suite: Suite, backend: str, entry: TaskEntry | None = None, training=False):
+    """The env of one of the suite's tasks (its only task by default) on `backend`. The suite's
+    `randomize` block applies to training envs, and to evaluation only if it says so."""
     from sgmp_bench.env import SgmpEnv
 
     o = suite.observation
@@ -64,6 +65,7 @@ def make_env(suite: Suite, backend: str, entry: TaskEntry | None = None):
         camera_size=o.camera_size,
         n_object_points=o.n_object_points,
         n_background_points=o.n_background_points,
+        randomize=suite.randomize if training or suite.randomize.evaluate else None,
     )
 
 
@@ -71,6 +73,7 @@ def run_episode(env, policy, seed: int) -> dict[str, Any]:
     """One episode. Returns its record (success, return, steps, primitives, ...)."""
     t0 = time.perf_counter()
     obs, info = env.reset(seed=seed)
+    randomization = info.get("randomization")
     policy.reset(seed)
     ret, prims, step_wall, error = 0.0, [], 0.0, None
     steps = 0
@@ -96,6 +99,7 @@ def run_episode(env, policy, seed: int) -> dict[str, Any]:
         "error": error,
         "step_wall_s": step_wall,
         "wall_s": time.perf_counter() - t0,
+        **({"randomization": randomization} if randomization else {}),
     }
 
 
@@ -154,7 +158,7 @@ def _train_trial(
     torch.set_num_threads(t.torch_threads)
     train_agent(
         pname,
-        lambda: make_env(suite, t.backend),
+        lambda: make_env(suite, t.backend, training=True),
         t,
         run_dir,
         dict(suite.agent_options.get(pname, {})),

@@ -17,6 +17,7 @@ from typing import Any, Literal
 import yaml
 
 from sgmp_bench import registry
+from sgmp_bench.randomization import RandomizeOptions
 
 
 class SuiteError(ValueError):
@@ -77,6 +78,7 @@ class Suite:
     seed: int = 0
     train: TrainOptions = field(default_factory=TrainOptions)
     agent_options: dict[str, dict] = field(default_factory=dict)  # policy -> Hyper overrides
+    randomize: RandomizeOptions = field(default_factory=RandomizeOptions)
 
     @property
     def entries(self) -> tuple[TaskEntry, ...]:
@@ -275,6 +277,17 @@ def _check_names(suite: Suite, source: str, lines: dict[str, int]) -> None:
                 f"of this suite's policies {list(suite.policies)}"
             )
         _build(Hyper, opts, path, source, lines)
+    for key, problem in suite.randomize.problems():
+        path = f"randomize.{key}"
+        raise SuiteError(f"{_where(source, lines, path)}: {path!r} {problem}")
+    if suite.randomize.object_scale:
+        for entry in suite.entries:
+            cls = registry.resolve("task", entry.task)
+            if "set_object_scale" not in vars(cls):
+                raise SuiteError(
+                    f"{_where(source, lines, 'randomize.object_scale')}: {entry.task} does not "
+                    "support object_scale randomisation; remove it"
+                )
     if suite.tasks:
         for i, entry in enumerate(suite.tasks):
             _check_task_options(entry, f"tasks[{i}].", source, lines)

@@ -76,6 +76,15 @@ class TaskBase:
     def sample(self, rng: np.random.Generator) -> None:
         """Nothing in the scene varies per episode."""
 
+    def set_object_scale(self, factor: float) -> None:
+        """Scale the manipulated object by `factor` from the next scene on (domain
+        randomisation). Tasks whose geometry is fixed refuse anything but 1."""
+        if factor != 1.0:
+            raise ValueError(
+                f"{type(self).__name__} does not support object_scale randomisation; "
+                "remove randomize.object_scale from the suite"
+            )
+
     def goal_pose(self, backend: Backend) -> Pose:
         """No goal pose: the goal is the current pose, so the goal flow is zero."""
         return object_pose(backend, self.object.name)  # type: ignore[attr-defined]
