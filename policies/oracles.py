@@ -212,3 +212,42 @@ class StackCubeOracle:
             a = cube_grasp(env, pts, mask, avoid=green.pos)
         self._last = a["primitive"]
         return a
+
+
+class PegInsertionOracle:
+    """Grasp the peg from above near its tail (fingers across it), move_to with its head just in
+    front of the hole and on the hole's axis (the hand turned so that the peg is parallel to
+    it), then move_delta along the axis into the hole."""
+
+    grasp_back = 0.015  # grasp this far behind the peg's centre, towards its tail
+    pre_gap = 0.01  # the head stops this far in front of the entrance
+    overshoot = 0.015  # push the head this far beyond the success depth
+
+    def reset(self) -> None:
+        pass
+
+    def act(self, obs, env) -> dict:
+        env = env.unwrapped
+        task = env.task
+        mask = obs["mask"] > 0.5
+        pts = obs["points"]
+        pose = object_pose(env.backend, env.object.name)
+        r = quat_to_matrix(pose.quat)
+        if not env.grasped:
+            top = pose.apply(np.array([[-self.grasp_back, 0.0, task.cfg.peg_side / 2]]))[0]
+            return grasp_action(env, pts, mask, top, r[:, 1])
+        tcp, _ = env.backend.hand_state()
+        head = task.head(pose)
+        depth = task.depth(pose)
+        yaw_err = math.atan2(r[1, 0], r[0, 0])
+        if task.axis_offset(head) > 0.004 or abs(yaw_err) > math.radians(3):
+            if depth > -self.pre_gap / 2:  # at or in the hole but off its axis: back out first
+                return move_delta_action(-(depth + self.pre_gap) * task.axis)
+            d_yaw = -yaw_err  # turn the peg's axis onto +x
+            rel = head - np.asarray(tcp[:3])
+            c, s = math.cos(d_yaw), math.sin(d_yaw)
+            rel_rot = np.array([c * rel[0] - s * rel[1], s * rel[0] + c * rel[1], rel[2]])
+            target = task.entrance - self.pre_gap * task.axis - rel_rot
+            return move_to_action(env, pts, mask, target, wrap_angle(float(tcp[3]) + d_yaw))
+        goal_head = task.entrance + (task.cfg.insert_depth + self.overshoot) * task.axis
+        return move_delta_action(goal_head - head)
