@@ -14,8 +14,9 @@ import math
 import numpy as np
 
 from sgmp_bench.primitives import PRIMITIVE_NAMES, MotionConfig
-from sgmp_bench.spec import quat_to_matrix, wrap_angle
-from sgmp_bench.tasks.base import object_pose
+from sgmp_bench.registration import kabsch
+from sgmp_bench.spec import matrix_to_quat, quat_to_matrix, wrap_angle
+from sgmp_bench.tasks.base import Pose, object_pose
 
 POKE, GRASP, MOVE_TO, OPEN = (
     PRIMITIVE_NAMES.index(n) for n in ("poke", "grasp", "move_to", "open_gripper")
@@ -76,8 +77,8 @@ class ScriptedPolicy:
         if env.task.id != "DoubleBin-v0":
             return self._oracle(env.task.id).act(obs, env)
         pose = object_pose(env.backend, env.object.name)
-        goal = env.task.goal
         mask = obs["mask"] > 0.5
+        goal = self._goal(obs, env, pose, mask)
         pts = obs["points"]
         if env.grasped:
             placed = self._last == MOVE_TO
@@ -86,6 +87,11 @@ class ScriptedPolicy:
             action = self._correct_or_grasp(env, pose, goal, pts, mask)
         self._last = action["primitive"]
         return action
+
+    def _goal(self, obs, env, pose, mask) -> Pose:
+        """The goal pose: the task's (privileged) here; read from the goal flow in
+        FlowScriptedPolicy."""
+        return env.task.goal
 
     # ---- the actions -------------------------------------------------------------------------
     def _open(self):
@@ -172,3 +178,23 @@ class ScriptedPolicy:
             "point": int(i),
             "params": np.r_[delta, tx, ty].astype(np.float32),
         }
+
+
+class FlowScriptedPolicy(ScriptedPolicy):
+    """The DoubleBin oracle, but it takes the goal from the observation's goal flow (the rigid
+    transform that best explains it, applied to the object's pose) instead of the task's goal.
+    With ground-truth flow it behaves as ScriptedPolicy; with `goal_flow: registration` it shows
+    what registration errors cost."""
+
+    name = "scripted_flow"
+
+    def _goal(self, obs, env, pose, mask) -> Pose:
+        pts = obs["points"][mask].astype(np.float64)
+        flow = obs["goal_flow"][mask].astype(np.float64)
+        if len(pts) < 3 or not np.any(flow):
+            return pose
+        t = kabsch(pts, pts + flow)
+        return Pose(
+            t[:3, :3] @ pose.pos + t[:3, 3],
+            np.asarray(matrix_to_quat(t[:3, :3] @ quat_to_matrix(pose.quat))),
+        )

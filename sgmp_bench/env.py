@@ -86,6 +86,7 @@ class SgmpEnv(gym.Env):
         invalid_penalty: float = 0.1,
         motion: MotionConfig | None = None,
         randomize: RandomizeOptions | None = None,
+        goal_flow: str = "ground_truth",
     ):
         self.task = registry.resolve("task", task)(**(task_options or {}))
         self.cameras = default_rig(camera_size, camera_size)
@@ -97,6 +98,12 @@ class SgmpEnv(gym.Env):
         self.n_points = n_object_points + n_background_points
         self.observation_space = observation_space(self.n_points)
         self.action_space = action_space(self.n_points)
+        if goal_flow not in ("ground_truth", "registration"):
+            raise ValueError(
+                f"goal_flow must be 'ground_truth' or 'registration', got {goal_flow!r}"
+            )
+        self.goal_flow_mode = goal_flow
+        self.last_registration: dict[str, float] | None = None
         self.randomizer = Randomizer(randomize) if randomize and randomize.enabled else None
         self.episode_randomization: dict[str, Any] | None = None  # this episode's draw
         self.backend = None
@@ -117,6 +124,10 @@ class SgmpEnv(gym.Env):
         self.scene = scene
         self.executor = PrimitiveExecutor(self.backend, scene, self.motion)
         self.object = self.task.object
+        if self.goal_flow_mode == "registration":  # the goal "scan": the model at the goal pose
+            from sgmp_bench.objects import surface_points
+
+            self._goal_model = surface_points(self.object, 2048, np.random.default_rng(7))
         self.executor.reset()
         self._initial_state = self.backend.save_state()
 
@@ -136,10 +147,15 @@ class SgmpEnv(gym.Env):
         self._cloud = cloud
         flow = np.zeros_like(cloud.points)
         obj = cloud.is_object
+        self.last_registration = None
         if cloud.n_object_observed:
             pose = object_pose(self.backend, self.object.name)
             goal = self.task.goal_pose(self.backend)
-            flow[obj] = goal_flow(cloud.points[obj].astype(np.float64), pose, goal)
+            pts_obj = cloud.points[obj].astype(np.float64)
+            if self.goal_flow_mode == "registration":
+                flow[obj] = self._registered_flow(pts[labels == label], pts_obj, pose, goal)
+            else:
+                flow[obj] = goal_flow(pts_obj, pose, goal)
         return {
             "points": cloud.points,
             "normals": cloud.normals,
@@ -147,6 +163,20 @@ class SgmpEnv(gym.Env):
             "goal_flow": flow.astype(np.float32),
             "valid_primitives": valid_primitives(self.grasped).astype(np.int8),
         }
+
+    def _registered_flow(self, raw, pts_obj, pose, goal) -> np.ndarray:
+        """Goal flow from registering the observed object (all its fused points) to the goal
+        scan; the estimate's error against the truth goes to `last_registration`."""
+        from sgmp_bench import registration as reg
+
+        try:
+            res = reg.register(raw, goal.apply(self._goal_model))
+        except ValueError:  # too few points seen to register: no flow, like no object
+            self.last_registration = {"failed": 1.0}
+            return np.zeros_like(pts_obj)
+        err = reg.error(res.transform, pose, goal, self._goal_model)
+        self.last_registration = {**err.as_dict(), "fitness": res.fitness}
+        return reg.registered_flow(pts_obj, res.transform)
 
     # ---- gymnasium API -----------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
@@ -171,6 +201,8 @@ class SgmpEnv(gym.Env):
         obs = self._observe()
         out = self.task.evaluate(self.backend, self.grasped)
         info = {"distance": out.distance, "success": out.success}
+        if self.last_registration is not None:
+            info["registration"] = self.last_registration
         if draw is not None:
             info["randomization"] = draw.record
         return obs, info
@@ -243,6 +275,8 @@ class SgmpEnv(gym.Env):
         success = out.success
         reward = out.reward - penalty
         truncated = self._steps >= self.task.episode_length and not success
+        if self.last_registration is not None:
+            info["registration"] = self.last_registration
         info.update(
             success=success,
             distance=out.distance,

@@ -66,6 +66,7 @@ def make_env(suite: Suite, backend: str, entry: TaskEntry | None = None, trainin
         n_object_points=o.n_object_points,
         n_background_points=o.n_background_points,
         randomize=suite.randomize if training or suite.randomize.evaluate else None,
+        goal_flow=o.goal_flow,
     )
 
 
@@ -74,6 +75,7 @@ def run_episode(env, policy, seed: int) -> dict[str, Any]:
     t0 = time.perf_counter()
     obs, info = env.reset(seed=seed)
     randomization = info.get("randomization")
+    registrations = [info["registration"]] if "registration" in info else []
     policy.reset(seed)
     ret, prims, step_wall, error = 0.0, [], 0.0, None
     steps = 0
@@ -87,6 +89,8 @@ def run_episode(env, policy, seed: int) -> dict[str, Any]:
         ret += reward
         prims.append(info["primitive"] if info["invalid"] is None else f"{info['primitive']}!")
         error = info["sim_error"]
+        if "registration" in info:
+            registrations.append(info["registration"])
         done = terminated or truncated
     return {
         "seed": seed,
@@ -100,6 +104,7 @@ def run_episode(env, policy, seed: int) -> dict[str, Any]:
         "step_wall_s": step_wall,
         "wall_s": time.perf_counter() - t0,
         **({"randomization": randomization} if randomization else {}),
+        **({"registration": registrations} if registrations else {}),
     }
 
 

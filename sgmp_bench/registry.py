@@ -74,6 +74,7 @@ register("task", "PickPlace-v0", "sgmp_bench.tasks.pick_place:PickPlaceTask", ta
 register("task", "Door-v0", "sgmp_bench.tasks.door:DoorTask")
 register("policy", "random", "policies.random:RandomPolicy")
 register("policy", "scripted", "policies.scripted:ScriptedPolicy")
+register("policy", "scripted_flow", "policies.scripted:FlowScriptedPolicy")
 for _name, _target in (
     ("hacman_pp", "policies.hacman_pp:HacmanPP"),
     ("pdqn", "policies.pdqn:PDQN"),

@@ -43,6 +43,7 @@ class ObservationOptions:
     camera_size: int = 128
     n_object_points: int = 400
     n_background_points: int = 1000
+    goal_flow: Literal["ground_truth", "registration"] = "ground_truth"
 
 
 @dataclass(frozen=True)
