@@ -1,14 +1,29 @@
-"""The object catalogue (a seed: the procedural set and its splits grow here).
+"""Objects by name: the hand-made catalogue and the procedural set with its splits.
 
 Objects are data (`ObjectSpec`): boxes and convex parts in the object frame, mass, friction and a
-category. `surface_points` gives the fixed model points that rewards and goal flow use.
+category. `get_object` knows the catalogue (`cube5`, `block`) and every object of the procedural
+set (`mug_03`, ...; see `sgmp_bench.object_set`), `split_objects` lists a split, `scaled` resizes
+an object and `surface_points` gives the fixed model points that rewards and goal flow use.
 """
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
-from sgmp_bench.spec import BoxSpec, ObjectSpec, quat_to_matrix
+from sgmp_bench.object_set import SPLITS, set_object, split_objects, split_table
+from sgmp_bench.spec import BoxSpec, ConvexPartSpec, ObjectSpec, quat_to_matrix
+
+__all__ = [
+    "CATALOGUE",
+    "SPLITS",
+    "get_object",
+    "object_names",
+    "scaled",
+    "split_objects",
+    "surface_points",
+]
 
 CATALOGUE: dict[str, ObjectSpec] = {
     "cube5": ObjectSpec(
@@ -20,14 +35,37 @@ CATALOGUE: dict[str, ObjectSpec] = {
 }
 
 
+def object_names() -> list[str]:
+    """Every name `get_object` accepts: the catalogue, then the set's objects."""
+    return sorted(CATALOGUE) + sorted(split_table())
+
+
 def get_object(name: str) -> ObjectSpec:
-    """The catalogue entry `name`, with an error listing what exists."""
-    try:
+    """The catalogue entry or set object `name`, with an error listing what exists."""
+    if name in CATALOGUE:
         return CATALOGUE[name]
-    except KeyError:
-        raise KeyError(
-            f"unknown object {name!r}; available: {', '.join(sorted(CATALOGUE))}"
-        ) from None
+    if name in split_table():
+        return set_object(name)
+    splits = ", ".join(f"{s}: {len(split_objects(s))}" for s in SPLITS)
+    raise KeyError(
+        f"unknown object {name!r}; available: {', '.join(sorted(CATALOGUE))} and the object "
+        f"set ({splits}; names like 'mug_03', listed by split_objects(split))"
+    )
+
+
+def scaled(obj: ObjectSpec, factor: float) -> ObjectSpec:
+    """`obj` uniformly scaled about its frame's origin by `factor` (mass by factor**3)."""
+    if factor <= 0:
+        raise ValueError(f"scale factor must be positive, got {factor}")
+    boxes = tuple(
+        replace(b, size=tuple(factor * x for x in b.size), pos=tuple(factor * x for x in b.pos))
+        for b in obj.boxes
+    )
+    parts = tuple(
+        ConvexPartSpec(p.name, tuple(tuple(factor * x for x in v) for v in p.vertices))
+        for p in obj.convex_parts
+    )
+    return replace(obj, boxes=boxes, convex_parts=parts, mass=obj.mass * factor**3)
 
 
 def surface_points(obj: ObjectSpec, n: int, rng: np.random.Generator) -> np.ndarray:
