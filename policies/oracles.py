@@ -136,6 +136,7 @@ def carry_action(
     approach: float,
     done_xy: float = 0.01,
     align_tol: float = math.radians(8),
+    min_turn: float = 0.02,
 ) -> dict | None:
     """The next move that brings the held object's centre to `centre`, ending straight down
     from a hover pose `approach` above the target. Returns None when the object is there
@@ -145,19 +146,20 @@ def carry_action(
     object can slide between the fingers when the hand accelerates (PyBullet: the two finger
     motors push with equal saturated forces, so nothing centres it). So before a horizontal
     travel the hand first turns (move_delta, yaw only) until the travel is perpendicular to the
-    closing axis, then travels to the hover pose (move_to when a background point reaches it,
-    else move_delta), then goes straight down; the object's offset in the hand is measured
-    anew before every move."""
+    closing axis (for travels over `min_turn`: a turn swings the held object about the TCP, so
+    for short corrections it would not converge), then travels to the hover pose (move_to when
+    a background point reaches it, else move_delta), then goes straight down; the object's
+    offset in the hand is measured anew before every move."""
     target, yaw = _target_tcp(env, centre)
     tcp, _ = env.backend.hand_state()
     err = target - np.asarray(tcp[:3])
     exy = float(np.linalg.norm(err[:2]))
     if exy < done_xy and abs(err[2]) < 0.006:
         return None
-    if exy < 0.6 * done_xy and err[2] <= 0.0:  # above the target: straight down
+    if exy < done_xy and err[2] <= 0.0:  # above the target: straight down
         return move_delta_action(np.r_[0.0, 0.0, err[2]])
     along = abs(float(closing_axis(yaw) @ err[:2])) / max(exy, 1e-9)
-    if exy >= 0.004 and along > math.sin(align_tol):
+    if exy >= min_turn and along > math.sin(align_tol):
         d = _aligning_turn(env, centre, yaw)
         if abs(d) > align_tol / 2:
             return move_delta_action(np.zeros(3), d)
@@ -251,3 +253,30 @@ class PegInsertionOracle:
             return move_to_action(env, pts, mask, target, wrap_angle(float(tcp[3]) + d_yaw))
         goal_head = task.entrance + (task.cfg.insert_depth + self.overshoot) * task.axis
         return move_delta_action(goal_head - head)
+
+
+class PickPlaceOracle:
+    """Grasp the object from the top (the DoubleBin oracle's grasp: across its narrower side, the
+    fingers away from the bin walls), carry it until its bottom is `release_gap` above the rim
+    at its container's centre, open."""
+
+    release_gap = 0.01
+
+    def __init__(self):
+        self._db = ScriptedPolicy()
+
+    def reset(self) -> None:
+        pass
+
+    def act(self, obs, env) -> dict:
+        env = env.unwrapped
+        task = env.task
+        mask = obs["mask"] > 0.5
+        pts = obs["points"]
+        pose = object_pose(env.backend, env.object.name)
+        if not env.grasped:
+            return self._db._grasp(env, pose, pts, mask)
+        c = task.container
+        z = c.inner_size[2] + self.release_gap + task.lowest_offset(pose)
+        centre = np.array([*c.center_xy, z])
+        return carry_action(env, pts, mask, centre, approach=0.02, done_xy=0.015) or open_action()

@@ -20,7 +20,7 @@ from sgmp_bench.tasks.base import Outcome, object_pose
 from tests.conftest import BACKENDS
 
 SMALL = dict(camera_size=96, n_object_points=64, n_background_points=192)
-TASKS = ["LiftCube-v0", "StackCube-v0", "PegInsertion-v0"]
+TASKS = ["LiftCube-v0", "StackCube-v0", "PegInsertion-v0", "PickPlace-v0"]
 CASES = [(t, b) for t in TASKS for b in BACKENDS]
 FIXED_START = {"PegInsertion-v0"}  # no start randomisation (the paper's simplified variant)
 MOVE_TO = PRIMITIVE_NAMES.index("move_to")
@@ -178,6 +178,62 @@ def test_peg_insertion_geometry_and_fixed_start():
         env.close()
 
 
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_pick_place_objects_containers_and_visibility(backend):
+    """Every object (drawn per episode; seeds until all four came up): it starts on the large
+    bin's floor, its goal is its own container's centre, and once the scripted solution placed
+    it the cameras still see it inside the container."""
+    from sgmp_bench.tasks.pick_place import OBJECT_NAMES
+
+    env = SgmpEnv(task="PickPlace-v0", backend=backend, **SMALL)
+    pol = ScriptedPolicy()
+    seen = set()
+    try:
+        for seed in range(40, 80):
+            obs, _ = env.reset(seed=seed)
+            task = env.task
+            if task.object_name in seen:
+                continue
+            seen.add(task.object_name)
+            i = OBJECT_NAMES.index(task.object_name)
+            assert task.target == i and env.scene.objects == (task.object,)
+            start = object_pose(env.backend, "object")
+            lo, hi = task.big_bin.inner_bounds()
+            assert np.all(start.pos[:2] > lo) and np.all(start.pos[:2] < hi)
+            low = start.pos[2] - task.lowest_offset(start)
+            assert low == pytest.approx(task.big_bin.floor_z, abs=0.003)
+            rec = run_episode(env, pol, seed)
+            assert rec["success"], (task.object_name, rec["primitives"])
+            pose = object_pose(env.backend, "object")
+            lo, hi = task.containers[i].inner_bounds()
+            assert np.all(pose.pos[:2] > lo) and np.all(pose.pos[:2] < hi)
+            assert env.cloud.n_object_observed > 0, f"{task.object_name} not visible"
+            goal = task.goal_pose(env.backend)
+            np.testing.assert_allclose(goal.pos[:2], task.containers[i].center_xy)
+            np.testing.assert_allclose(goal.quat, pose.quat)
+            if len(seen) == len(OBJECT_NAMES):
+                break
+        assert seen == set(OBJECT_NAMES)
+    finally:
+        env.close()
+
+
+def test_pick_place_draws_the_object_per_episode():
+    from sgmp_bench.tasks.pick_place import OBJECT_NAMES, PickPlaceTask
+
+    task = PickPlaceTask()
+    rng = np.random.default_rng(0)
+    drawn = set()
+    for _ in range(40):
+        task.sample(rng)
+        drawn.add(task.object_name)
+        assert task.object.category == task.object_name
+    assert drawn == set(OBJECT_NAMES)
+    fixed = PickPlaceTask(object="can")
+    fixed.sample(rng)
+    assert fixed.object_name == "can" and fixed.target == 2
+
+
 @pytest.mark.parametrize(
     "task, kwargs, message",
     [
@@ -190,6 +246,8 @@ def test_peg_insertion_geometry_and_fixed_start():
         ("PegInsertion-v0", {"clearance": -0.01}, "clearance"),
         ("PegInsertion-v0", {"insert_depth": 0.5}, "insert_depth"),
         ("PegInsertion-v0", {"episode_length": 1.5}, "episode_length"),
+        ("PickPlace-v0", {"object": "cube5"}, "object must be one of"),
+        ("PickPlace-v0", {"bin_margin": 0.2}, "bin_margin"),
     ],
 )
 def test_bad_task_options_raise(task, kwargs, message):
