@@ -43,6 +43,34 @@ def _cmd_run(args) -> int:
     return 0
 
 
+def _cmd_transfer(args) -> int:
+    from sgmp_bench.evaluate import default_out_dir
+    from sgmp_bench.transfer import run_transfer
+
+    suite = load_suite(args.suite, args.set)
+    out = Path(args.out) if args.out else default_out_dir(suite)
+    print(f"sgmp_bench: transfer suite {suite.name!r} -> {out}", file=sys.stderr)
+    try:
+        summary = run_transfer(suite, out, progress=not args.quiet)
+    except KeyboardInterrupt:
+        print(
+            f"interrupted; finished training trials are kept: rerun with --out {out}",
+            file=sys.stderr,
+        )
+        return 130
+    for pol, by_v in summary["matrix"].items():
+        for v, by_tb in by_v.items():
+            for tb, row in by_tb.items():
+                cells = "  ".join(
+                    f"{be} {c['success_rate']:.2f} [{c['success_ci95'][0]:.2f}, "
+                    f"{c['success_ci95'][1]:.2f}]"
+                    for be, c in row.items()
+                )
+                print(f"{pol:13s} {v:10s} train {tb:9s} -> {cells}")
+    print(f"wrote {out / 'transfer.json'}")
+    return 0
+
+
 def _cmd_validate(args) -> int:
     suite = load_suite(args.suite, args.set)
     print(json.dumps(suite.to_dict(), indent=2))
@@ -92,6 +120,18 @@ def build_parser() -> argparse.ArgumentParser:
     )
     run.add_argument("--quiet", action="store_true", help="no progress bars")
     run.set_defaults(func=_cmd_run)
+    tra = sub.add_parser(
+        "transfer", help="train on each training backend, evaluate on every backend"
+    )
+    tra.add_argument("suite", help="a suite YAML file with a transfer block")
+    tra.add_argument(
+        "--out",
+        help="output folder (default results/<suite>/<timestamp>/); "
+        "rerunning into it skips finished training trials",
+    )
+    tra.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    tra.add_argument("--quiet", action="store_true", help="no progress bars")
+    tra.set_defaults(func=_cmd_transfer)
     val = sub.add_parser("validate", help="check a suite file and print it resolved")
     val.add_argument("suite")
     val.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")

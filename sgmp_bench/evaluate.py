@@ -23,6 +23,7 @@ import numpy as np
 import yaml
 
 from sgmp_bench import __version__, registry
+from sgmp_bench.executor import run_jobs
 from sgmp_bench.stats import wilson_interval
 from sgmp_bench.suite import Suite, TaskEntry
 
@@ -194,17 +195,9 @@ def train_learning_agents(suite: Suite, out_dir: Path, progress: bool, resume: b
         for seed in t.seeds
     ]
     todo = [tr for tr in trials if not (tr[2] / "done.json").exists()]
-    if t.workers > 1 and len(todo) > 1:
-        import multiprocessing as mp
-        from concurrent.futures import ProcessPoolExecutor
-
-        with ProcessPoolExecutor(t.workers, mp_context=mp.get_context("spawn")) as pool:
-            futures = [pool.submit(_train_trial, suite, p, s, d, resume, False) for p, s, d in todo]
-            for f in futures:
-                f.result()  # re-raises a worker's failure or interruption here
-    else:
-        for pname, seed, run_dir in todo:
-            _train_trial(suite, pname, seed, run_dir, resume, progress)
+    parallel = suite.executor == "ray" or t.workers > 1
+    jobs = [(suite, p, s, d, resume, progress and not parallel) for p, s, d in todo]
+    run_jobs(_train_trial, jobs, suite.executor, t.workers)
     n = suite.observation.n_object_points + suite.observation.n_background_points
     trained: dict[str, list] = {}
     for pname, seed, run_dir in trials:
@@ -212,13 +205,16 @@ def train_learning_agents(suite: Suite, out_dir: Path, progress: bool, resume: b
         agent = load_trained(pname, run_dir, n, hyper, seed, device)
         trained.setdefault(pname, []).append((seed, agent))
     if trained:
-        write_learning_curves(out_dir, trained)
+        write_learning_curves(
+            out_dir, {p: [(s, d) for p2, s, d in trials if p2 == p] for p in trained}
+        )
     return trained
 
 
-def write_learning_curves(out_dir: Path, trained: dict[str, list]) -> None:
+def write_learning_curves(out_dir: Path, runs: dict[str, list[tuple[int, Path]]]) -> None:
     """learning_curves.csv (agent, seed, step, success, return) and a plot of the mean over seeds
-    with a 95% bootstrap interval, for the success rate and the mean return."""
+    with a 95% bootstrap interval, for the success rate and the mean return. `runs` maps a curve's
+    label to its (seed, training run folder) pairs."""
     import csv
 
     import matplotlib
@@ -229,10 +225,9 @@ def write_learning_curves(out_dir: Path, trained: dict[str, list]) -> None:
     from sgmp_bench.stats import bootstrap_ci
 
     rows = []
-    for pname, runs in trained.items():
-        for seed, _ in runs:
-            path = out_dir / "train" / pname / f"seed{seed}" / "curve.csv"
-            with open(path) as f:
+    for pname, seed_dirs in runs.items():
+        for seed, run_dir in seed_dirs:
+            with open(Path(run_dir) / "curve.csv") as f:
                 for r in csv.DictReader(f):
                     rows.append(
                         {
@@ -252,7 +247,7 @@ def write_learning_curves(out_dir: Path, trained: dict[str, list]) -> None:
         (axes[0], "success_rate", "success rate"),
         (axes[1], "mean_return", "mean return"),
     ):
-        for pname in trained:
+        for pname in runs:
             steps = sorted({r["step"] for r in rows if r["agent"] == pname})
             vals = [
                 [r[key] for r in rows if r["agent"] == pname and r["step"] == st] for st in steps

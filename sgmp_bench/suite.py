@@ -66,6 +66,22 @@ class TrainOptions:
 
 
 @dataclass(frozen=True)
+class TransferOptions:
+    """`python -m sgmp_bench transfer`: train on each of `train_backends` under each randomisation
+    variant, evaluate on every backend of the suite."""
+
+    train_backends: tuple[str, ...] = ("mujoco",)
+    variants: dict[str, RandomizeOptions] = field(
+        default_factory=lambda: {"plain": RandomizeOptions()}
+    )
+    episode_lengths: tuple[int, ...] = ()  # success within each length (default: the task's)
+    object_splits: tuple[str, ...] = ()  # evaluate on each split (task option `object`)
+    # "agent/train_backend/variant/seed<k>" -> a finished training run folder to load instead
+    checkpoints: dict[str, str] = field(default_factory=dict)
+    eval_workers: int = 1  # evaluation jobs (policy x backend x split) run in parallel
+
+
+@dataclass(frozen=True)
 class Suite:
     name: str
     description: str = ""
@@ -80,6 +96,8 @@ class Suite:
     train: TrainOptions = field(default_factory=TrainOptions)
     agent_options: dict[str, dict] = field(default_factory=dict)  # policy -> Hyper overrides
     randomize: RandomizeOptions = field(default_factory=RandomizeOptions)
+    executor: Literal["local", "ray"] = "local"  # where independent trials run (train.workers)
+    transfer: TransferOptions = field(default_factory=TransferOptions)
 
     @property
     def entries(self) -> tuple[TaskEntry, ...]:
@@ -236,6 +254,41 @@ def _check_task_options(entry: TaskEntry, prefix: str, source: str, lines: dict)
         raise SuiteError(f"{where}: {entry.task}: {msg}") from None
 
 
+def _check_transfer(suite: Suite, source: str, lines: dict[str, int]) -> None:
+    tr = suite.transfer
+    for i, b in enumerate(tr.train_backends):
+        if b not in registry.names("backend"):
+            raise SuiteError(
+                f"{_where(source, lines, f'transfer.train_backends[{i}]')}: unknown backend "
+                f"{b!r}; allowed: {', '.join(registry.names('backend'))}"
+            )
+    if not tr.variants:
+        raise SuiteError(f"{source}: 'transfer.variants' must name at least one variant")
+    for name, opts in tr.variants.items():
+        for key, problem in opts.problems():
+            path = f"transfer.variants.{name}.{key}"
+            raise SuiteError(f"{_where(source, lines, path)}: {path!r} {problem}")
+    for i, n in enumerate(tr.episode_lengths):
+        if n < 1:
+            path = f"transfer.episode_lengths[{i}]"
+            raise SuiteError(f"{_where(source, lines, path)}: must be >= 1, got {n}")
+    if tr.eval_workers < 1:
+        raise SuiteError(f"{_where(source, lines, 'transfer.eval_workers')}: must be >= 1")
+    for key, folder in tr.checkpoints.items():
+        path = f"transfer.checkpoints.{key}"
+        parts = key.split("/")
+        if len(parts) != 4 or not parts[3].startswith("seed"):
+            raise SuiteError(
+                f"{_where(source, lines, path)}: keys are 'agent/train_backend/variant/seed<k>', "
+                f"got {key!r}"
+            )
+        if not (Path(folder) / "done.json").exists():
+            raise SuiteError(
+                f"{_where(source, lines, path)}: {folder} is not a finished training run "
+                "(no done.json); train it first or remove the entry"
+            )
+
+
 def _check_names(suite: Suite, source: str, lines: dict[str, int]) -> None:
     checks = [("task", "task", [suite.task])]
     checks += [(f"tasks[{i}].task", "task", [e.task]) for i, e in enumerate(suite.tasks)]
@@ -281,6 +334,7 @@ def _check_names(suite: Suite, source: str, lines: dict[str, int]) -> None:
     for key, problem in suite.randomize.problems():
         path = f"randomize.{key}"
         raise SuiteError(f"{_where(source, lines, path)}: {path!r} {problem}")
+    _check_transfer(suite, source, lines)
     if suite.randomize.object_scale:
         for entry in suite.entries:
             cls = registry.resolve("task", entry.task)

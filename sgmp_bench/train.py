@@ -191,11 +191,16 @@ def train_agent(
         file=sys.stderr,
     )
     obs = None
+    ep_log = open(run_dir / "train_episodes.jsonl", "a")  # one line per training episode
     try:
         while step < cfg.steps:
             if obs is None:
-                obs, _ = env.reset(seed=seed * 1_000_003 + episodes)
+                ep_seed = seed * 1_000_003 + episodes
+                obs, reset_info = env.reset(seed=ep_seed)
                 obs_a = obs_arrays(obs, agent.cfg)
+                ep = {"episode": episodes, "seed": ep_seed, "start_step": step, "return": 0.0}
+                if "randomization" in reset_info:
+                    ep["randomization"] = reset_info["randomization"]
             if step < cfg.random_steps:
                 action, cont = agent.random_action(obs)
             else:
@@ -209,7 +214,11 @@ def train_agent(
             step += 1
             bar.update(1)
             obs, obs_a = next_obs, next_a
+            ep["return"] += float(reward)
             if terminated or truncated:
+                ep.update(steps=step - ep["start_step"], success=bool(info["success"]))
+                ep_log.write(json.dumps(ep) + "\n")
+                ep_log.flush()
                 obs = None
                 episodes += 1
             if step >= cfg.random_steps and buffer.size >= agent.hp.batch_size:
@@ -248,6 +257,7 @@ def train_agent(
         _save_atomic(agent.state_dict(), run_dir / "agent.pt")
         (run_dir / "done.json").write_text(json.dumps({"step": step, "episodes": episodes}))
     finally:
+        ep_log.close()
         bar.close()
         writer.close()
         for s, h in previous.items():

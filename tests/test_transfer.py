@@ -1,0 +1,89 @@
+"""Cross-backend transfer: trials, the train x eval matrix, ranking agreement, executors."""
+
+import json
+import os
+from pathlib import Path
+
+import pytest
+
+from sgmp_bench.cli import main
+from sgmp_bench.executor import run_jobs
+from sgmp_bench.suite import SuiteError, load_suite
+from sgmp_bench.transfer import max_rank_violation
+
+SUITE = Path(__file__).resolve().parents[1] / "suites" / "transfer-smoke.yaml"
+
+
+def _square(x):
+    if x < 0:
+        raise ValueError(f"negative job {x}")
+    return x * x
+
+
+def test_local_executor_keeps_order_and_reraises():
+    assert run_jobs(_square, [(3,), (1,), (2,)], "local", workers=2) == [9, 1, 4]
+    assert run_jobs(_square, [(3,), (1,)], "local", workers=1) == [9, 1]
+    with pytest.raises(ValueError, match="negative job -1"):
+        run_jobs(_square, [(2,), (-1,)], "local", workers=2)
+    with pytest.raises(ValueError, match="executor must be"):
+        run_jobs(_square, [(2,)], "slurm")
+
+
+def test_ray_executor_on_a_local_instance():
+    assert run_jobs(_square, [(3,), (1,), (2,)], "ray", workers=2) == [9, 1, 4]
+    with pytest.raises(ValueError, match="negative job -1"):
+        run_jobs(_square, [(-1,)], "ray", workers=1)
+
+
+def test_max_rank_violation():
+    ref = {"a": 0.9, "b": 0.5, "c": 0.1}
+    assert max_rank_violation(ref, {"a": 0.8, "b": 0.4, "c": 0.0}) == 0.0
+    assert max_rank_violation(ref, {"a": 0.2, "b": 0.6, "c": 0.3}) == pytest.approx(0.4)
+
+
+def test_transfer_cli_matrix_ranking_and_reuse(tmp_path):
+    out = tmp_path / "run"
+    assert main(["transfer", str(SUITE), "--out", str(out), "--quiet"]) == 0
+    t = json.loads((out / "transfer.json").read_text())
+    assert set(t) >= {"cells", "matrix", "gap", "ranking", "budget", "machine"}
+    # 1 learning agent x 2 variants + 2 scripted policies, on 2 eval backends
+    assert len(t["cells"]) == (2 + 2) * 2
+    m = t["matrix"]
+    assert set(m) == {"hacman_pp", "scripted", "random"}
+    assert set(m["hacman_pp"]) == {"plain", "dr"}
+    for row in (m["hacman_pp"]["dr"]["mujoco"], m["scripted"]["plain"]["mujoco"]):
+        assert set(row) == {"mujoco", "pybullet"}
+        for cell in row.values():
+            lo, hi = cell["success_ci95"]
+            assert cell["episodes"] == 2 and 0 <= lo <= cell["success_rate"] <= hi <= 1
+    assert m["scripted"]["plain"]["mujoco"]["pybullet"]["success_rate"] == 1.0
+    cell = next(c for c in t["cells"] if c["policy"] == "scripted")
+    assert set(cell["success_at"]) == {"1", "3"}
+    # the oracle needs more than one step: success within 1 step is never more than within 3
+    assert cell["success_at"]["1"]["success_rate"] <= cell["success_at"]["3"]["success_rate"]
+    assert cell["success_at"]["1"]["success_rate"] == 0.0
+    r = t["ranking"]["plain/mujoco"]
+    assert r["order"]["mujoco"][0] == "scripted"
+    assert "mujoco~pybullet" in r["kendall_tau"] and r["mean_max_rank_violation"] is not None
+    assert t["gap"]["scripted"]["plain"]["mujoco"] == 0.0
+    # the randomised variant trained on randomised episodes, and said so
+    log = out / "train" / "hacman_pp" / "mujoco" / "dr" / "seed0" / "train_episodes.jsonl"
+    first = json.loads(log.read_text().splitlines()[0])
+    assert "object_friction" in first["randomization"]
+    plain_log = log.parents[2] / "plain" / "seed0" / "train_episodes.jsonl"
+    assert "randomization" not in json.loads(plain_log.read_text().splitlines()[0])
+    assert (out / "learning_curves.png").exists()
+    # rerunning into the folder reuses finished trials
+    agent = out / "train" / "hacman_pp" / "mujoco" / "plain" / "seed0" / "agent.pt"
+    before = os.stat(agent).st_mtime_ns
+    assert main(["transfer", str(SUITE), "--out", str(out), "--quiet", "--set", "episodes=1"]) == 0
+    assert os.stat(agent).st_mtime_ns == before
+
+
+def test_checkpoints_must_be_finished_runs(tmp_path):
+    bad = tmp_path / "not-a-run"
+    bad.mkdir()
+    with pytest.raises(SuiteError, match="not a finished training run"):
+        load_suite(SUITE, [f"transfer.checkpoints={{hacman_pp/mujoco/plain/seed0: {bad}}}"])
+    with pytest.raises(SuiteError, match="keys are 'agent/train_backend/variant/seed<k>'"):
+        load_suite(SUITE, [f"transfer.checkpoints={{hacman_pp: {bad}}}"])
