@@ -48,6 +48,10 @@ MIN_EXTENT = 0.02  # graspability rule 1
 MAX_GRIP_WIDTH = 0.07  # graspability rule 2 (pads open 0.08 m apart)
 MIN_RIM_OPENING = 0.02
 MAX_HULL_VERTICES = 64
+# Sides of round convex shapes (cylinder, cone, bottle). Without rolling resistance a finer
+# polygon keeps rolling: with 32 sides 8 of 60 dropped cylinders were still rolling after 4 s in
+# SAPIEN and PyBullet, with 16 sides 0 and 3.
+ROUND_SIDES = 16
 DENSITY_RANGE = (300.0, 600.0)  # kg/m^3
 MASS_RANGE = (0.05, 0.4)  # kg
 FRICTION = 1.0
@@ -129,7 +133,7 @@ def box(p: dict) -> Shape:
 
 def cylinder(p: dict) -> Shape:
     r, h = p["diameter"] / 2, 1.0
-    return _hull(_ring_points(r, 0.0, 32) + _ring_points(r, h, 32))
+    return _hull(_ring_points(r, 0.0, ROUND_SIDES) + _ring_points(r, h, ROUND_SIDES))
 
 
 def capsule(p: dict) -> Shape:
@@ -165,7 +169,8 @@ def t_shape(p: dict) -> Shape:
 
 def cone(p: dict) -> Shape:
     r = p["diameter"] / 2
-    return _hull(_ring_points(r, 0.0, 32) + _ring_points(r * p["top"], 1.0, 16))
+    top = _ring_points(r * p["top"], 1.0, ROUND_SIDES)
+    return _hull(_ring_points(r, 0.0, ROUND_SIDES) + top)
 
 
 def hex_prism(p: dict) -> Shape:
@@ -228,7 +233,7 @@ def bottle(p: dict) -> Shape:
     a = np.linspace(0, np.pi / 2, 6)
     shoulder = np.c_[rn + (rb - rn) * np.cos(a), hb + (hs - hb) * np.sin(a)]
     profile = np.r_[[[0, 0], [rb, 0]], shoulder, [[rn, 1.0], [0, 1.0]]]
-    return _revolve(profile, 24)
+    return _revolve(profile, ROUND_SIDES)
 
 
 def _ring_points(r: float, z: float, n: int) -> list[list[float]]:
