@@ -71,6 +71,14 @@ def _cmd_transfer(args) -> int:
     return 0
 
 
+def _cmd_report(args) -> int:
+    from sgmp_bench.report import write_report
+
+    path = write_report(Path(args.run_dir), critic_step=args.critic_step, gifs=not args.no_gifs)
+    print(f"wrote {path} and {path.with_suffix('.md')}")
+    return 0
+
+
 def _cmd_validate(args) -> int:
     suite = load_suite(args.suite, args.set)
     print(json.dumps(suite.to_dict(), indent=2))
@@ -132,6 +140,11 @@ def build_parser() -> argparse.ArgumentParser:
     tra.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     tra.add_argument("--quiet", action="store_true", help="no progress bars")
     tra.set_defaults(func=_cmd_transfer)
+    rep = sub.add_parser("report", help="write an HTML + Markdown report of a run folder")
+    rep.add_argument("run_dir", help="a folder written by `run` or `transfer`")
+    rep.add_argument("--critic-step", type=int, default=0, help="rollout step of the critic maps")
+    rep.add_argument("--no-gifs", action="store_true", help="skip the rollout GIFs")
+    rep.set_defaults(func=_cmd_report)
     val = sub.add_parser("validate", help="check a suite file and print it resolved")
     val.add_argument("suite")
     val.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
@@ -153,7 +166,7 @@ def main(argv: list[str] | None = None) -> int:
     except SuiteError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    except registry.RegistryError as exc:
+    except (registry.RegistryError, FileNotFoundError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
 

@@ -200,7 +200,12 @@ class SgmpEnv(gym.Env):
         self.grasped = is_grasped(self.backend, self.object)
         obs = self._observe()
         out = self.task.evaluate(self.backend, self.grasped)
-        info = {"distance": out.distance, "success": out.success}
+        info = {
+            "distance": out.distance,
+            "success": out.success,
+            "object": getattr(self.task, "object_key", self.object.name),
+            "category": self.object.category,
+        }
         if self.last_registration is not None:
             info["registration"] = self.last_registration
         if draw is not None:

@@ -76,6 +76,7 @@ def run_episode(env, policy, seed: int) -> dict[str, Any]:
     t0 = time.perf_counter()
     obs, info = env.reset(seed=seed)
     randomization = info.get("randomization")
+    obj = {"object": info.get("object"), "category": info.get("category")}
     registrations = [info["registration"]] if "registration" in info else []
     policy.reset(seed)
     ret, prims, step_wall, error = 0.0, [], 0.0, None
@@ -95,6 +96,7 @@ def run_episode(env, policy, seed: int) -> dict[str, Any]:
         done = terminated or truncated
     return {
         "seed": seed,
+        **obj,
         "success": bool(info["success"]),
         "return": float(ret),
         # JSON has no NaN: an episode that blew up has no final distance

@@ -24,6 +24,7 @@ the floor.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -111,6 +112,8 @@ class PrimitiveExecutor:
         self._target = np.asarray(self.hand.home, dtype=float)
         self._width = self.hand.finger_range
         self._steps = 0
+        # called after every servo-target update while the hand moves (e.g. to film a rollout)
+        self.frame_hook: Callable[[], None] | None = None
         dt = backend.timestep
         self._control_steps = max(1, round(self.cfg.control_period / dt))
         self._settle_steps = max(1, round(self.cfg.settle_time / dt))
@@ -159,6 +162,8 @@ class PrimitiveExecutor:
             self._width = w0 + a * (w1 - w0)
             self.backend.set_hand_target(self._target, self._width)
             self._run(self._control_steps)
+            if self.frame_hook is not None:
+                self.frame_hook()
         if settle:
             self._run(self._settle_steps)
 

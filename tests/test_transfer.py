@@ -73,6 +73,14 @@ def test_transfer_cli_matrix_ranking_and_reuse(tmp_path):
     plain_log = log.parents[2] / "plain" / "seed0" / "train_episodes.jsonl"
     assert "randomization" not in json.loads(plain_log.read_text().splitlines()[0])
     assert (out / "learning_curves.png").exists()
+    # the report: one self-contained page with every figure embedded, and its Markdown twin
+    assert main(["report", str(out)]) == 0
+    page = (out / "report" / "report.html").read_text()
+    for title in ("Transfer matrix", "Learning curves", "Critic maps", "Rollouts"):
+        assert f"<h2>{title}" in page
+    assert page.count("data:image/png;base64,") >= 5 and page.count("data:image/gif") == 4
+    assert "transfer_heatmaps.png" in (out / "report" / "report.md").read_text()
+    assert main(["report", str(tmp_path)]) == 2  # not a run folder: a clear error
     # rerunning into the folder reuses finished trials
     agent = out / "train" / "hacman_pp" / "mujoco" / "plain" / "seed0" / "agent.pt"
     before = os.stat(agent).st_mtime_ns

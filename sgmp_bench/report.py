@@ -1,0 +1,467 @@
+"""`python -m sgmp_bench report RUN_DIR`: a self-contained HTML report (and a Markdown twin).
+
+Reads what a `run` or `transfer` wrote into RUN_DIR and adds, under RUN_DIR/report/:
+  learning curves (mean over seeds with 95% bootstrap intervals), transfer heatmaps per agent
+  (train backend x variant rows, eval backend columns), success versus episode length, success
+  per object split and per category, critic maps of HACMan++ (object and background points
+  coloured by Q for each primitive, at a chosen step of a rollout, as the paper's heatmap
+  figure), and a short GIF per agent filmed from one camera (segmentation colours shaded by
+  depth: the backends render depth and segmentation only).
+The HTML embeds every image (base64), so the one file can be mailed or archived.
+"""
+
+from __future__ import annotations
+
+import base64
+import csv
+import html
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from sgmp_bench import registry
+from sgmp_bench.stats import bootstrap_ci, wilson_interval
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _records(run: Path) -> list[dict[str, Any]]:
+    path = run / "episodes.jsonl"
+    if not path.exists():
+        return []
+    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+
+
+# ---- figures ---------------------------------------------------------------------------------
+def learning_curves(run: Path, out: Path) -> Path | None:
+    path = run / "learning_curves.csv"
+    if not path.exists():
+        return None
+    rows = list(csv.DictReader(open(path)))
+    plt = _plt()
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.6))
+    for ax, key in zip(axes, ("success_rate", "mean_return"), strict=True):
+        for agent in dict.fromkeys(r["agent"] for r in rows):
+            steps = sorted({int(r["step"]) for r in rows if r["agent"] == agent})
+            vals = [
+                [float(r[key]) for r in rows if r["agent"] == agent and int(r["step"]) == s]
+                for s in steps
+            ]
+            ci = [bootstrap_ci(v) for v in vals]
+            ax.plot(steps, [np.mean(v) for v in vals], marker="o", ms=3, label=agent)
+            ax.fill_between(steps, [c[0] for c in ci], [c[1] for c in ci], alpha=0.2)
+        ax.set(xlabel="environment steps", ylabel=key.replace("_", " "))
+        ax.grid(alpha=0.3)
+    axes[0].set_ylim(-0.02, 1.02)
+    axes[0].legend(fontsize=7)
+    fig.tight_layout()
+    dst = out / "learning_curves.png"
+    fig.savefig(dst, dpi=110)
+    plt.close(fig)
+    return dst
+
+
+def transfer_heatmaps(t: dict[str, Any], out: Path) -> Path | None:
+    matrix = t.get("matrix") or {}
+    if not matrix:
+        return None
+    plt = _plt()
+    pols = list(matrix)
+    fig, axes = plt.subplots(1, len(pols), figsize=(3.4 * len(pols), 2.8), squeeze=False)
+    for ax, pol in zip(axes[0], pols, strict=True):
+        rows, data, labels = [], [], []
+        evals = None
+        for v, by_tb in matrix[pol].items():
+            for tb, row in by_tb.items():
+                evals = evals or list(row)
+                rows.append(f"{tb}\n{v}")
+                data.append([row[b]["success_rate"] for b in evals])
+                labels.append(
+                    [
+                        f"{row[b]['success_rate']:.2f}\n[{row[b]['success_ci95'][0]:.2f},"
+                        f"{row[b]['success_ci95'][1]:.2f}]"
+                        for b in evals
+                    ]
+                )
+        im = ax.imshow(np.array(data), vmin=0, vmax=1, cmap="viridis", aspect="auto")
+        ax.set_xticks(range(len(evals)), evals, fontsize=8)
+        ax.set_yticks(range(len(rows)), rows, fontsize=7)
+        for i, lab_row in enumerate(labels):
+            for j, lab in enumerate(lab_row):
+                color = "black" if data[i][j] > 0.6 else "white"
+                ax.text(j, i, lab, ha="center", va="center", fontsize=6.5, color=color)
+        ax.set_title(pol, fontsize=9)
+        ax.set_xlabel("evaluated on", fontsize=8)
+    fig.colorbar(im, ax=axes[0].tolist(), shrink=0.8, label="success rate")
+    dst = out / "transfer_heatmaps.png"
+    fig.savefig(dst, dpi=110, bbox_inches="tight")
+    plt.close(fig)
+    return dst
+
+
+def success_vs_length(t: dict[str, Any], out: Path) -> Path | None:
+    cells = [c for c in t.get("cells", []) if c.get("success_at")]
+    if not cells:
+        return None
+    plt = _plt()
+    evals = list(dict.fromkeys(c["eval_backend"] for c in cells))
+    fig, axes = plt.subplots(1, len(evals), figsize=(3.6 * len(evals), 3), squeeze=False)
+    for ax, be in zip(axes[0], evals, strict=True):
+        for c in cells:
+            if c["eval_backend"] != be or c["split"] != cells[0]["split"]:
+                continue
+            lengths = sorted(int(n) for n in c["success_at"])
+            rates = [c["success_at"][str(n)]["success_rate"] for n in lengths]
+            label = c["policy"] + (
+                f" ({c['train_backend']}, {c['variant']})" if c["train_backend"] else ""
+            )
+            ax.plot(lengths, rates, marker="o", label=label)
+        ax.set(title=f"evaluated on {be}", xlabel="episode length (steps)", ylim=(-0.02, 1.02))
+        ax.grid(alpha=0.3)
+    axes[0][0].set_ylabel("success rate")
+    axes[0][-1].legend(fontsize=6)
+    fig.tight_layout()
+    dst = out / "success_vs_length.png"
+    fig.savefig(dst, dpi=110)
+    plt.close(fig)
+    return dst
+
+
+def _label(r: dict[str, Any]) -> str:
+    if r.get("train_backend"):
+        return f"{r['policy']} ({r['train_backend']}, {r.get('variant') or '-'})"
+    return r["policy"]
+
+
+def per_group_bars(records: list[dict[str, Any]], key: str, out: Path) -> Path | None:
+    groups = sorted({r.get(key) for r in records} - {None})
+    if len(groups) < 1 or all(g is None for g in groups):
+        return None
+    plt = _plt()
+    labels = list(dict.fromkeys(_label(r) for r in records))
+    width = 0.8 / max(1, len(labels))
+    fig, ax = plt.subplots(figsize=(max(5, 0.9 * len(groups) * max(1, len(labels)) ** 0.5), 3))
+    for j, lab in enumerate(labels):
+        rates, err = [], [[], []]
+        for g in groups:
+            rs = [r for r in records if _label(r) == lab and r.get(key) == g]
+            s, n = sum(r["success"] for r in rs), len(rs)
+            lo, hi = wilson_interval(s, n)
+            p = s / n if n else 0.0
+            rates.append(p)
+            err[0].append(max(0.0, p - lo))
+            err[1].append(max(0.0, hi - p))
+        x = np.arange(len(groups)) + j * width
+        ax.bar(x, rates, width, yerr=err, capsize=2, label=lab)
+    ax.set_xticks(np.arange(len(groups)) + width * (len(labels) - 1) / 2, groups, fontsize=7)
+    ax.set(ylabel="success rate", ylim=(0, 1.05), title=f"success per {key}")
+    ax.legend(fontsize=6)
+    ax.grid(axis="y", alpha=0.3)
+    fig.tight_layout()
+    dst = out / f"success_per_{key}.png"
+    fig.savefig(dst, dpi=110)
+    plt.close(fig)
+    return dst
+
+
+# ---- critic maps and rollouts ----------------------------------------------------------------
+def _trained_runs(run: Path) -> list[tuple[str, Path, int]]:
+    """(label, training run folder, seed) of every finished HACMan++ ... trial in the run."""
+    out = []
+    for done in sorted((run / "train").glob("**/done.json")):
+        folder = done.parent
+        parts = folder.relative_to(run / "train").parts
+        seed = int(parts[-1].removeprefix("seed"))
+        out.append(("/".join(parts[:-1]), folder, seed))
+    return out
+
+
+def _suite(run: Path):
+    from sgmp_bench.suite import load_suite
+
+    return load_suite(run / "suite.yaml")
+
+
+def _agent_for(suite, label: str, folder: Path, seed: int):
+    from sgmp_bench.train import load_trained
+
+    name = label.split("/")[0]
+    n = suite.observation.n_object_points + suite.observation.n_background_points
+    return load_trained(name, folder, n, dict(suite.agent_options.get(name, {})), seed, "cpu")
+
+
+def critic_maps(run: Path, out: Path, step: int = 0) -> list[Path]:
+    """For each trained HACMan++ (first seed per label): Q of every admissible primitive on the
+    points of the observation `step` steps into an episode, seen from above."""
+    from policies.common import pair_mask
+    from sgmp_bench.evaluate import make_env
+    from sgmp_bench.primitives import PRIMITIVE_NAMES, PRIMITIVES
+
+    GROUNDING = [p.grounding for p in PRIMITIVES]  # noqa: N806
+
+    suite = _suite(run)
+    seen, paths = set(), []
+    plt = _plt()
+    for label, folder, seed in _trained_runs(run):
+        if not label.startswith("hacman_pp") or label in seen:
+            continue
+        seen.add(label)
+        agent = _agent_for(suite, label, folder, seed)
+        backend = label.split("/")[1] if "/" in label else suite.train.backend
+        env = make_env(suite, backend)
+        try:
+            obs, _ = env.reset(seed=suite.seed)
+            for _ in range(step):
+                obs, _, term, trunc, _ = env.step(agent.act(obs, explore=False)[0])
+                if term or trunc:
+                    break
+            q, _, ob = agent.critic_map(obs)
+            mask = pair_mask(ob)[0].cpu().numpy()
+            q = q.cpu().numpy()
+        finally:
+            env.close()
+        pts = obs["points"]
+        ks = [k for k in range(q.shape[1]) if mask[:, k].any()]
+        fig, axes = plt.subplots(1, len(ks), figsize=(3.4 * len(ks), 3.2), squeeze=False)
+        for ax, k in zip(axes[0], ks, strict=True):
+            ok = mask[:, k]
+            ax.scatter(pts[~ok, 0], pts[~ok, 1], s=4, c="lightgrey")
+            sc = ax.scatter(pts[ok, 0], pts[ok, 1], s=9, c=q[ok, k], cmap="jet")
+            best = np.flatnonzero(ok)[np.argmax(q[ok, k])]
+            ax.scatter(pts[best, 0], pts[best, 1], s=80, marker="*", c="k")
+            fig.colorbar(sc, ax=ax, shrink=0.8)
+            ax.set(title=f"{PRIMITIVE_NAMES[k]}: Q", aspect="equal")
+            if GROUNDING[k] == "object":  # zoom onto the object
+                lo, hi = pts[ok, :2].min(0) - 0.04, pts[ok, :2].max(0) + 0.04
+                ax.set(xlim=(lo[0], hi[0]), ylim=(lo[1], hi[1]))
+            ax.tick_params(labelsize=6)
+        fig.suptitle(f"{label} seed {seed}, step {step} (top view; star = argmax)", fontsize=9)
+        fig.tight_layout()
+        dst = out / f"critic_map_{label.replace('/', '_')}.png"
+        fig.savefig(dst, dpi=110)
+        plt.close(fig)
+        paths.append(dst)
+    return paths
+
+
+_PALETTE = np.array(
+    [[0, 0, 0], [150, 150, 150], [120, 90, 60], [60, 120, 220], [230, 60, 50], [60, 180, 75]],
+    np.float32,
+)
+
+
+def _frame(depth: np.ndarray, seg: np.ndarray) -> np.ndarray:
+    lab = np.clip(seg, 0, len(_PALETTE) - 1)
+    rgb = _PALETTE[lab]
+    valid = depth > 0
+    if valid.any():
+        d = depth[valid]
+        shade = np.ones_like(depth)
+        shade[valid] = 1.0 - 0.5 * (depth[valid] - d.min()) / max(np.ptp(d), 1e-6)
+        rgb = rgb * shade[..., None]
+    return rgb.clip(0, 255).astype(np.uint8)
+
+
+def rollout_gifs(run: Path, out: Path, every: int = 4, max_frames: int = 120) -> list[Path]:
+    """One episode per policy (trained agents: first seed per label) filmed from the front
+    camera, on the suite's first backend."""
+    from PIL import Image
+
+    from sgmp_bench.evaluate import make_env
+    from sgmp_bench.train import AgentPolicy
+
+    suite = _suite(run)
+    policies: list[tuple[str, Any]] = []
+    seen = set()
+    for label, folder, seed in _trained_runs(run):
+        if label not in seen:
+            seen.add(label)
+            policies.append((label, AgentPolicy(_agent_for(suite, label, folder, seed))))
+    for p in suite.policies:
+        if not registry.is_learning(p):
+            policies.append((p, registry.resolve("policy", p)(seed=suite.seed)))
+    paths = []
+    backend = suite.backends[0]
+    for label, pol in policies:
+        env = make_env(suite, backend)
+        frames: list[np.ndarray] = []
+
+        def film(env=env, frames=frames, tick=[0]) -> None:  # noqa: B006 - a per-rollout counter
+            tick[0] += 1
+            if tick[0] % every == 0 and len(frames) < max_frames:
+                frames.append(_frame(*env.backend.render(env.scene.cameras[0])))
+
+        try:
+            obs, _ = env.reset(seed=suite.seed)
+            pol.reset(suite.seed)
+            frames.append(_frame(*env.backend.render(env.scene.cameras[0])))
+            done = False
+            while not done:
+                env.executor.frame_hook = film
+                obs, _, term, trunc, info = env.step(pol.act(obs, env))
+                frames.append(_frame(*env.backend.render(env.scene.cameras[0])))
+                done = term or trunc
+        finally:
+            env.close()
+        dst = out / f"rollout_{label.replace('/', '_')}.gif"
+        imgs = [Image.fromarray(f).resize((2 * f.shape[1], 2 * f.shape[0])) for f in frames]
+        imgs[0].save(dst, save_all=True, append_images=imgs[1:], duration=80, loop=0)
+        paths.append(dst)
+    return paths
+
+
+# ---- the document ----------------------------------------------------------------------------
+def _b64(path: Path) -> str:
+    mime = "image/gif" if path.suffix == ".gif" else "image/png"
+    return f"data:{mime};base64," + base64.b64encode(path.read_bytes()).decode()
+
+
+def _table(headers: list[str], rows: list[list[Any]]) -> tuple[str, str]:
+    h = "<table><tr>" + "".join(f"<th>{html.escape(x)}</th>" for x in headers) + "</tr>"
+    for r in rows:
+        h += "<tr>" + "".join(f"<td>{html.escape(str(x))}</td>" for x in r) + "</tr>"
+    h += "</table>"
+    md = "| " + " | ".join(headers) + " |\n|" + "---|" * len(headers) + "\n"
+    md += "".join("| " + " | ".join(str(x) for x in r) + " |\n" for r in rows)
+    return h, md
+
+
+def _fmt(rate: float, ci: list[float]) -> str:
+    return f"{rate:.2f} [{ci[0]:.2f}, {ci[1]:.2f}]"
+
+
+def write_report(run: Path, critic_step: int = 0, gifs: bool = True) -> Path:
+    run = Path(run)
+    if not (run / "suite.yaml").exists():
+        raise FileNotFoundError(f"{run} has no suite.yaml: give a folder written by run/transfer")
+    out = run / "report"
+    out.mkdir(exist_ok=True)
+    suite = _suite(run)
+    t = json.loads((run / "transfer.json").read_text()) if (run / "transfer.json").exists() else {}
+    s = json.loads((run / "summary.json").read_text()) if (run / "summary.json").exists() else {}
+    records = _records(run)
+    sections: list[tuple[str, str, str, list[Path]]] = []  # title, html text, md text, images
+
+    meta = t.get("machine") or s.get("machine") or {}
+    intro = (
+        f"Suite <b>{html.escape(suite.name)}</b>: {html.escape(suite.description)}. Task "
+        f"{html.escape(', '.join(e.name for e in suite.entries))}; evaluated on "
+        f"{', '.join(suite.backends)}; {suite.episodes} episodes per cell. Machine: "
+        f"{html.escape(str(meta.get('platform')))}, {meta.get('cpu_count')} CPUs."
+    )
+    if t.get("budget"):
+        b = t["budget"]
+        intro += (
+            f" Training budget: {b['train_steps']} steps per trial, seeds {b['seeds']}, "
+            f"train backends {b['train_backends']}, variants {b['variants']}."
+        )
+    sections.append(("Run", intro, intro.replace("<b>", "**").replace("</b>", "**"), []))
+    if s.get("results"):
+        rows = [
+            [
+                r["task"],
+                r["backend"],
+                r["policy"],
+                r.get("train_backend") or "-",
+                _fmt(r["success_rate"], r["success_ci95"]),
+                r["episodes"],
+                f"{r['mean_return']:.2f}",
+            ]
+            for r in s["results"]
+        ]
+        h, md = _table(
+            ["task", "backend", "policy", "trained on", "success [95% CI]", "episodes", "return"],
+            rows,
+        )
+        sections.append(("Results", h, md, []))
+    if t.get("matrix"):
+        rows = []
+        for pol, by_v in t["matrix"].items():
+            for v, by_tb in by_v.items():
+                for tb, row in by_tb.items():
+                    gap = t["gap"].get(pol, {}).get(v, {}).get(tb)
+                    rows.append(
+                        [pol, v, tb]
+                        + [_fmt(row[b]["success_rate"], row[b]["success_ci95"]) for b in row]
+                        + ["-" if gap is None else f"{gap:+.2f}"]
+                    )
+        evals = list(next(iter(next(iter(t["matrix"].values())).values())).values())
+        evals = list(next(iter(evals), {}).keys()) if evals else []
+        h, md = _table(["policy", "variant", "trained on"] + evals + ["gap"], rows)
+        rk = [
+            [
+                k,
+                "-" if r["mean_kendall_tau"] is None else f"{r['mean_kendall_tau']:.2f}",
+                "-"
+                if r["mean_max_rank_violation"] is None
+                else f"{r['mean_max_rank_violation']:.2f}",
+                "; ".join(f"{b}: {' > '.join(o)}" for b, o in r["order"].items()),
+            ]
+            for k, r in t["ranking"].items()
+        ]
+        h2, md2 = _table(["variant/train", "Kendall tau", "mean max rank violation", "order"], rk)
+        img = transfer_heatmaps(t, out)
+        sections.append(
+            ("Transfer matrix", h + "<p>Ranking agreement</p>" + h2, md + "\n" + md2, [img])
+        )
+        img = success_vs_length(t, out)
+        if img:
+            sections.append(("Success versus episode length", "", "", [img]))
+    img = learning_curves(run, out)
+    if img:
+        sections.append(("Learning curves", "Mean over seeds, 95% bootstrap interval.", "", [img]))
+    bars = [per_group_bars(records, k, out) for k in ("split", "category")]
+    bars = [b for b in bars if b]
+    if bars:
+        sections.append(("Per split and category", "Wilson 95% intervals.", "", bars))
+    if (run / "train").exists():
+        maps = critic_maps(run, out, critic_step)
+        if maps:
+            text = (
+                "Q of each primitive where it can be grounded (object primitives on object "
+                "points, background primitives on background points); grey: not admissible."
+            )
+            sections.append((f"Critic maps (step {critic_step})", text, text, maps))
+    if gifs:
+        sections.append(
+            (
+                "Rollouts",
+                f"One episode per policy on {suite.backends[0]}.",
+                "",
+                rollout_gifs(run, out),
+            )
+        )
+
+    body, md = "", f"# sgmp_bench report: {suite.name}\n\n"
+    for title, text, mdtext, imgs in sections:
+        body += (
+            f"<h2>{html.escape(title)}</h2>\n<p>{text}</p>\n"
+            if "<table" not in text
+            else (f"<h2>{html.escape(title)}</h2>\n{text}\n")
+        )
+        body += "".join(f'<img src="{_b64(p)}" alt="{p.name}">\n' for p in imgs if p)
+        md += f"## {title}\n\n{mdtext}\n\n" + "".join(f"![{p.name}]({p.name})\n" for p in imgs if p)
+        md += "\n"
+    style = (
+        "body{font-family:sans-serif;max-width:1100px;margin:2em auto;color:#222}"
+        "table{border-collapse:collapse;font-size:13px;margin:1em 0}"
+        "td,th{border:1px solid #bbb;padding:3px 8px}th{background:#eee}"
+        "img{max-width:100%;display:block;margin:1em 0}"
+    )
+    page = (
+        f"<!doctype html><html><head><meta charset='utf-8'><title>sgmp_bench: "
+        f"{html.escape(suite.name)}</title><style>{style}</style></head><body>"
+        f"<h1>sgmp_bench report: {html.escape(suite.name)}</h1>{body}</body></html>"
+    )
+    (out / "report.html").write_text(page)
+    (out / "report.md").write_text(md)
+    return out / "report.html"
