@@ -92,10 +92,19 @@ class LiftCubeOracle:
         return move_delta_action(np.array([0.0, 0.0, min(rise, MOTION.move_delta_scale)]))
 
 
+def hand_yaw(env) -> float:
+    """The hand's commanded yaw (privileged: the executor's servo target). The measured yaw lags
+    it by several degrees at the end of a turn, and move_delta turns relative to the command."""
+    target = getattr(env.executor, "_target", None)
+    if target is not None:
+        return float(target[3])
+    tcp, _ = env.backend.hand_state()
+    return float(tcp[3])
+
+
 def _target_tcp(env, centre: np.ndarray) -> tuple[np.ndarray, float]:
     """TCP position and yaw that put the held object's centre at `centre` (same yaw as now)."""
-    tcp, _ = env.backend.hand_state()
-    return np.asarray(centre, float) - tcp_offset(env), float(tcp[3])
+    return np.asarray(centre, float) - tcp_offset(env), hand_yaw(env)
 
 
 def move_to_reaches(env, pts, mask, target_tcp: np.ndarray, tol: float = 1e-3) -> bool:
@@ -105,27 +114,27 @@ def move_to_reaches(env, pts, mask, target_tcp: np.ndarray, tol: float = 1e-3) -
     return bool(np.any(np.all(off <= env.object.max_dimension - tol, axis=1)))
 
 
-def closing_axis(yaw: float) -> np.ndarray:
-    """The hand's finger-closing direction (xy) at yaw `yaw`."""
-    return np.array([-math.sin(yaw), math.cos(yaw)])
-
-
-def _aligning_turn(env, centre: np.ndarray, yaw: float) -> float:
-    """The smallest yaw change after which the hand's closing axis is perpendicular to the
-    horizontal travel that brings the held object to `centre` (the object's offset from the TCP
-    turns with the hand, so the travel depends on the turn: a few fixed-point iterations)."""
+def _travel_along_closing(env, centre: np.ndarray, yaw: float, d: np.ndarray) -> np.ndarray:
+    """For candidate turns `d` (K,): the component (metres) along the hand's closing axis of the
+    horizontal travel that would bring the held object to `centre` after turning by d (the
+    object's offset from the TCP turns with the hand)."""
     tcp, _ = env.backend.hand_state()
     rel = tcp_offset(env)
-    d = 0.0
-    for _ in range(6):
-        c, s = math.cos(d), math.sin(d)
-        rel_d = np.array([c * rel[0] - s * rel[1], s * rel[0] + c * rel[1]])
-        v = np.asarray(centre[:2], float) - rel_d - np.asarray(tcp[:2])
-        # closing axis at yaw theta points along theta + pi/2: perpendicular when theta = atan2(v)
-        d = wrap_angle(math.atan2(v[1], v[0]) - yaw)
-        if abs(d) > math.pi / 2:
-            d = wrap_angle(d + math.pi)
-    return d
+    c, s = np.cos(d), np.sin(d)
+    rel_d = np.stack([c * rel[0] - s * rel[1], s * rel[0] + c * rel[1]], axis=1)
+    v = np.asarray(centre[:2], float) - rel_d - np.asarray(tcp[:2])
+    axis = np.stack([-np.sin(yaw + d), np.cos(yaw + d)], axis=1)
+    return np.abs(np.sum(v * axis, axis=1))
+
+
+def _aligning_turn(env, centre: np.ndarray, yaw: float) -> tuple[float, float]:
+    """The yaw change in [-90, 90] degrees (1-degree grid, the smallest among near-equals)
+    after which the travel to `centre` runs across the hand's closing axis, and the travel's
+    remaining component along that axis (metres)."""
+    d = np.radians(np.arange(-90, 91))
+    along = _travel_along_closing(env, centre, yaw, d) + 1e-4 * np.abs(d)
+    k = int(np.argmin(along))
+    return float(d[k]), float(along[k] - 1e-4 * abs(d[k]))
 
 
 def carry_action(
@@ -135,33 +144,33 @@ def carry_action(
     centre: np.ndarray,
     approach: float,
     done_xy: float = 0.01,
-    align_tol: float = math.radians(8),
-    min_turn: float = 0.02,
+    down_xy: float | None = None,
+    max_along: float = 0.003,
 ) -> dict | None:
     """The next move that brings the held object's centre to `centre`, ending straight down
     from a hover pose `approach` above the target. Returns None when the object is there
-    (within `done_xy` horizontally, 6 mm vertically).
+    (within `done_xy` horizontally, 6 mm vertically); it goes down from the hover pose once
+    within `down_xy` (default `done_xy`) of the target.
 
     The fingers hold an object by friction across the closing axis only: along it a held
     object can slide between the fingers when the hand accelerates (PyBullet: the two finger
     motors push with equal saturated forces, so nothing centres it). So before a horizontal
-    travel the hand first turns (move_delta, yaw only) until the travel is perpendicular to the
-    closing axis (for travels over `min_turn`: a turn swings the held object about the TCP, so
-    for short corrections it would not converge), then travels to the hover pose (move_to when
-    a background point reaches it, else move_delta), then goes straight down; the object's
-    offset in the hand is measured anew before every move."""
+    travel whose component along the closing axis exceeds `max_along` the hand first turns
+    (move_delta, yaw only) so that the travel runs across that axis, then travels to the hover
+    pose (move_to when a background point reaches it, else move_delta), then goes straight
+    down; the object's offset in the hand is measured anew before every move."""
     target, yaw = _target_tcp(env, centre)
     tcp, _ = env.backend.hand_state()
     err = target - np.asarray(tcp[:3])
     exy = float(np.linalg.norm(err[:2]))
     if exy < done_xy and abs(err[2]) < 0.006:
         return None
-    if exy < done_xy and err[2] <= 0.0:  # above the target: straight down
+    if exy < (done_xy if down_xy is None else down_xy) and err[2] <= 0.0:  # straight down
         return move_delta_action(np.r_[0.0, 0.0, err[2]])
-    along = abs(float(closing_axis(yaw) @ err[:2])) / max(exy, 1e-9)
-    if exy >= min_turn and along > math.sin(align_tol):
-        d = _aligning_turn(env, centre, yaw)
-        if abs(d) > align_tol / 2:
+    along = float(_travel_along_closing(env, centre, yaw, np.zeros(1))[0])
+    if along > max_along:
+        d, after = _aligning_turn(env, centre, yaw)
+        if abs(d) > math.radians(3) and after < along / 2:
             return move_delta_action(np.zeros(3), d)
     hover = target + [0.0, 0.0, approach]
     if move_to_reaches(env, pts, mask, hover):
@@ -208,7 +217,8 @@ class StackCubeOracle:
         if env.grasped:
             goal = env.task.goal_pose(env.backend)
             centre = goal.pos + [0.0, 0.0, self.clearance]
-            a = carry_action(env, pts, mask, centre, approach=0.015) or open_action()
+            a = carry_action(env, pts, mask, centre, 0.015, done_xy=0.015, down_xy=0.008)
+            a = a or open_action()
         else:
             green = object_pose(env.backend, env.task.base.name)
             a = cube_grasp(env, pts, mask, avoid=green.pos)
@@ -279,4 +289,4 @@ class PickPlaceOracle:
         c = task.container
         z = c.inner_size[2] + self.release_gap + task.lowest_offset(pose)
         centre = np.array([*c.center_xy, z])
-        return carry_action(env, pts, mask, centre, approach=0.02, done_xy=0.015) or open_action()
+        return carry_action(env, pts, mask, centre, approach=0.0, done_xy=0.015) or open_action()

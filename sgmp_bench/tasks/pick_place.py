@@ -20,9 +20,9 @@ while grasped; lift (while grasped) 0.35 + 0.15 (1 - tanh(15 max(z_lift - z, 0))
 the container's size of its centre (d = horizontal distance), lift + 0.2 (1 - tanh(10 d))
 otherwise. Success scores 1.
 Distance: the object's horizontal distance from its container's centre (metres); 0 at success.
-Episode length: 10 primitives by default; the scripted solution takes 3 or 4 (grasp; a turn so
-that the travel is across the fingers' closing axis; move_to (or move_delta) until the object's
-bottom is 1 cm above the container's centre rim; open_gripper).
+Episode length: 10 primitives by default; the scripted solution takes about 4 (grasp; a turn
+so that the travel runs across the fingers' closing axis; move_to, or a few move_deltas, until
+the object's bottom is 1 cm above the rim at its container's centre; open_gripper).
 """
 
 from __future__ import annotations

@@ -14,9 +14,9 @@ Reward: ManiSkill2's staged dense reward, shifted by its maximum (15), so it is 
 reach 1 - tanh(3 |tcp - red|), and while grasped + 1 + 2 (1 - tanh(5 |red - goal|)) - 3 * height
 penalty (twice the amount the red cube is below its goal height or more than 2 cm above it).
 Distance: |red centre - goal centre| (metres); 0 at success.
-Episode length: 8 primitives by default; the scripted solution takes 4 or 5 (grasp; a turn of
-the hand so that the travel is across the fingers' closing axis; move_to or move_delta to just
-above the green cube; move_delta down; open_gripper).
+Episode length: 8 primitives by default; the scripted solution takes about 5 (grasp; a turn of
+the hand so that the travel runs across the fingers' closing axis; move_to or move_delta to
+just above the green cube; move_delta down; open_gripper).
 """
 
 from __future__ import annotations
