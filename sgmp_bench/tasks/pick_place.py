@@ -3,10 +3,10 @@ PickPlace, single-object mode with a random object).
 
 Scene: a large bin (inner 0.36 x 0.20 x 0.06 m, centred at y = -0.12) and four small containers
 (inner 0.10 x 0.10 x 0.05 m) in a row at y = +0.17, x = -0.18, -0.06, 0.06, 0.18; one object,
-drawn per episode in `sample` (the env rebuilds the engine when the drawn object changes) or
-fixed with the option `object`: a 5 cm cube, a 7 x 4 x 4 cm box, a can (a 16-sided prism,
-radius 2.75 cm, 7 cm tall) or a 5.5 x 5.5 x 9 cm milk carton. Container i is the goal of object
-i in that order.
+drawn per episode in `sample` (the default, `object: random`; the env rebuilds the engine
+when the drawn object changes) or fixed with the option `object`: a 5 cm `cube`, a 7 x 4 x 4
+cm `box`, a `can` (a 16-sided prism, radius 2.75 cm, 7 cm tall) or a 5.5 x 5.5 x 9 cm `milk`
+carton. Container i is the goal of object i in that order.
 Reset: the object stands upright with a uniformly random yaw at a uniformly random xy of the
 large bin's floor, `bin_margin` (0.06 m) from its walls, and settles.
 Goal pose (goal flow): the container's centre at the object's resting height, in the object's
@@ -78,7 +78,7 @@ OBJECT_NAMES = tuple(OBJECTS)  # container i is the goal of OBJECT_NAMES[i]
 class PickPlaceConfig:
     """Defaults of PickPlace-v0 (metres)."""
 
-    object: str | None = None  # None: drawn per episode; else one of OBJECT_NAMES
+    object: str = "random"  # drawn per episode; or one of OBJECT_NAMES
     bin_center: tuple[float, float] = (0.0, -0.12)
     bin_inner: tuple[float, float, float] = (0.36, 0.20, 0.06)
     container_y: float = 0.17
@@ -97,13 +97,13 @@ class PickPlaceTask(TaskBase):
 
     def __init__(
         self,
-        object: str | None = None,
+        object: str = "random",
         episode_length: int = PickPlaceConfig.episode_length,
         bin_margin: float = PickPlaceConfig.bin_margin,
     ):
-        if object is not None and object not in OBJECTS:
+        if object != "random" and object not in OBJECTS:
             raise ValueError(
-                f"object must be one of {', '.join(OBJECT_NAMES)} (or None to draw one per "
+                f"object must be one of {', '.join(OBJECT_NAMES)} or 'random' (drawn per "
                 f"episode), got {object!r}"
             )
         check_episode_length(episode_length)
@@ -120,7 +120,7 @@ class PickPlaceTask(TaskBase):
             BinSpec(f"container{i}", (x, c.container_y), c.container_inner)
             for i, x in enumerate(c.container_xs)
         )
-        self.object_name = object or OBJECT_NAMES[0]
+        self.object_name = OBJECT_NAMES[0] if object == "random" else object
         self.object: ObjectSpec = OBJECTS[self.object_name]
 
     @property
@@ -138,7 +138,7 @@ class PickPlaceTask(TaskBase):
 
     def sample(self, rng: np.random.Generator) -> None:
         """Draw the episode's object (unless fixed by the `object` option)."""
-        if self.cfg.object is None:
+        if self.cfg.object == "random":
             self.object_name = OBJECT_NAMES[int(rng.integers(len(OBJECT_NAMES)))]
             self.object = OBJECTS[self.object_name]
 
