@@ -37,6 +37,8 @@ _FINGER_JOINTS = ("left_finger", "right_finger")
 
 
 def _add_box(body, box: BoxSpec, friction: float, torsion: float = 0.005, **kw):
+    if "margin" in kw:  # contacts are reported within the margin, but push only on touching
+        kw.setdefault("gap", kw["margin"])
     g = body.add_geom(
         name=box.name,
         type=mujoco.mjtGeom.mjGEOM_BOX,
@@ -110,6 +112,13 @@ class MujocoBackend:
         # stiff position servos on light fingers need implicit damping to stay stable
         spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
         spec.option.enableflags |= mujoco.mjtEnableBit.mjENBL_MULTICCD
+        # MuJoCo 3.3's native convex collider lets thin meshes (wedges) tunnel through a 1 cm
+        # floor box with a single contact; libccd does not
+        spec.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_NATIVECCD
+        # soft contacts let resting round polyhedra (bottles, ellipsoids) creep and rock for
+        # seconds; two no-slip iterations stop it. They cost ~30% of a primitive step, so scenes
+        # of boxes only (which rest still without them) go without.
+        spec.option.noslip_iterations = 2 if any(o.convex_parts for o in scene.objects) else 0
         spec.stat.extent = 1.0  # so znear/zfar below are in metres
         if scene.cameras:
             spec.visual.map.znear = min(c.near for c in scene.cameras)
@@ -128,9 +137,10 @@ class MujocoBackend:
             vols += [h.volume for h in hulls]
             total = sum(vols)
             for b, v in zip(o.boxes, vols, strict=False):
-                _add_box(
-                    body, b, o.friction, mass=o.mass * v / total, condim=4, margin=ph.contact_margin
+                g = _add_box(
+                    body, b, o.friction, mass=o.mass * v / total, condim=6, margin=ph.contact_margin
                 )
+                g.friction = [o.friction, 0.005, ph.rolling_friction]
             for part, v in zip(o.convex_parts, vols[len(o.boxes) :], strict=True):
                 spec.add_mesh(name=part.name + "_mesh", uservert=np.ravel(part.vertices).tolist())
                 body.add_geom(
@@ -138,9 +148,10 @@ class MujocoBackend:
                     type=mujoco.mjtGeom.mjGEOM_MESH,
                     meshname=part.name + "_mesh",
                     mass=o.mass * v / total,
-                    friction=[o.friction, 0.005, 0.0001],
-                    condim=4,
+                    friction=[o.friction, 0.005, ph.rolling_friction],
+                    condim=6,
                     margin=ph.contact_margin,
+                    gap=ph.contact_margin,
                 )
         for art in scene.articulations:
             self._add_articulation(world, art, ph.contact_margin)

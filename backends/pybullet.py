@@ -24,6 +24,7 @@ from sgmp_bench.spec import (
     CameraSpec,
     HandSpec,
     SceneSpec,
+    quat_to_matrix,
 )
 
 # link indices of the hand multibody (base = -1 is fixed at the world origin)
@@ -81,6 +82,7 @@ class PybulletBackend:
             group = "table" if box.name == "table" else box.name.split("_")[0]
             self._group.setdefault(group, []).append((bid, None))
         self._objects: dict[str, int] = {}
+        self._com: dict[str, np.ndarray] = {}  # object frame -> base inertial frame offset
         for o in scene.objects:
             bid = self._object(o, ph.contact_margin)
             self._objects[o.name] = bid
@@ -163,6 +165,9 @@ class PybulletBackend:
         further parts on fixed links (PyBullet's compound arrays cannot hold convex meshes)."""
         p = self.p
         parts = self._part_shapes(o)
+        # PyBullet's base frame IS its inertial frame (at the first part's centroid here): poses
+        # are converted by this offset in get/set_object_pose
+        self._com[o.name] = parts[0][3]
         total = sum(v for _, _, v, _ in parts)
         masses = [o.mass * v / total for _, _, v, _ in parts]
         rest = parts[1:]
@@ -190,7 +195,7 @@ class PybulletBackend:
                 link,
                 lateralFriction=o.friction,
                 spinningFriction=0.005,
-                rollingFriction=0.0001,
+                rollingFriction=self.scene.physics.rolling_friction,
                 restitution=0.0,
                 collisionMargin=margin,
             )
@@ -295,6 +300,13 @@ class PybulletBackend:
             p.changeDynamics(bid, link, jointLowerLimit=0.0, jointUpperLimit=h.finger_range)
         for link in range(n):
             p.changeDynamics(bid, link, linearDamping=0.0, angularDamping=0.0)
+        # the two finger motors push with equal capped forces and nothing else ties them, so a
+        # held object could slide along the closing direction (1 cm and more); a gear constraint
+        # keeps the fingers symmetric about the TCP, as the other engines' equal drives do
+        gear = p.createConstraint(
+            bid, _LEFT, bid, _RIGHT, pb.JOINT_GEAR, [0, 1, 0], [0, 0, 0], [0, 0, 0]
+        )
+        p.changeConstraint(gear, gearRatio=-1, erp=0.2, maxForce=200)
         return bid
 
     # ---- cameras -----------------------------------------------------------------------------
@@ -378,7 +390,8 @@ class PybulletBackend:
             state = self.p.getLinkState(*self._links[name], computeForwardKinematics=True)
             return np.array(state[4]), _wxyz(state[5])
         pos, orn = self.p.getBasePositionAndOrientation(self._objects[name])
-        return np.array(pos), _wxyz(orn)
+        q = _wxyz(orn)
+        return np.array(pos) - quat_to_matrix(q) @ self._com[name], q
 
     def joint_position(self, link: str) -> float:
         return float(self.p.getJointState(*self._links[link])[0])
@@ -388,10 +401,10 @@ class PybulletBackend:
 
     def set_object_pose(self, name: str, pos: np.ndarray, quat: np.ndarray) -> None:
         q = np.asarray(quat, float)
+        q = q / np.linalg.norm(q)
         bid = self._objects[name]
-        self.p.resetBasePositionAndOrientation(
-            bid, list(map(float, pos)), _xyzw(q / np.linalg.norm(q))
-        )
+        com = np.asarray(pos, float) + quat_to_matrix(q) @ self._com[name]
+        self.p.resetBasePositionAndOrientation(bid, com.tolist(), _xyzw(q))
         self.p.resetBaseVelocity(bid, [0, 0, 0], [0, 0, 0])
 
     def in_contact(self, a: str, b: str) -> bool:

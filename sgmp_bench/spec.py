@@ -228,6 +228,9 @@ class PhysicsSpec:
     table_friction: float = 0.8
     solver_iterations: int = 20
     contact_margin: float = 0.001
+    # rolling resistance of free objects (metres: torque per unit normal force), so round
+    # objects come to rest; MuJoCo and PyBullet apply it, PhysX (SAPIEN) has no rolling friction
+    rolling_friction: float = 0.001
 
 
 @dataclass(frozen=True)

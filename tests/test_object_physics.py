@@ -4,8 +4,8 @@ Per (backend, object): one backend, two drops in random orientations, the object
 point 2 cm above the floor.
 Each drop must settle (`settle` returns before its max_time), end with its pose inside the bin,
 penetrate the floor by at most 5 mm (the lowest model vertex) and then move less than 2 mm over
-a further 0.5 s. Cases that fail because of a known backend problem, not the object, are xfail
-(not strict) with the problem named, so fixing the backend shows up as XPASS.
+a further 0.5 s. A case that fails because of a known engine defect, not the object, is a strict
+xfail naming the defect (one case: see KNOWN).
 """
 
 import numpy as np
@@ -21,38 +21,14 @@ ALL = [n for s in SPLITS for n in split_objects(s)]
 MAX_TIME = 4.0
 DROPS = 2
 
-PYBULLET_FRAME = (
-    "backends/pybullet.py reports the base's inertial frame (the first part's centroid) as the "
-    "object pose, so the geometry is offset by that centroid (every object whose first part is "
-    "off the origin; listed where the offset breaks a check)"
+MUJOCO_WALL = (
+    "MuJoCo 3.3.7 (libccd, multi-point CCD): bowl_01's second drop lands against the bin wall and "
+    "its 8 mm base hull stays 5.8 mm inside the floor box, with contact depths of several cm "
+    "reported for the wall and floor (the native collider does the same for thin wedges, worse)"
 )
-SAPIEN_QUAT = (
-    "settle's rotation test reads 2*arccos(|q1.q2|) > 2e-4 rad for an object at rest when "
-    "SAPIEN's float32 quaternion is not exactly unit (|q| = 1 - 6e-9 gives 3e-4 rad)"
-)
-MUJOCO_MESH = (
-    "MuJoCo 3.3.7 box-mesh contact: some resting poses get a single contact and sink into or "
-    "tunnel through the 1 cm bin floor box (a 5 cm floor box fixes the wedges)"
-)
-MUJOCO_JITTER = "MuJoCo: flat multi-contact rest rocks by ~0.2 deg, above settle's tolerance"
-ROLLING = "round object still rolling after 4 s (no rolling resistance in this engine)"
-# observed on this test's drops (deterministic per machine); see the reasons above
-KNOWN: dict[tuple[str, str], str] = {
-    **{("mujoco", n): MUJOCO_MESH for n in ("wedge_03", "cylinder_02")},
-    **{
-        ("mujoco", n): MUJOCO_JITTER
-        for n in ("l_shape_00", "l_shape_02", "l_shape_04", "t_shape_00", "ellipsoid_00")
-    },
-    **{
-        ("pybullet", n): PYBULLET_FRAME
-        for n in ("bowl_01", "bowl_02", "bowl_03", "bowl_04", "l_shape_01", "l_shape_03")
-        + ("mug_00", "mug_01", "mug_02", "mug_03", "mug_04", "wedge_02")
-    },
-    **{("sapien", n): SAPIEN_QUAT for n in ("box_04", "l_shape_00", "l_shape_04", "wedge_00")},
-    ("pybullet", "cylinder_00"): ROLLING,
-    ("sapien", "cylinder_00"): ROLLING,
-    ("sapien", "cylinder_04"): ROLLING,
-}
+# Known engine defects, observed on this test's drops (deterministic per machine). strict: a fix
+# shows up as a failure (XPASS), so the entry is removed, not forgotten.
+KNOWN: dict[tuple[str, str], str] = {("mujoco", "bowl_01"): MUJOCO_WALL}
 
 
 @pytest.mark.parametrize("name", ALL)
@@ -60,7 +36,7 @@ KNOWN: dict[tuple[str, str], str] = {
 def test_drop_into_bin(backend_name, name, request):
     reason = KNOWN.get((backend_name, name))
     if reason:
-        request.applymarker(pytest.mark.xfail(reason=reason, strict=False))
+        request.applymarker(pytest.mark.xfail(reason=reason, strict=True))
     obj = get_object(name)
     scene = SceneSpec(objects=(obj,), cameras=())
     b = make_backend(backend_name, scene)

@@ -20,19 +20,10 @@ from sgmp_bench.tasks.base import Outcome, object_pose
 from tests.conftest import BACKENDS
 
 SMALL = dict(camera_size=96, n_object_points=64, n_background_points=192)
-TASKS = ["LiftCube-v0", "StackCube-v0", "PegInsertion-v0", "PickPlace-v0"]
+TASKS = registry.names("task")  # every registered task, on every backend
 CASES = [(t, b) for t in TASKS for b in BACKENDS]
 FIXED_START = {"PegInsertion-v0"}  # no start randomisation (the paper's simplified variant)
 MOVE_TO = PRIMITIVE_NAMES.index("move_to")
-# Known engine limitations (see the task's report): the scripted solution is still run and must
-# pass once the limitation is fixed; until then a failure is an expected one.
-KNOWN_FAILURES = {
-    ("PegInsertion-v0", "pybullet"): (
-        "PyBullet's two finger motors push with equal saturated forces and nothing couples the "
-        "fingers, so a held peg slides freely along the closing axis and cannot be aligned to "
-        "the 5 mm hole clearance (a JOINT_GEAR constraint between the fingers fixes it)"
-    ),
-}
 
 
 @pytest.fixture(scope="module", params=CASES, ids=[f"{t}-{b}" for t, b in CASES])
@@ -92,7 +83,7 @@ def test_seeded_resets(env):
     if env.task.id in FIXED_START:
         np.testing.assert_allclose(starts, np.repeat(a[None], 3, axis=0), atol=2e-3)
     else:
-        assert len({tuple(np.round(s[:2], 4)) for s in starts}) == 3
+        assert len({tuple(np.round(s, 4)) for s in starts}) == 3  # position or orientation
 
 
 # ---- solutions -------------------------------------------------------------------------------
@@ -100,9 +91,6 @@ def test_scripted_solution_succeeds(env):
     pol = ScriptedPolicy()
     recs = [run_episode(env, pol, seed) for seed in range(100, 105)]
     wins = sum(r["success"] for r in recs)
-    known = KNOWN_FAILURES.get((env.task.id, env.backend_name))
-    if wins < 4 and known:
-        pytest.xfail(known)
     assert wins >= 4, [(r["seed"], r["success"], r["primitives"]) for r in recs]
     assert all(r["return"] <= 0 for r in recs)
 

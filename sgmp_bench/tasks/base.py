@@ -124,7 +124,9 @@ def settle(
         backend.step(chunk)
         steps += chunk
         cur = object_pose(backend, name)
+        # float32 engines return quaternions a hair off unit length: normalise before comparing
         dq = abs(float(np.dot(cur.quat, prev.quat)))
+        dq /= float(np.linalg.norm(cur.quat) * np.linalg.norm(prev.quat))
         if np.linalg.norm(cur.pos - prev.pos) < tol and 2 * np.arccos(min(dq, 1.0)) < 10 * tol:
             break
         prev = cur

@@ -1,5 +1,9 @@
 """DoubleBin: move the object to a 6D goal pose in the other bin (the paper's main task).
 
+Object: one named object (`cube5`, `block`, or any object of the set, e.g. `mug_03`), or an
+object split (`train`, `unseen_instance`, `unseen_category`), from which every episode draws one
+object uniformly and scales it by a factor drawn from `scale_range` (default [0.8, 1.2] for
+splits, as the paper does; 1 for a named object).
 Reset: the object is dropped with a random orientation above a random point of a random bin and
 settles. Goal: a pose in the opposite bin, either `se2` (same face up, random position and yaw)
 or `se3` (a stable pose found by dropping the object there with a random orientation).
@@ -16,7 +20,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from sgmp_bench.backend import Backend
-from sgmp_bench.objects import get_object, surface_points
+from sgmp_bench.objects import SPLITS, get_object, scaled, split_objects, surface_points
 from sgmp_bench.spec import CameraSpec, ObjectSpec, SceneSpec, quat_mul, yaw_quat
 from sgmp_bench.tasks.base import Outcome, Pose, TaskBase, mean_distance, object_pose, settle
 
@@ -45,19 +49,53 @@ class DoubleBinTask(TaskBase):
         goal_mode: GoalMode = "se2",
         episode_length: int = 10,
         success_threshold: float = 0.03,
+        scale_range: tuple[float, ...] = (),
     ):
         if goal_mode not in ("se2", "se3"):
             raise ValueError(f"goal_mode must be 'se2' or 'se3', got {goal_mode!r}")
         if episode_length < 1:
             raise ValueError(f"episode_length must be >= 1, got {episode_length}")
         self.cfg = DoubleBinConfig(object, goal_mode, episode_length, success_threshold)
-        self.object: ObjectSpec = get_object(object)
-        # fixed model points (their own seed): the metric must not depend on the episode RNG
-        self.model_points = surface_points(
-            self.object, self.cfg.n_model_points, np.random.default_rng(12345)
-        )
+        self.pool = split_objects(object) if object in SPLITS else [object]
+        for name in self.pool:
+            get_object(name)  # an unknown name fails here, listing what exists
+        if not scale_range:
+            scale_range = (0.8, 1.2) if object in SPLITS else (1.0, 1.0)
+        if len(scale_range) != 2 or not 0 < scale_range[0] <= scale_range[1]:
+            raise ValueError(f"scale_range must be [lo, hi] with 0 < lo <= hi, got {scale_range}")
+        self.scale_range = tuple(float(x) for x in scale_range)
+        self._model: dict[str, np.ndarray] = {}
+        self._extra_scale = 1.0
+        self._use(self.pool[0], 1.0)
         self.goal: Pose | None = None
         self.start_bin = 0
+
+    def _use(self, name: str, scale: float) -> None:
+        """Make `name` at `scale` the episode's object (and its model points)."""
+        if name not in self._model:
+            # fixed model points (their own seed): the metric must not depend on the episode RNG
+            self._model[name] = surface_points(
+                get_object(name), self.cfg.n_model_points, np.random.default_rng(12345)
+            )
+        self.object_key = name
+        self.scale = scale
+        base = get_object(name)
+        self.object: ObjectSpec = base if scale == 1.0 else scaled(base, scale)
+        self.model_points = self._model[name] * scale
+
+    def set_object_scale(self, factor: float) -> None:
+        """A domain-randomisation factor on top of the task's own scale draw."""
+        self._extra_scale = float(factor)
+        if len(self.pool) == 1 and self.scale_range == (1.0, 1.0):
+            self._use(self.pool[0], self._extra_scale)
+
+    def sample(self, rng: np.random.Generator) -> None:
+        """Draw the episode's object (from the split) and scale."""
+        if len(self.pool) == 1 and self.scale_range == (1.0, 1.0):
+            return  # a fixed object: the scene does not change (no engine rebuild)
+        name = self.pool[int(rng.integers(len(self.pool)))]
+        lo, hi = self.scale_range
+        self._use(name, float(rng.uniform(lo, hi)) * self._extra_scale)
 
     @property
     def episode_length(self) -> int:
