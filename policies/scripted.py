@@ -40,7 +40,7 @@ TASK_ORACLES = {
     "StackCube-v0": "policies.oracles:StackCubeOracle",
     "PegInsertion-v0": "policies.oracles:PegInsertionOracle",
     "PickPlace-v0": "policies.oracles:PickPlaceOracle",
-    "Door-v0": "policies.door_oracle:DoorOracle",
+    "Door-v0": "policies.oracles:DoorOracle",
 }
 
 
