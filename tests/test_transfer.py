@@ -95,3 +95,62 @@ def test_checkpoints_must_be_finished_runs(tmp_path):
         load_suite(SUITE, [f"transfer.checkpoints={{hacman_pp/mujoco/plain/seed0: {bad}}}"])
     with pytest.raises(SuiteError, match="keys are 'agent/train_backend/variant/seed<k>'"):
         load_suite(SUITE, [f"transfer.checkpoints={{hacman_pp: {bad}}}"])
+
+
+def test_summary_per_split_and_length_from_records():
+    """transfer.json from synthetic records: splits stay apart, success within L steps."""
+    from sgmp_bench.transfer import summarise
+
+    suite = load_suite(
+        SUITE,
+        [
+            "transfer.object_splits=[train, unseen_category]",
+            "transfer.episode_lengths=[2, 5]",
+            "backends=[mujoco, pybullet]",
+        ],
+    )
+
+    def rec(policy, backend, split, success, steps):
+        tb, var = ("mujoco", "plain") if policy == "hacman_pp" else (None, None)
+        return dict(
+            policy=policy,
+            train_backend=tb,
+            variant=var,
+            train_seed=0 if tb else None,
+            backend=backend,
+            split=split,
+            success=success,
+            steps=steps,
+            error=None,
+            **{"return": -1.0},
+        )
+
+    records = [
+        rec("scripted", "mujoco", "train", True, 2),
+        rec("scripted", "mujoco", "train", True, 4),
+        rec("scripted", "pybullet", "train", False, 5),
+        rec("scripted", "pybullet", "train", True, 1),
+        rec("scripted", "mujoco", "unseen_category", False, 5),
+        rec("scripted", "pybullet", "unseen_category", False, 5),
+        rec("hacman_pp", "mujoco", "train", True, 3),
+        rec("hacman_pp", "pybullet", "train", False, 5),
+    ]
+    t = summarise(suite, records)
+    cell = next(
+        c
+        for c in t["cells"]
+        if c["policy"] == "scripted" and c["eval_backend"] == "mujoco" and c["split"] == "train"
+    )
+    assert cell["success_rate"] == 1.0 and cell["episodes"] == 2
+    assert cell["success_at"]["2"]["success_rate"] == 0.5  # one success came at step 4
+    assert {c["split"] for c in t["cells"]} == {"train", "unseen_category"}
+    # the matrix and gap use the first split; scripted policies appear under every variant
+    row = t["matrix"]["hacman_pp"]["plain"]["mujoco"]
+    assert row["mujoco"]["success_rate"] == 1.0 and row["pybullet"]["success_rate"] == 0.0
+    assert t["gap"]["hacman_pp"]["plain"]["mujoco"] == 1.0
+    assert t["gap"]["scripted"]["plain"]["mujoco"] == 0.5
+    r = t["ranking"]["plain/mujoco"]
+    assert (
+        r["order"]["mujoco"] == ["scripted", "hacman_pp"] or r["order"]["mujoco"][0] == "scripted"
+    )
+    assert r["mean_max_rank_violation"] == 0.0  # scripted stays ahead of hacman_pp on pybullet
