@@ -38,7 +38,17 @@ import numpy as np
 
 from sgmp_bench.spec import SEG_OBJECT, CameraSpec, SceneSpec
 
-SAFE_TIMESTEP = (0.001, 0.006)  # seconds: outside it the hand servos go unstable on some engine
+SAFE_TIMESTEP = (0.001, 0.006)
+# the entries given as [lo, hi] ranges (the rest are scalars)
+RANGES = (
+    "object_friction",
+    "table_friction",
+    "finger_friction",
+    "object_mass",
+    "object_scale",
+    "gripper_gains",
+    "timestep",
+)  # seconds: outside it the hand servos go unstable on some engine
 
 
 @dataclass(frozen=True)
@@ -69,15 +79,7 @@ class RandomizeOptions:
     def problems(self) -> list[tuple[str, str]]:
         """(field, what is wrong) for every invalid entry; empty when all is well."""
         out = []
-        for name in (
-            "object_friction",
-            "table_friction",
-            "finger_friction",
-            "object_mass",
-            "object_scale",
-            "gripper_gains",
-            "timestep",
-        ):
+        for name in RANGES:
             r = getattr(self, name)
             if not r:
                 continue
@@ -135,15 +137,7 @@ class Randomizer:
     def sample(self, rng: np.random.Generator, cameras: tuple[CameraSpec, ...]) -> Sample:
         o = self.opts
         v: dict[str, Any] = {}
-        for name in (
-            "object_friction",
-            "table_friction",
-            "finger_friction",
-            "object_mass",
-            "object_scale",
-            "gripper_gains",
-            "timestep",
-        ):
+        for name in RANGES:
             r = getattr(o, name)
             if r:
                 v[name] = _uniform(rng, r)
