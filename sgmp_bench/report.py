@@ -76,7 +76,8 @@ def transfer_heatmaps(t: dict[str, Any], out: Path) -> Path | None:
         return None
     plt = _plt()
     pols = list(matrix)
-    fig, axes = plt.subplots(1, len(pols), figsize=(3.4 * len(pols), 2.8), squeeze=False)
+    fig, axes = plt.subplots(1, len(pols), figsize=(3.6 * len(pols), 2.8), squeeze=False)
+    fig.subplots_adjust(wspace=0.08)
     for ax, pol in zip(axes[0], pols, strict=True):
         rows, data, labels = [], [], []
         evals = None
@@ -94,7 +95,7 @@ def transfer_heatmaps(t: dict[str, Any], out: Path) -> Path | None:
                 )
         im = ax.imshow(np.array(data), vmin=0, vmax=1, cmap="viridis", aspect="auto")
         ax.set_xticks(range(len(evals)), evals, fontsize=8)
-        ax.set_yticks(range(len(rows)), rows, fontsize=7)
+        ax.set_yticks(range(len(rows)), rows if ax is axes[0][0] else [], fontsize=7)
         for i, lab_row in enumerate(labels):
             for j, lab in enumerate(lab_row):
                 color = "black" if data[i][j] > 0.6 else "white"
@@ -271,7 +272,7 @@ def _frame(depth: np.ndarray, seg: np.ndarray) -> np.ndarray:
     return rgb.clip(0, 255).astype(np.uint8)
 
 
-def rollout_gifs(run: Path, out: Path, every: int = 4, max_frames: int = 120) -> list[Path]:
+def rollout_gifs(run: Path, out: Path, every: int = 6, max_frames: int = 80) -> list[Path]:
     """One episode per policy (trained agents: first seed per label) filmed from the front
     camera, on the suite's first backend."""
     from PIL import Image
@@ -313,8 +314,8 @@ def rollout_gifs(run: Path, out: Path, every: int = 4, max_frames: int = 120) ->
         finally:
             env.close()
         dst = out / f"rollout_{label.replace('/', '_')}.gif"
-        imgs = [Image.fromarray(f).resize((2 * f.shape[1], 2 * f.shape[0])) for f in frames]
-        imgs[0].save(dst, save_all=True, append_images=imgs[1:], duration=80, loop=0)
+        imgs = [Image.fromarray(f) for f in frames]
+        imgs[0].save(dst, save_all=True, append_images=imgs[1:], duration=100, loop=0)
         paths.append(dst)
     return paths
 
