@@ -154,3 +154,21 @@ def test_summary_per_split_and_length_from_records():
         r["order"]["mujoco"] == ["scripted", "hacman_pp"] or r["order"]["mujoco"][0] == "scripted"
     )
     assert r["mean_max_rank_violation"] == 0.0  # scripted stays ahead of hacman_pp on pybullet
+
+
+def test_transfer_per_object_split_end_to_end(tmp_path):
+    out = tmp_path / "splits"
+    args = [
+        "transfer", str(SUITE), "--out", str(out), "--quiet",
+        "--set", "policies=[scripted]", "--set", "agent_options={}",
+        "--set", "backends=[mujoco]", "--set", "episodes=2",
+        "--set", "transfer.object_splits=[unseen_category, unseen_instance]",
+    ]  # fmt: skip
+    assert main(args) == 0
+    t = json.loads((out / "transfer.json").read_text())
+    assert {c["split"] for c in t["cells"]} == {"unseen_category", "unseen_instance"}
+    recs = [json.loads(line) for line in (out / "episodes.jsonl").read_text().splitlines()]
+    from sgmp_bench.objects import split_objects
+
+    for r in recs:
+        assert r["object"] in split_objects(r["split"])  # each split's episodes used its objects
