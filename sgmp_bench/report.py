@@ -326,6 +326,16 @@ def _b64(path: Path) -> str:
     return f"data:{mime};base64," + base64.b64encode(path.read_bytes()).decode()
 
 
+def _figure(path: Path) -> str:
+    """An embedded image with its name as caption (rollout GIFs shown at twice their size)."""
+    cls = ' class="gif"' if path.suffix == ".gif" else ""
+    name = path.stem.removeprefix("rollout_").replace("_", " ")
+    return (
+        f'<figure><img{cls} src="{_b64(path)}" alt="{path.name}">'
+        f"<figcaption>{html.escape(name)}</figcaption></figure>\n"
+    )
+
+
 def _table(headers: list[str], rows: list[list[Any]]) -> tuple[str, str]:
     h = "<table><tr>" + "".join(f"<th>{html.escape(x)}</th>" for x in headers) + "</tr>"
     for r in rows:
@@ -449,14 +459,17 @@ def write_report(run: Path, critic_step: int = 0, gifs: bool = True) -> Path:
             if "<table" not in text
             else (f"<h2>{html.escape(title)}</h2>\n{text}\n")
         )
-        body += "".join(f'<img src="{_b64(p)}" alt="{p.name}">\n' for p in imgs if p)
+        body += "".join(_figure(p) for p in imgs if p)
         md += f"## {title}\n\n{mdtext}\n\n" + "".join(f"![{p.name}]({p.name})\n" for p in imgs if p)
         md += "\n"
     style = (
         "body{font-family:sans-serif;max-width:1100px;margin:2em auto;color:#222}"
         "table{border-collapse:collapse;font-size:13px;margin:1em 0}"
         "td,th{border:1px solid #bbb;padding:3px 8px}th{background:#eee}"
-        "img{max-width:100%;display:block;margin:1em 0}"
+        "img{max-width:100%;display:block;margin:0.5em 0}"
+        "figure{margin:0.5em 0;display:inline-block;vertical-align:top}"
+        "figcaption{font-size:12px;color:#555}"
+        "img.gif{width:256px;image-rendering:pixelated}"
     )
     page = (
         f"<!doctype html><html><head><meta charset='utf-8'><title>sgmp_bench: "
