@@ -6,10 +6,12 @@ task_options:
   object: cube5
   goal_mode: se2
   episode_length: 10
+tasks: []
 observation:
   camera_size: 128
   n_object_points: 100
   n_background_points: 300
+  goal_flow: ground_truth
 backends:
 - mujoco
 policies:
@@ -33,4 +35,44 @@ train:
   device: auto
   torch_threads: 2
   workers: 1
+  eval_seed: 1000000
 agent_options: {}
+randomize:
+  object_friction: []
+  table_friction: []
+  finger_friction: []
+  object_mass: []
+  object_scale: []
+  gripper_gains: []
+  timestep: []
+  camera_position: 0.0
+  camera_rotation: 0.0
+  depth_noise: 0.0
+  depth_dropout: 0.0
+  seg_edge_error: 0.0
+  seg_edge_width: 2
+  evaluate: false
+executor: local
+transfer:
+  train_backends:
+  - mujoco
+  variants:
+    plain:
+      object_friction: []
+      table_friction: []
+      finger_friction: []
+      object_mass: []
+      object_scale: []
+      gripper_gains: []
+      timestep: []
+      camera_position: 0.0
+      camera_rotation: 0.0
+      depth_noise: 0.0
+      depth_dropout: 0.0
+      seg_edge_error: 0.0
+      seg_edge_width: 2
+      evaluate: false
+  episode_lengths: []
+  object_splits: []
+  checkpoints: {}
+  eval_workers: 1
