@@ -9,10 +9,20 @@ import gymnasium
 
 __version__ = "0.1.0"
 
-if "sgmp/DoubleBin-v0" not in gymnasium.registry:
-    gymnasium.register(
-        id="sgmp/DoubleBin-v0",
-        entry_point="sgmp_bench.env:SgmpEnv",
-        kwargs={"task": "DoubleBin-v0"},
-        disable_env_checker=False,
-    )
+TASK_IDS = (
+    "DoubleBin-v0",
+    "LiftCube-v0",
+    "StackCube-v0",
+    "PegInsertion-v0",
+    "PickPlace-v0",
+    "Door-v0",
+)
+
+for _task in TASK_IDS:  # sgmp/<task id>, e.g. gymnasium.make("sgmp/Door-v0", backend="sapien")
+    if f"sgmp/{_task}" not in gymnasium.registry:
+        gymnasium.register(
+            id=f"sgmp/{_task}",
+            entry_point="sgmp_bench.env:SgmpEnv",
+            kwargs={"task": _task},
+            disable_env_checker=False,
+        )

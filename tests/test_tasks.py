@@ -241,3 +241,14 @@ def test_pick_place_draws_the_object_per_episode():
 def test_bad_task_options_raise(task, kwargs, message):
     with pytest.raises(ValueError, match=message):
         registry.resolve("task", task)(**kwargs)
+
+
+def test_every_task_has_a_gymnasium_id():
+    import gymnasium
+
+    import sgmp_bench
+
+    assert set(sgmp_bench.TASK_IDS) == set(registry.names("task"))
+    for task in registry.names("task"):
+        spec = gymnasium.spec(f"sgmp/{task}")
+        assert spec.kwargs["task"] == task
