@@ -102,6 +102,7 @@ class PybulletBackend:
         self._group["hand"] = [(self.hand_id, None)]
         self._group["left_pad"] = [(self.hand_id, _LEFT_PAD)]
         self._group["right_pad"] = [(self.hand_id, _RIGHT_PAD)]
+        self._gains = self._motor_gains(scene.hand)
         self._targets = np.r_[scene.hand.home, scene.hand.finger_range]
         self._cams = {c.name: self._camera_matrices(c) for c in scene.cameras}
         self.teleport_hand(np.asarray(scene.hand.home), scene.hand.finger_range)
@@ -331,16 +332,20 @@ class PybulletBackend:
     def timestep(self) -> float:
         return self.scene.physics.timestep
 
-    def _apply_targets(self) -> None:
-        # PyBullet's position motors take unitless gains; HandSpec's gains scale them relative to
-        # the spec's defaults (so randomised gains act here as on the other engines)
-        p, h, t = self.p, self.scene.hand, self._targets
+    @staticmethod
+    def _motor_gains(h: HandSpec) -> tuple[tuple[float, float], ...]:
+        """(position, velocity) gains of the xyz, yaw and finger motors. PyBullet's position
+        motors take unitless gains; HandSpec's gains scale them relative to the spec's defaults
+        (so randomised gains act here as on the other engines)."""
         ref = HandSpec()
-        gains = (
+        return (
             (0.3 * h.kp_xyz / ref.kp_xyz, h.kv_xyz / ref.kv_xyz),
             (0.3 * h.kp_yaw / ref.kp_yaw, h.kv_yaw / ref.kv_yaw),
             (0.3 * h.kp_finger / ref.kp_finger, h.kv_finger / ref.kv_finger),
         )
+
+    def _apply_targets(self) -> None:
+        p, h, t, gains = self.p, self.scene.hand, self._targets, self._gains
         forces = (400.0, 400.0, 400.0, 40.0)
         for j, v, f in zip(_HAND_JOINTS, t[:4], forces, strict=True):
             kp, kv = gains[1] if j == _YAW else gains[0]

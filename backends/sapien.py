@@ -46,6 +46,11 @@ def _pose(pos, quat=(1.0, 0.0, 0.0, 0.0)) -> sapien.Pose:
     return sapien.Pose(p=np.asarray(pos, np.float32), q=np.asarray(quat, np.float32))
 
 
+def _intrinsics(cam: CameraSpec) -> tuple:
+    """What a SAPIEN camera is created with (its pose can change afterwards)."""
+    return cam.width, cam.height, cam.fovy_deg, cam.near, cam.far
+
+
 def _x_to(axis) -> sapien.Pose:
     """A rotation taking the x axis onto the unit vector `axis`."""
     a = np.asarray(axis, float)
@@ -302,18 +307,7 @@ class SapienBackend:
         """Reuse a camera of the same name and intrinsics (only its pose may change)."""
         for cam in cams:
             old = self._cams.get(cam.name)
-            intrinsics = (cam.width, cam.height, cam.fovy_deg, cam.near, cam.far)
-            if (
-                old is None
-                or (
-                    old[0].width,
-                    old[0].height,
-                    old[0].fovy_deg,
-                    old[0].near,
-                    old[0].far,
-                )
-                != intrinsics
-            ):
+            if old is None or _intrinsics(old[0]) != _intrinsics(cam):
                 if old is not None:
                     self.s.remove_entity(old[1].entity)
                 c = self.s.add_camera(

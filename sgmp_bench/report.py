@@ -46,7 +46,8 @@ def learning_curves(run: Path, out: Path) -> Path | None:
     path = run / "learning_curves.csv"
     if not path.exists():
         return None
-    rows = list(csv.DictReader(open(path)))
+    with open(path) as f:
+        rows = list(csv.DictReader(f))
     plt = _plt()
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.6))
     for ax, key in zip(axes, ("success_rate", "mean_return"), strict=True):

@@ -29,6 +29,7 @@ from sgmp_bench.spec import (
     SceneSpec,
 )
 from sgmp_bench.tasks.base import Outcome, Pose, TaskBase, object_pose
+from sgmp_bench.tasks.common import check_episode_length
 
 
 @dataclass(frozen=True)
@@ -50,8 +51,7 @@ class DoorTask(TaskBase):
     id = "Door-v0"
 
     def __init__(self, episode_length: int = 5, open_angle: float = 0.3):
-        if episode_length < 1:
-            raise ValueError(f"episode_length must be >= 1, got {episode_length}")
+        check_episode_length(episode_length)
         if not 0.0 < open_angle < 1.5:
             raise ValueError(f"open_angle must be in (0, 1.5) radians, got {open_angle}")
         self.cfg = DoorConfig(episode_length=episode_length, open_angle=open_angle)

@@ -23,6 +23,7 @@ from sgmp_bench.backend import Backend
 from sgmp_bench.objects import SPLITS, get_object, scaled, split_objects, surface_points
 from sgmp_bench.spec import CameraSpec, ObjectSpec, SceneSpec, quat_mul, yaw_quat
 from sgmp_bench.tasks.base import Outcome, Pose, TaskBase, mean_distance, object_pose, settle
+from sgmp_bench.tasks.common import check_episode_length
 
 GoalMode = Literal["se2", "se3"]
 
@@ -53,8 +54,7 @@ class DoubleBinTask(TaskBase):
     ):
         if goal_mode not in ("se2", "se3"):
             raise ValueError(f"goal_mode must be 'se2' or 'se3', got {goal_mode!r}")
-        if episode_length < 1:
-            raise ValueError(f"episode_length must be >= 1, got {episode_length}")
+        check_episode_length(episode_length)
         self.cfg = DoubleBinConfig(object, goal_mode, episode_length, success_threshold)
         self.pool = split_objects(object) if object in SPLITS else [object]
         for name in self.pool:
@@ -83,16 +83,21 @@ class DoubleBinTask(TaskBase):
         self.object: ObjectSpec = base if scale == 1.0 else scaled(base, scale)
         self.model_points = self._model[name] * scale
 
+    @property
+    def _fixed(self) -> bool:
+        """One object at its own scale: `sample` draws nothing (no engine rebuild)."""
+        return len(self.pool) == 1 and self.scale_range == (1.0, 1.0)
+
     def set_object_scale(self, factor: float) -> None:
         """A domain-randomisation factor on top of the task's own scale draw."""
         self._extra_scale = float(factor)
-        if len(self.pool) == 1 and self.scale_range == (1.0, 1.0):
+        if self._fixed:
             self._use(self.pool[0], self._extra_scale)
 
     def sample(self, rng: np.random.Generator) -> None:
         """Draw the episode's object (from the split) and scale."""
-        if len(self.pool) == 1 and self.scale_range == (1.0, 1.0):
-            return  # a fixed object: the scene does not change (no engine rebuild)
+        if self._fixed:
+            return
         name = self.pool[int(rng.integers(len(self.pool)))]
         lo, hi = self.scale_range
         self._use(name, float(rng.uniform(lo, hi)) * self._extra_scale)
