@@ -17,7 +17,7 @@ from typing import Any, NamedTuple
 import numpy as np
 import torch
 
-from policies.networks import GEOMETRY_KEYS, NET_SIZES, NetConfig, compute_geometry
+from policies.networks import GEOMETRY_KEYS, NET_SIZES, NetConfig, Squash, compute_geometry
 from sgmp_bench.hyper import Hyper
 from sgmp_bench.primitives import PRIMITIVES
 
@@ -265,6 +265,8 @@ class TD3Agent:
         if self.updates % self.hp.actor_update_interval == 0:
             with self._autocast():
                 actor_loss = -self.actor_objective(b.obs).float().mean()
+                if self.hp.action_l2:
+                    actor_loss = actor_loss + self.hp.action_l2 * self._action_sq()
             self.actor_opt.zero_grad(set_to_none=True)
             actor_loss.backward()
             self.actor_opt.step()
@@ -272,6 +274,13 @@ class TD3Agent:
         if self.updates % self.hp.target_update_interval == 0:
             self._polyak()
         return out
+
+    def _action_sq(self) -> torch.Tensor:
+        """Mean squared action of the actor's last forward pass (its Squash output layers)."""
+        sq = [m.last_sq for m in self.actor.modules() if isinstance(m, Squash)]
+        if not sq:
+            raise TypeError(f"{self.name}: action_l2 needs an actor with a Squash output layer")
+        return torch.stack(sq).sum().float()
 
     @torch.no_grad()
     def _polyak(self) -> None:

@@ -24,7 +24,7 @@ from policies.common import (
     sample_masked,
     single,
 )
-from policies.networks import PointNet2, mlp
+from policies.networks import PointNet2, Squash, mlp
 from sgmp_bench.primitives import PARAM_DIM
 
 A_DIM = K * PARAM_DIM + K  # all primitives' parameters, then K logits (all in (-1, 1))
@@ -36,9 +36,10 @@ class PointActor(nn.Module):
         super().__init__()
         self.backbone = PointNet2(N_FEATS, cfg)
         self.head = mlp((cfg.point_dim, cfg.head_hidden, A_DIM), last_act=False)
+        self.squash = Squash()
 
     def forward(self, ob):
-        return torch.tanh(self.head(self.backbone(ob.pos, ob.feats, ob.geom)[0]))  # (B, N, A)
+        return self.squash(self.head(self.backbone(ob.pos, ob.feats, ob.geom)[0]))  # (B, N, A)
 
 
 class PointCritic(nn.Module):

@@ -27,7 +27,7 @@ from policies.common import (
     sample_masked,
     single,
 )
-from policies.networks import GroupedMLP, PointNet2
+from policies.networks import GroupedMLP, PointNet2, Squash
 from sgmp_bench.primitives import PARAM_DIM
 
 
@@ -39,12 +39,13 @@ class ActorMap(nn.Module):
         # one MLP per primitive: their first layers as one matmul, then per-primitive outputs
         self.hidden = nn.Linear(d, K * h)
         self.out = GroupedMLP(K, (h, PARAM_DIM))
+        self.squash = Squash()
         self.h = h
 
     def forward(self, ob: ObsBatch) -> torch.Tensor:
         f, _ = self.backbone(ob.pos, ob.feats, ob.geom)
         hid = torch.relu(self.hidden(f).unflatten(-1, (K, self.h)))
-        return torch.tanh(self.out(hid))  # (B, N, K, 5)
+        return self.squash(self.out(hid))  # (B, N, K, 5)
 
 
 class QHeads(nn.Module):

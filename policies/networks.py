@@ -69,6 +69,16 @@ def mlp(sizes: tuple[int, ...] | list[int], last_act: bool = True) -> nn.Sequent
     return nn.Sequential(*layers)
 
 
+class Squash(nn.Module):
+    """tanh into (-1, 1) that keeps the mean square of its output from the last forward pass, for
+    the actors' action-magnitude penalty (`Hyper.action_l2`, as in HER's DDPG)."""
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        y = torch.tanh(x)
+        self.last_sq = y.pow(2).mean()
+        return y
+
+
 class GroupedMLP(nn.Module):
     """K independent MLPs evaluated together: input (..., K, in) -> (..., K, out).
 

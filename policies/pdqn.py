@@ -14,7 +14,7 @@ import torch
 from torch import nn
 
 from policies.common import N_FEATS, K, TD3Agent, sample_masked, single, snap_location
-from policies.networks import PointNet2, mlp
+from policies.networks import PointNet2, Squash, mlp
 from sgmp_bench.primitives import PARAM_DIM
 
 X_DIM = PARAM_DIM + 3  # parameters + regressed location, per primitive
@@ -26,9 +26,10 @@ class GlobalActor(nn.Module):
         self.backbone = PointNet2(N_FEATS, cfg)
         h = cfg.head_hidden
         self.head = mlp((cfg.global_dim, h, h, out_dim), last_act=False)
+        self.squash = Squash()
 
     def forward(self, ob):
-        return torch.tanh(self.head(self.backbone(ob.pos, ob.feats, ob.geom)[1]))
+        return self.squash(self.head(self.backbone(ob.pos, ob.feats, ob.geom)[1]))
 
 
 class GlobalCritic(nn.Module):

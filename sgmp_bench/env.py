@@ -92,7 +92,12 @@ class SgmpEnv(gym.Env):
         self.cameras = default_rig(camera_size, camera_size)
         self.backend_name = backend
         self._backend_cls = registry.resolve("backend", backend)
-        self.pc_cfg = PointCloudConfig(n_object=n_object_points, n_background=n_background_points)
+        crop = getattr(self.task, "workspace", None)
+        self.pc_cfg = PointCloudConfig(
+            n_object=n_object_points,
+            n_background=n_background_points,
+            **({"workspace_lo": crop[0], "workspace_hi": crop[1]} if crop else {}),
+        )
         self.motion = motion
         self.invalid_penalty = float(invalid_penalty)
         self.n_points = n_object_points + n_background_points

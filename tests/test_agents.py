@@ -132,3 +132,20 @@ def test_dense_and_gathered_interpolation_agree():
     finally:
         networks.DENSE_INTERP_MAX = old
     torch.testing.assert_close(dense, gathered)
+
+
+@pytest.mark.parametrize("name", AGENTS)
+def test_action_l2_pulls_the_actions_towards_zero(name):
+    """With a dominant action_l2 the actor's updates shrink its mean squared action."""
+    env = ToyPointEnv(24, 24)
+    hyper = {"batch_size": 32, "actor_update_interval": 1, "action_l2": 100.0, "lr": 1e-3}
+    agent = make_agent(name, env.n_points, hyper, seed=0)
+    buf = filled_buffer(agent, env)
+    batch = buf.sample(32, np.random.default_rng(2), agent.device)
+    agent.update(batch)
+    before = float(agent._action_sq().detach())
+    for _ in range(30):
+        agent.update(batch)
+    agent.actor_objective(batch.obs)
+    after = float(agent._action_sq().detach())
+    assert after < 0.5 * before, f"{name}: mean a^2 {before:.4f} -> {after:.4f}"

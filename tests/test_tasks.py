@@ -124,6 +124,29 @@ def test_stack_cube_goal_is_on_the_green_cube():
         env.close()
 
 
+def test_stack_cube_tolerances_and_crop():
+    """ManiSkill2's success tolerances (|half_size[:2]| + 5 mm; 5 mm in height) and an observation
+    cropped to the spawn square grown by 8 cm, both cubes inside it."""
+    from sgmp_bench.tasks.stack_cube import StackCubeTask
+
+    task = StackCubeTask()
+    assert task.cfg.xy_tolerance == pytest.approx(0.02 * np.sqrt(2) + 0.005)
+    assert task.cfg.z_tolerance == 0.005
+    wide = StackCubeTask(cube_size=0.06, min_separation=0.09)
+    assert wide.cfg.xy_tolerance == pytest.approx(0.03 * 2**0.5 + 0.005)
+    env = SgmpEnv(task="StackCube-v0", backend="mujoco", **SMALL)
+    try:
+        obs, _ = env.reset(seed=0)
+        pts, mask = obs["points"], obs["mask"] > 0.5
+        assert np.all(np.abs(pts[:, :2]) <= 0.18 + 1e-6)
+        green = object_pose(env.backend, StackCubeTask.BASE_NAME)
+        near_green = np.linalg.norm(pts[~mask, :2] - green.pos[:2], axis=1) < 0.03
+        assert near_green.any(), "the green cube is missing from the background points"
+        assert mask.any()
+    finally:
+        env.close()
+
+
 def test_lift_cube_needs_the_lift():
     """One grasp lifts the cube by d3 = 0.15 m: not enough; a move_delta up finishes it."""
     env = SgmpEnv(task="LiftCube-v0", backend="mujoco", **SMALL)

@@ -73,6 +73,10 @@ class Task(Protocol):
 class TaskBase:
     """Defaults for the optional parts of the contract."""
 
+    # the box (lo, hi) the observation's point cloud is cropped to; None: the camera module's
+    # default (the whole table)
+    workspace: tuple[tuple[float, float, float], tuple[float, float, float]] | None = None
+
     def sample(self, rng: np.random.Generator) -> None:
         """Nothing in the scene varies per episode."""
 

@@ -3,12 +3,13 @@
 Scene: the bare table (no bins), two 4 cm cubes: the red one is the manipulated object (named
 "object"); the green one ("green") is a free object too, part of the observation's background.
 Reset: both rest on a face at uniformly random xy in the +-0.1 m square, at least
-`min_separation` (0.08 m) apart, with uniformly random yaws.
+`min_separation` (0.08 m) apart, with uniformly random yaws. The observation is cropped to that
+square grown by 8 cm (`workspace`).
 Goal pose (goal flow): the red cube resting centred on the green cube where that is now, in the
 red cube's current orientation.
 Success: the red cube rests on the green one -- horizontal offset of the centres at most
-`xy_tolerance` (0.02 m), height difference within `z_tolerance` (0.01 m) of one cube edge --
-and is not grasped.
+`xy_tolerance` (ManiSkill2's: half the cube's face diagonal + 5 mm, 0.033 m for 4 cm cubes),
+height difference within `z_tolerance` (5 mm) of one cube edge -- and is not grasped.
 Reward: ManiSkill2's staged dense reward, shifted by its maximum (15), so it is non-positive and
 0 at success. On top but still grasped: 10 + 2 * finger opening / full opening. Otherwise:
 reach 1 - tanh(3 |tcp - red|), and while grasped + 1 + 2 (1 - tanh(5 |red - goal|)) - 3 * height
@@ -45,8 +46,8 @@ class StackCubeConfig:
     cube_size: float = 0.04  # edge of both cubes, metres
     spawn_half: float = 0.1  # start xy of both cubes uniform in [-spawn_half, spawn_half]^2
     min_separation: float = 0.08  # between the two start centres
-    xy_tolerance: float = 0.02  # success: horizontal offset of red from green
-    z_tolerance: float = 0.01  # success: |height difference - cube_size|
+    xy_tolerance: float = 0.0333  # success: horizontal offset of red from green (4 cm cubes)
+    z_tolerance: float = 0.005  # success: |height difference - cube_size|
     episode_length: int = 8
 
 
@@ -56,6 +57,7 @@ class StackCubeTask(TaskBase):
     id = "StackCube-v0"
     REWARD_MAX = 15.0
     BASE_NAME = "green"
+    WORKSPACE_MARGIN = 0.08  # the point cloud is cropped to the spawn square grown by this
 
     def __init__(
         self,
@@ -63,10 +65,12 @@ class StackCubeTask(TaskBase):
         cube_size: float = StackCubeConfig.cube_size,
         spawn_half: float = StackCubeConfig.spawn_half,
         min_separation: float = StackCubeConfig.min_separation,
-        xy_tolerance: float = StackCubeConfig.xy_tolerance,
+        xy_tolerance: float | None = None,
         z_tolerance: float = StackCubeConfig.z_tolerance,
     ):
         check_episode_length(episode_length)
+        if xy_tolerance is None:  # ManiSkill2 StackCube-v0: |half_size[:2]| + 0.005
+            xy_tolerance = cube_size / 2 * np.sqrt(2) + 0.005
         check_positive(
             cube_size=cube_size,
             spawn_half=spawn_half,
@@ -93,6 +97,10 @@ class StackCubeTask(TaskBase):
         self.cfg = StackCubeConfig(
             cube_size, spawn_half, min_separation, xy_tolerance, z_tolerance, episode_length
         )
+        # the observation sees the table around the spawn square, not all of it: the green
+        # cube's top is then ~5% of the background points instead of ~1%
+        h = spawn_half + self.WORKSPACE_MARGIN
+        self.workspace = ((-h, -h, -0.01), (h, h, 0.45))
         self.object: ObjectSpec = cube("object", cube_size)
         self.base: ObjectSpec = cube(self.BASE_NAME, cube_size)
 
