@@ -246,7 +246,8 @@ class TD3Agent:
         with torch.no_grad(), self._autocast():
             v = self.target_value(b.next_obs).float()
             # where instead of a product: a terminal next state's value may be undefined
-            y = b.reward + self.hp.gamma * torch.where(b.done > 0, torch.zeros_like(v), v)
+            v = torch.where(b.done > 0, torch.zeros_like(v), v)
+            y = self.hp.reward_scale * b.reward + self.hp.gamma * v
         with self._autocast():
             q1, q2 = self.q_taken(b.obs, b.k, b.i, b.cont)
         self._last_q = float(q1.detach().float().mean())

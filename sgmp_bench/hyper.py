@@ -21,6 +21,7 @@ class Hyper:
     action_noise: float = 0.1
     target_noise: float = 0.2
     target_noise_clip: float = 0.5
+    reward_scale: float = 1.0  # the critic learns the return of reward_scale x reward
     action_l2: float = 0.0  # actor loss + action_l2 * mean(a^2) (HER's DDPG); the paper has none
     net: str = "cpu"  # a key of policies.networks.NET_SIZES: "cpu" or "paper"
     bf16: bool = False

@@ -63,6 +63,9 @@ class TrainOptions:
     torch_threads: int = 1
     workers: int = 1  # trials (agent x seed) trained in parallel processes
     eval_seed: int = 1_000_000  # held-out evaluation seeds: eval_seed, eval_seed + 1, ...
+    # the TD target at the episode-length limit: "bootstrap" from the next state (the limit is
+    # not part of the MDP; SB3's timeout handling) or "terminal" (a fixed-horizon task)
+    truncation: Literal["bootstrap", "terminal"] = "bootstrap"
 
 
 @dataclass(frozen=True)

@@ -207,9 +207,8 @@ def train_agent(
                 action, cont = agent.act(obs, explore=True)
             next_obs, reward, terminated, truncated, info = env.step(action)
             next_a = obs_arrays(next_obs, agent.cfg)
-            buffer.add(
-                obs_a, action["primitive"], action["point"], cont, reward, terminated, next_a
-            )
+            done = terminated or (truncated and cfg.truncation == "terminal")
+            buffer.add(obs_a, action["primitive"], action["point"], cont, reward, done, next_a)
             usage[PRIMITIVE_NAMES[action["primitive"]]] += 1
             step += 1
             bar.update(1)

@@ -149,3 +149,17 @@ def test_action_l2_pulls_the_actions_towards_zero(name):
     agent.actor_objective(batch.obs)
     after = float(agent._action_sq().detach())
     assert after < 0.5 * before, f"{name}: mean a^2 {before:.4f} -> {after:.4f}"
+
+
+def test_reward_scale_scales_the_td_target():
+    """With gamma 0 the TD target is reward_scale x reward exactly."""
+    env = ToyPointEnv(24, 24)
+    hyper = {"batch_size": 32, "gamma": 0.0, "reward_scale": 2.5}
+    agent = make_agent("hacman_pp", env.n_points, hyper, seed=0)
+    batch = filled_buffer(agent, env).sample(32, np.random.default_rng(3), agent.device)
+    assert float(batch.reward.abs().sum()) > 0, "the toy batch has no reward to scale"
+    with torch.no_grad():
+        q1, q2 = agent.q_taken(batch.obs, batch.k, batch.i, batch.cont)
+        y = 2.5 * batch.reward
+        expected = float(((q1 - y) ** 2).mean() + ((q2 - y) ** 2).mean())
+        assert float(agent.td_loss(batch)) == pytest.approx(expected, rel=1e-5)

@@ -98,3 +98,29 @@ def test_interrupt_and_resume_continue_the_same_run(tmp_path):
     assert resumed.updates == ref.updates
     steps = [int(float(r["step"])) for r in csv.DictReader(open(tmp_path / "run" / "curve.csv"))]
     assert steps == [20, 40, 60]
+
+
+class TruncatingToy(ToyPointEnv):
+    """The toy whose one-step episodes end by the time limit (truncated), never terminated."""
+
+    def step(self, action):
+        obs, r, _, _, info = super().step(action)
+        return obs, r, False, True, info
+
+
+@pytest.mark.parametrize("truncation, expected", [("bootstrap", 0.0), ("terminal", 1.0)])
+def test_truncation_option_sets_the_stored_done_flag(tmp_path, one_thread, truncation, expected):
+    import numpy as np
+
+    cfg = TrainOptions(
+        steps=12,
+        random_steps=12,
+        eval_every=12,
+        eval_episodes=1,
+        checkpoint_every=12,
+        truncation=truncation,
+    )
+    train_agent("hacman_pp", lambda: TruncatingToy(8, 8), cfg, tmp_path, TOY_HYPER, progress=False)
+    with np.load(tmp_path / "buffer.npz") as buf:
+        done = buf["done"][: int(buf["size"])]
+    assert len(done) == 12 and np.all(done == expected)

@@ -1,0 +1,77 @@
+"""Where a trained HACMan++ critic map puts move_to on StackCube-v0 (a learning diagnostic).
+
+For a few held-out episodes: grasp the red cube at its highest observed point (scripted), then
+read the agent's critic map in the grasped state: the spread of Q(move_to) over the background
+points, where its argmax lies relative to the green cube, and the correlation of Q with minus the
+horizontal distance to the green cube (> 0: the map prefers points near the green cube).
+
+    python scripts/stack_cube_qmap.py RUN_DIR/train/hacman_pp/seed0 [--episodes 4]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import torch
+
+import sgmp_bench  # noqa: F401  (registers the gymnasium ids)
+from policies.oracles import GRASP, MOVE_TO, _action
+from sgmp_bench.suite import load_suite
+from sgmp_bench.tasks.base import object_pose
+from sgmp_bench.train import make_agent
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("trial", type=Path, help="a training folder with checkpoint.pt")
+    ap.add_argument("--episodes", type=int, default=4)
+    ap.add_argument("--seed", type=int, default=20000)
+    args = ap.parse_args()
+    suite = load_suite(args.trial.parents[2] / "suite.yaml")
+    obs_opts = suite.observation
+    env = gym.make(
+        "sgmp/StackCube-v0",
+        backend=suite.train.backend,
+        task_options=suite.task_options,
+        camera_size=obs_opts.camera_size,
+        n_object_points=obs_opts.n_object_points,
+        n_background_points=obs_opts.n_background_points,
+    )
+    u = env.unwrapped
+    state = torch.load(args.trial / "checkpoint.pt", weights_only=False)
+    agent = make_agent("hacman_pp", u.n_points, suite.agent_options.get("hacman_pp", {}), 0)
+    agent.load_state_dict(state["agent"])
+    rows = []
+    for ep in range(args.episodes):
+        obs, _ = env.reset(seed=args.seed + ep)
+        obj = np.flatnonzero(obs["mask"] > 0.5)
+        top = obj[np.argmax(obs["points"][obj, 2])]
+        obs, *_ = env.step(_action(GRASP, top, [0.0, 1.0]))
+        if not u.grasped:
+            rows.append({"episode": ep, "grasped": False})
+            continue
+        q, _, _ = agent.critic_map(obs)
+        bg = np.flatnonzero(obs["mask"] < 0.5)
+        green = object_pose(u.backend, u.task.base.name).pos
+        dist = np.linalg.norm(obs["points"][bg, :2] - green[:2], axis=1)
+        qm = q.numpy()[bg, MOVE_TO]
+        rows.append(
+            {
+                "episode": ep,
+                "grasped": True,
+                "q_spread": float(qm.max() - qm.min()),
+                "argmax_distance_to_green": float(dist[np.argmax(qm)]),
+                "corr_q_minus_distance": float(np.corrcoef(qm, -dist)[0, 1]),
+            }
+        )
+    env.close()
+    out = {"trial": str(args.trial), "step": int(state["step"]), "episodes": rows}
+    print(json.dumps(out, indent=1))
+
+
+if __name__ == "__main__":
+    main()
