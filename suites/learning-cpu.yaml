@@ -6,6 +6,9 @@
 # [400 + 1000, `paper` net], batch 32 [64], lr 3e-4 [1e-4], 500 random steps [10k], 5 primitives
 # per episode, action_l2 1.0 (HER's penalty on the actions' magnitude; without it every actor
 # saturated its parameters at +-1 within 1000 steps). The same options for all four agents.
+# NOT YET RUN as a whole: single-seed HACMan++ probes with these options reached no held-out
+# success within 10k steps (results/learning-probes), so this budget is not expected to separate
+# the agents; see README "Agents".
 name: learning-cpu
 description: HACMan++ vs P-DQN, RAPS and HACMan-logit on StackCube (MuJoCo), 3 seeds, CPU budget
 task: StackCube-v0
