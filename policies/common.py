@@ -102,13 +102,17 @@ def pair_mask_np(obs: dict[str, np.ndarray]) -> np.ndarray:
     return _pair_mask(obs["mask"] > 0.5, obs["valid_primitives"].astype(bool), np)
 
 
-def masked_softmax_expectation(q: torch.Tensor, mask: torch.Tensor, beta: float) -> torch.Tensor:
-    """sum over admissible entries of softmax(q / beta) * q, per batch row (q, mask: (B, ...)).
+def masked_softmax_expectation(
+    q: torch.Tensor, mask: torch.Tensor, beta: float, weights_from: torch.Tensor | None = None
+) -> torch.Tensor:
+    """sum over admissible entries of softmax(s / beta) * q, per batch row (q, mask: (B, ...)),
+    with s = q, or `weights_from` when given (e.g. q detached: gradients through q only).
     A row with no admissible entry (the zero observation after a simulation error) gives 0."""
     flat_q, flat_m = q.flatten(1), mask.flatten(1)
+    flat_s = flat_q if weights_from is None else weights_from.flatten(1)
     any_ok = flat_m.any(1, keepdim=True)
     flat_m = flat_m | ~any_ok  # keep softmax finite; the row is zeroed below
-    logits = torch.where(flat_m, flat_q / beta, torch.full_like(flat_q, -torch.inf))
+    logits = torch.where(flat_m, flat_s / beta, torch.full_like(flat_s, -torch.inf))
     p = torch.softmax(logits, dim=1)
     v = (p * torch.where(flat_m, flat_q, torch.zeros_like(flat_q))).sum(1)
     return torch.where(any_ok[:, 0], v, torch.zeros_like(v))
@@ -268,6 +272,8 @@ class TD3Agent:
                 actor_loss = -self.actor_objective(b.obs).float().mean()
                 if self.hp.action_l2:
                     actor_loss = actor_loss + self.hp.action_l2 * self._action_sq()
+                if self.hp.preact_l2:
+                    actor_loss = actor_loss + self.hp.preact_l2 * self._action_sq("last_pre_sq")
             self.actor_opt.zero_grad(set_to_none=True)
             actor_loss.backward()
             self.actor_opt.step()
@@ -276,11 +282,12 @@ class TD3Agent:
             self._polyak()
         return out
 
-    def _action_sq(self) -> torch.Tensor:
-        """Mean squared action of the actor's last forward pass (its Squash output layers)."""
-        sq = [m.last_sq for m in self.actor.modules() if isinstance(m, Squash)]
+    def _action_sq(self, which: str = "last_sq") -> torch.Tensor:
+        """Mean squared action (or, `last_pre_sq`, pre-activation) of the actor's last forward
+        pass, summed over its Squash output layers."""
+        sq = [getattr(m, which) for m in self.actor.modules() if isinstance(m, Squash)]
         if not sq:
-            raise TypeError(f"{self.name}: action_l2 needs an actor with a Squash output layer")
+            raise TypeError(f"{self.name}: the penalty needs an actor with a Squash output layer")
         return torch.stack(sq).sum().float()
 
     @torch.no_grad()

@@ -135,8 +135,14 @@ class HacmanPP(TD3Agent):
         return masked_softmax_expectation(q, pair_mask(ob), self.hp.temperature)
 
     def actor_objective(self, ob) -> torch.Tensor:
+        """Q of every admissible (point, primitive) pair at the actor's parameters, averaged
+        (`actor_weighting: mean`) or weighted by the acting policy's softmax(Q / beta)
+        (`policy`: the parameters that get used are the ones that get tuned)."""
         f = self.critic.features(ob)
         q = self.critic.q_admissible(f, self.actor(ob), 0, n_object_points(ob))
+        if self.hp.actor_weighting == "policy":
+            mask = pair_mask(ob)
+            return masked_softmax_expectation(q, mask, self.hp.temperature, q.detach())
         m = pair_mask(ob).float()
         return (q * m).flatten(1).sum(1) / m.flatten(1).sum(1).clamp(min=1)
 

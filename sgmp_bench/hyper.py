@@ -23,8 +23,18 @@ class Hyper:
     target_noise_clip: float = 0.5
     reward_scale: float = 1.0  # the critic learns the return of reward_scale x reward
     action_l2: float = 0.0  # actor loss + action_l2 * mean(a^2) (HER's DDPG); the paper has none
+    preact_l2: float = 0.0  # actor loss + preact_l2 * mean(pre-tanh^2) (rlkit's TD3); none either
+    # how HACMan++ aggregates its per-(point, primitive) actor loss: "mean" over the admissible
+    # pairs, or "policy": weighted by softmax(Q / temperature), the pairs the agent would pick
+    actor_weighting: str = "mean"
     net: str = "cpu"  # a key of policies.networks.NET_SIZES: "cpu" or "paper"
     bf16: bool = False
+
+    def __post_init__(self) -> None:
+        if self.actor_weighting not in ("mean", "policy"):
+            raise ValueError(
+                f"actor_weighting must be 'mean' or 'policy', got {self.actor_weighting!r}"
+            )
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> Hyper:

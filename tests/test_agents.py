@@ -135,10 +135,12 @@ def test_dense_and_gathered_interpolation_agree():
 
 
 @pytest.mark.parametrize("name", AGENTS)
-def test_action_l2_pulls_the_actions_towards_zero(name):
-    """With a dominant action_l2 the actor's updates shrink its mean squared action."""
+@pytest.mark.parametrize("penalty", ["action_l2", "preact_l2"])
+def test_action_penalties_pull_the_actions_towards_zero(name, penalty):
+    """With a dominant action_l2 (or preact_l2) the actor's updates shrink its mean squared
+    action."""
     env = ToyPointEnv(24, 24)
-    hyper = {"batch_size": 32, "actor_update_interval": 1, "action_l2": 100.0, "lr": 1e-3}
+    hyper = {"batch_size": 32, "actor_update_interval": 1, penalty: 100.0, "lr": 1e-3}
     agent = make_agent(name, env.n_points, hyper, seed=0)
     buf = filled_buffer(agent, env)
     batch = buf.sample(32, np.random.default_rng(2), agent.device)
@@ -163,3 +165,24 @@ def test_reward_scale_scales_the_td_target():
         y = 2.5 * batch.reward
         expected = float(((q1 - y) ** 2).mean() + ((q2 - y) ** 2).mean())
         assert float(agent.td_loss(batch)) == pytest.approx(expected, rel=1e-5)
+
+
+def test_policy_weighted_actor_objective():
+    """actor_weighting 'policy' weights each admissible pair's Q by softmax(Q / beta): never below
+    the plain mean, equal to it at a huge temperature; unknown weightings are refused."""
+    from sgmp_bench.hyper import Hyper
+
+    env = ToyPointEnv(24, 24)
+    mean_agent = make_agent("hacman_pp", env.n_points, {"batch_size": 32}, seed=0)
+    batch = filled_buffer(mean_agent, env).sample(32, np.random.default_rng(4), mean_agent.device)
+    with torch.no_grad():
+        mean_obj = mean_agent.actor_objective(batch.obs)
+        for beta, close in ((0.01, False), (1e6, True)):
+            hp = {"batch_size": 32, "actor_weighting": "policy", "temperature": beta}
+            agent = make_agent("hacman_pp", env.n_points, hp, seed=0)
+            agent.load_state_dict(mean_agent.state_dict())
+            obj = agent.actor_objective(batch.obs)
+            assert torch.all(obj >= mean_obj - 1e-5)
+            assert torch.allclose(obj, mean_obj, atol=1e-5) == close
+    with pytest.raises(ValueError, match="actor_weighting"):
+        Hyper(actor_weighting="max")
