@@ -3,7 +3,9 @@
 For a few held-out episodes: grasp the red cube at its highest observed point (scripted), then
 read the agent's critic map in the grasped state: the spread of Q(move_to) over the background
 points, where its argmax lies relative to the green cube, and the correlation of Q with minus the
-horizontal distance to the green cube (> 0: the map prefers points near the green cube).
+horizontal distance to the green cube (> 0: the map prefers points near the green cube). Also
+the size of the actor's and the critic's per-point features on the first start observation, and
+how much they vary across the points.
 
     python scripts/stack_cube_qmap.py RUN_DIR/train/hacman_pp/seed0 [--episodes 4]
 """
@@ -19,6 +21,7 @@ import numpy as np
 import torch
 
 import sgmp_bench  # noqa: F401  (registers the gymnasium ids)
+from policies.common import single
 from policies.oracles import GRASP, MOVE_TO, _action
 from sgmp_bench.suite import load_suite
 from sgmp_bench.tasks.base import object_pose
@@ -46,8 +49,20 @@ def main() -> None:
     agent = make_agent("hacman_pp", u.n_points, suite.agent_options.get("hacman_pp", {}), 0)
     agent.load_state_dict(state["agent"])
     rows = []
+    features = {}
     for ep in range(args.episodes):
         obs, _ = env.reset(seed=args.seed + ep)
+        if ep == 0:  # the backbones' per-point features on the first start observation
+            ob = single(obs, agent.cfg, agent.device)
+            with torch.no_grad():
+                for name, net in (("actor", agent.actor), ("critic", agent.critic)):
+                    f = net.backbone(ob.pos, ob.feats, ob.geom)[0][0]
+                    features[name] = {
+                        "mean_abs": float(f.abs().mean()),
+                        "mean_std_across_points": float(f.std(0).mean()),
+                        "dead_channels": int((f == 0).all(0).sum()),
+                        "channels": int(f.shape[1]),
+                    }
         obj = np.flatnonzero(obs["mask"] > 0.5)
         top = obj[np.argmax(obs["points"][obj, 2])]
         obs, *_ = env.step(_action(GRASP, top, [0.0, 1.0]))
@@ -69,7 +84,12 @@ def main() -> None:
             }
         )
     env.close()
-    out = {"trial": str(args.trial), "step": int(state["step"]), "episodes": rows}
+    out = {
+        "trial": str(args.trial),
+        "step": int(state["step"]),
+        "features": features,
+        "episodes": rows,
+    }
     print(json.dumps(out, indent=1))
 
 
