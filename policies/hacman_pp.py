@@ -76,13 +76,15 @@ class QHeads(nn.Module):
 class CriticMap(nn.Module):
     """Per-point critic features and, per critic of the twin, one MLP per primitive."""
 
-    def __init__(self, cfg):
+    def __init__(self, cfg, layernorm: bool = False):
         super().__init__()
         self.backbone = PointNet2(N_FEATS, cfg)
         self.heads = nn.ModuleList([QHeads(cfg.point_dim, cfg.head_hidden) for _ in range(2)])
+        # optional LayerNorm on the per-point critic features (Hyper.critic_layernorm)
+        self.norm = nn.LayerNorm(cfg.point_dim) if layernorm else nn.Identity()
 
     def features(self, ob: ObsBatch) -> torch.Tensor:
-        return self.backbone(ob.pos, ob.feats, ob.geom)[0]
+        return self.norm(self.backbone(ob.pos, ob.feats, ob.geom)[0])
 
     def q_map(self, f: torch.Tensor, params: torch.Tensor, twin: int) -> torch.Tensor:
         """f (..., D), params (..., K, 5) -> Q (..., K) of critic `twin` (0 or 1)."""
@@ -120,7 +122,7 @@ class HacmanPP(TD3Agent):
 
     def build(self) -> None:
         self.actor = ActorMap(self.cfg)
-        self.critic = CriticMap(self.cfg)
+        self.critic = CriticMap(self.cfg, layernorm=self.hp.critic_layernorm)
 
     def q_taken(self, ob, k, i, cont):
         fi = self.critic.features(ob)[torch.arange(len(k)), i]  # (B, D)

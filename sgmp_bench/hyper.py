@@ -27,6 +27,7 @@ class Hyper:
     # how HACMan++ aggregates its per-(point, primitive) actor loss: "mean" over the admissible
     # pairs, or "policy": weighted by softmax(Q / temperature), the pairs the agent would pick
     actor_weighting: str = "mean"
+    critic_layernorm: bool = False  # HACMan++: LayerNorm on the per-point critic features
     net: str = "cpu"  # a key of policies.networks.NET_SIZES: "cpu" or "paper"
     bf16: bool = False
 

@@ -186,3 +186,16 @@ def test_policy_weighted_actor_objective():
             assert torch.allclose(obj, mean_obj, atol=1e-5) == close
     with pytest.raises(ValueError, match="actor_weighting"):
         Hyper(actor_weighting="max")
+
+
+def test_critic_layernorm_normalises_the_per_point_features():
+    env = ToyPointEnv(24, 24)
+    agent = make_agent("hacman_pp", env.n_points, {"critic_layernorm": True}, seed=0)
+    plain = make_agent("hacman_pp", env.n_points, {}, seed=0)
+    batch = filled_buffer(agent, env).sample(16, np.random.default_rng(5), agent.device)
+    with torch.no_grad():
+        f = agent.critic.features(batch.obs)
+        assert torch.allclose(f.mean(-1), torch.zeros(f.shape[:-1]), atol=1e-5)
+        assert torch.allclose(f.var(-1, unbiased=False), torch.ones(f.shape[:-1]), atol=1e-2)
+        assert not torch.allclose(plain.critic.features(batch.obs).mean(-1), f.mean(-1))
+    agent.update(batch)  # trains with it
