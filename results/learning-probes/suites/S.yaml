@@ -1,0 +1,22 @@
+name: probeS
+task: StackCube-v0
+task_options: {episode_length: 5}
+observation: {camera_size: 128, n_object_points: 64, n_background_points: 192}
+backends: [mujoco]
+policies: [hacman_pp]
+agent_options:
+  hacman_pp: {lr: 0.0003, batch_size: 32, action_l2: 1.0, critic_layernorm: true}
+episodes: 20
+seed: 0
+train:
+  backend: mujoco
+  steps: 8000
+  random_steps: 500
+  updates_per_step: 1.0
+  eval_every: 1000
+  eval_episodes: 20
+  checkpoint_every: 1000
+  seeds: [0]
+  torch_threads: 1
+  workers: 1
+  truncation: terminal
