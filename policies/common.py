@@ -270,10 +270,8 @@ class TD3Agent:
         if self.updates % self.hp.actor_update_interval == 0:
             with self._autocast():
                 actor_loss = -self.actor_objective(b.obs).float().mean()
-                if self.hp.action_l2:
-                    actor_loss = actor_loss + self.hp.action_l2 * self._action_sq()
-                if self.hp.preact_l2:
-                    actor_loss = actor_loss + self.hp.preact_l2 * self._action_sq("last_pre_sq")
+                if self.hp.action_l2 or self.hp.preact_l2:
+                    actor_loss = actor_loss + self._action_penalty()
             self.actor_opt.zero_grad(set_to_none=True)
             actor_loss.backward()
             self.actor_opt.step()
@@ -282,13 +280,17 @@ class TD3Agent:
             self._polyak()
         return out
 
-    def _action_sq(self, which: str = "last_sq") -> torch.Tensor:
-        """Mean squared action (or, `last_pre_sq`, pre-activation) of the actor's last forward
+    def _action_penalty(self) -> torch.Tensor:
+        """action_l2 x mean(a^2) + preact_l2 x mean(pre-tanh^2) over the actor's last forward
         pass, summed over its Squash output layers."""
-        sq = [getattr(m, which) for m in self.actor.modules() if isinstance(m, Squash)]
-        if not sq:
-            raise TypeError(f"{self.name}: the penalty needs an actor with a Squash output layer")
-        return torch.stack(sq).sum().float()
+        pre = [m.last_input for m in self.actor.modules() if isinstance(m, Squash)]
+        if not pre:
+            raise TypeError(f"{self.name}: the penalties need an actor with a Squash output layer")
+        hp = self.hp
+        terms = [
+            hp.action_l2 * torch.tanh(x).pow(2).mean() + hp.preact_l2 * x.pow(2).mean() for x in pre
+        ]
+        return torch.stack(terms).sum().float()
 
     @torch.no_grad()
     def _polyak(self) -> None:

@@ -142,10 +142,10 @@ class HacmanPP(TD3Agent):
         (`policy`: the parameters that get used are the ones that get tuned)."""
         f = self.critic.features(ob)
         q = self.critic.q_admissible(f, self.actor(ob), 0, n_object_points(ob))
+        mask = pair_mask(ob)
         if self.hp.actor_weighting == "policy":
-            mask = pair_mask(ob)
             return masked_softmax_expectation(q, mask, self.hp.temperature, q.detach())
-        m = pair_mask(ob).float()
+        m = mask.float()
         return (q * m).flatten(1).sum(1) / m.flatten(1).sum(1).clamp(min=1)
 
     @torch.no_grad()

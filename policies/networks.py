@@ -70,16 +70,14 @@ def mlp(sizes: tuple[int, ...] | list[int], last_act: bool = True) -> nn.Sequent
 
 
 class Squash(nn.Module):
-    """tanh into (-1, 1) that keeps the mean squares of its output and of its input from the
-    last forward pass, for the actors' penalties: `Hyper.action_l2` on the action (HER's DDPG)
-    and `Hyper.preact_l2` on the pre-activation (rlkit's TD3), which still pulls once tanh has
+    """tanh into (-1, 1) that keeps its input from the last forward pass, for the actors'
+    penalties (computed only when one is on): `Hyper.action_l2` on the action (HER's DDPG) and
+    `Hyper.preact_l2` on the pre-activation (rlkit's TD3), which still pulls once tanh has
     saturated."""
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        y = torch.tanh(x)
-        self.last_sq = y.pow(2).mean()
-        self.last_pre_sq = x.pow(2).mean()
-        return y
+        self.last_input = x
+        return torch.tanh(x)
 
 
 class GroupedMLP(nn.Module):

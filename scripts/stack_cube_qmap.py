@@ -16,13 +16,12 @@ import argparse
 import json
 from pathlib import Path
 
-import gymnasium as gym
 import numpy as np
 import torch
 
-import sgmp_bench  # noqa: F401  (registers the gymnasium ids)
 from policies.common import single
 from policies.oracles import GRASP, MOVE_TO, _action
+from sgmp_bench.evaluate import make_env
 from sgmp_bench.suite import load_suite
 from sgmp_bench.tasks.base import object_pose
 from sgmp_bench.train import make_agent
@@ -35,16 +34,9 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=20000)
     args = ap.parse_args()
     suite = load_suite(args.trial.parents[2] / "suite.yaml")
-    obs_opts = suite.observation
-    env = gym.make(
-        "sgmp/StackCube-v0",
-        backend=suite.train.backend,
-        task_options=suite.task_options,
-        camera_size=obs_opts.camera_size,
-        n_object_points=obs_opts.n_object_points,
-        n_background_points=obs_opts.n_background_points,
-    )
-    u = env.unwrapped
+    if suite.task != "StackCube-v0":
+        raise SystemExit(f"{args.trial}: trained on {suite.task}, not StackCube-v0")
+    env = u = make_env(suite, suite.train.backend)
     state = torch.load(args.trial / "checkpoint.pt", weights_only=False)
     agent = make_agent("hacman_pp", u.n_points, suite.agent_options.get("hacman_pp", {}), 0)
     agent.load_state_dict(state["agent"])

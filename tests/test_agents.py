@@ -145,11 +145,12 @@ def test_action_penalties_pull_the_actions_towards_zero(name, penalty):
     buf = filled_buffer(agent, env)
     batch = buf.sample(32, np.random.default_rng(2), agent.device)
     agent.update(batch)
-    before = float(agent._action_sq().detach())
+    with torch.no_grad():
+        before = float(agent.actor(batch.obs).pow(2).mean())
     for _ in range(30):
         agent.update(batch)
-    agent.actor_objective(batch.obs)
-    after = float(agent._action_sq().detach())
+    with torch.no_grad():
+        after = float(agent.actor(batch.obs).pow(2).mean())
     assert after < 0.5 * before, f"{name}: mean a^2 {before:.4f} -> {after:.4f}"
 
 

@@ -27,6 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from sgmp_bench.backend import Backend
+from sgmp_bench.camera import PointCloudConfig
 from sgmp_bench.spec import CameraSpec, ObjectSpec, SceneSpec
 from sgmp_bench.tasks.base import Outcome, Pose, TaskBase, object_pose, settle
 from sgmp_bench.tasks.common import (
@@ -38,6 +39,14 @@ from sgmp_bench.tasks.common import (
     tcp_distance,
 )
 
+# the crop narrows x and y to the spawn square; heights stay those of the default crop
+_CLOUD_Z = (PointCloudConfig.workspace_lo[2], PointCloudConfig.workspace_hi[2])
+
+
+def maniskill_xy_tolerance(cube_size: float) -> float:
+    """ManiSkill2 StackCube-v0's horizontal success tolerance: |half_size[:2]| + 5 mm."""
+    return cube_size / 2 * float(np.sqrt(2)) + 0.005
+
 
 @dataclass(frozen=True)
 class StackCubeConfig:
@@ -46,7 +55,7 @@ class StackCubeConfig:
     cube_size: float = 0.04  # edge of both cubes, metres
     spawn_half: float = 0.1  # start xy of both cubes uniform in [-spawn_half, spawn_half]^2
     min_separation: float = 0.08  # between the two start centres
-    xy_tolerance: float = 0.0333  # success: horizontal offset of red from green (4 cm cubes)
+    xy_tolerance: float = maniskill_xy_tolerance(0.04)  # success: red's offset from green
     z_tolerance: float = 0.005  # success: |height difference - cube_size|
     episode_length: int = 8
 
@@ -69,8 +78,8 @@ class StackCubeTask(TaskBase):
         z_tolerance: float = StackCubeConfig.z_tolerance,
     ):
         check_episode_length(episode_length)
-        if xy_tolerance is None:  # ManiSkill2 StackCube-v0: |half_size[:2]| + 0.005
-            xy_tolerance = cube_size / 2 * np.sqrt(2) + 0.005
+        if xy_tolerance is None:
+            xy_tolerance = maniskill_xy_tolerance(cube_size)
         check_positive(
             cube_size=cube_size,
             spawn_half=spawn_half,
@@ -99,8 +108,8 @@ class StackCubeTask(TaskBase):
         )
         # the observation sees the table around the spawn square, not all of it: the green
         # cube's top is then ~5% of the background points instead of ~1%
-        h = spawn_half + self.WORKSPACE_MARGIN
-        self.workspace = ((-h, -h, -0.01), (h, h, 0.45))
+        h, (z_lo, z_hi) = spawn_half + self.WORKSPACE_MARGIN, _CLOUD_Z
+        self.workspace = ((-h, -h, z_lo), (h, h, z_hi))
         self.object: ObjectSpec = cube("object", cube_size)
         self.base: ObjectSpec = cube(self.BASE_NAME, cube_size)
 
