@@ -7,6 +7,17 @@ its actor maximises (`actor_objective`).
 
 The twin critics share one point-cloud backbone and differ in their heads (as the twin Q heads of
 DrQ and SAC-AE share their encoder): on two CPU cores a backbone pass is the expensive part.
+
+Networks are in eval mode except inside `update`, where all of them, targets included, are in
+train mode (BatchNorm: batch statistics for every network inside an update, so that online and
+target critics normalise alike; running statistics, copied to the targets at every target
+update, for acting).
+
+Exploration is primitive-first: a random (or epsilon) action draws one of the admissible
+primitives uniformly, then one of its admissible points uniformly. The softmax over a critic map
+carries the same prior, softmax(Q / beta - log n_k) with n_k the admissible points of primitive
+k, so that equal Q values give every primitive equal mass whether it is grounded on 64 object
+points, 192 background points or none (move_delta and open_gripper have one entry each).
 """
 
 from __future__ import annotations
@@ -19,11 +30,24 @@ import torch
 
 from policies.networks import GEOMETRY_KEYS, NET_SIZES, NetConfig, Squash, compute_geometry
 from sgmp_bench.hyper import Hyper
-from sgmp_bench.primitives import PRIMITIVES
+from sgmp_bench.primitives import PARAM_DIM, PRIMITIVES
 
 K = len(PRIMITIVES)
 N_FEATS = 4  # mask + goal flow
+FLOW = slice(1, 4)  # the goal-flow channels of the per-point features (metres)
 GROUNDING = np.array([p.grounding for p in PRIMITIVES])
+# (K, PARAM_DIM): 1 for the parameter dimensions each primitive reads (grasp 2, open_gripper 0)
+PARAM_MASK = np.array([[float(d < p.param_dim) for d in range(PARAM_DIM)] for p in PRIMITIVES])
+
+
+def yaw_indices(block: int, offset: int = 0, ks=range(K)) -> tuple[int, ...]:
+    """Where each primitive's theta_x lies in an action vector that holds the primitives'
+    parameters in blocks of `block` values starting at `offset` (for the radial yaw squash)."""
+    return tuple(
+        offset + n * block + PRIMITIVES[k].yaw_at
+        for n, k in enumerate(ks)
+        if PRIMITIVES[k].yaw_at is not None
+    )
 
 
 class ObsBatch(NamedTuple):
@@ -91,6 +115,24 @@ def _pair_mask(is_obj, valid, xp):
     return xp.stack([column[g] for g in GROUNDING], -1) & valid[..., None, :]
 
 
+def n_object_points(ob: ObsBatch) -> int:
+    """Observations list their object points first, the same count in every row; a row with no
+    object point at all (the zero observation after a simulation error) is allowed."""
+    counts = ob.is_obj.sum(1)
+    n_obj = int(counts.max())
+    layout = ob.is_obj[:, :n_obj].all(1) & ~ob.is_obj[:, n_obj:].any(1)
+    if not bool((layout | (counts == 0)).all()):
+        raise ValueError("the point agents expect object points first, the same count in every row")
+    return n_obj
+
+
+def grounded_slices(n_obj: int, n: int) -> list[slice]:
+    """Per primitive, the points it is evaluated on: the first n_obj (object), the rest
+    (background), or point 0 (grounded nowhere)."""
+    where = {"object": slice(0, n_obj), "background": slice(n_obj, n), "none": slice(0, 1)}
+    return [where[g] for g in GROUNDING]
+
+
 def pair_mask(ob: ObsBatch) -> torch.Tensor:
     """(B, N, K) admissible (point, primitive) pairs: valid primitive, matching grounding; the
     primitives grounded nowhere get one entry (point 0) so that they are not counted N times."""
@@ -102,17 +144,41 @@ def pair_mask_np(obs: dict[str, np.ndarray]) -> np.ndarray:
     return _pair_mask(obs["mask"] > 0.5, obs["valid_primitives"].astype(bool), np)
 
 
+def count_prior(mask: torch.Tensor) -> torch.Tensor:
+    """-log n_k for every entry of a pair mask (B, N, K), n_k = admissible points of primitive k
+    in that row: the log-prior that makes a softmax over pairs primitive-first."""
+    n = mask.sum(-2, keepdim=True).clamp(min=1)
+    return -torch.log(n.to(torch.float32)).expand(mask.shape)
+
+
+def uniform_pair(mask: np.ndarray, rng: np.random.Generator) -> tuple[int, int]:
+    """(point, primitive) of a pair mask (N, K): an admissible primitive uniformly, then one of
+    its admissible points uniformly."""
+    ks = np.flatnonzero(mask.any(0))
+    if len(ks) == 0:
+        raise RuntimeError("no admissible action in this observation")
+    k = int(rng.choice(ks))
+    return int(rng.choice(np.flatnonzero(mask[:, k]))), k
+
+
 def masked_softmax_expectation(
-    q: torch.Tensor, mask: torch.Tensor, beta: float, weights_from: torch.Tensor | None = None
+    q: torch.Tensor,
+    mask: torch.Tensor,
+    beta: float,
+    weights_from: torch.Tensor | None = None,
+    prior: torch.Tensor | None = None,
 ) -> torch.Tensor:
-    """sum over admissible entries of softmax(s / beta) * q, per batch row (q, mask: (B, ...)),
-    with s = q, or `weights_from` when given (e.g. q detached: gradients through q only).
-    A row with no admissible entry (the zero observation after a simulation error) gives 0."""
+    """sum over admissible entries of softmax(s / beta + prior) * q, per batch row (q, mask,
+    prior: (B, ...)), with s = q, or `weights_from` when given (e.g. q detached: gradients through
+    q only). A row with no admissible entry (the zero observation after a simulation error)
+    gives 0."""
     flat_q, flat_m = q.flatten(1), mask.flatten(1)
-    flat_s = flat_q if weights_from is None else weights_from.flatten(1)
+    flat_s = (flat_q if weights_from is None else weights_from.flatten(1)) / beta
+    if prior is not None:
+        flat_s = flat_s + prior.flatten(1)
     any_ok = flat_m.any(1, keepdim=True)
     flat_m = flat_m | ~any_ok  # keep softmax finite; the row is zeroed below
-    logits = torch.where(flat_m, flat_s / beta, torch.full_like(flat_s, -torch.inf))
+    logits = torch.where(flat_m, flat_s, torch.full_like(flat_s, -torch.inf))
     p = torch.softmax(logits, dim=1)
     v = (p * torch.where(flat_m, flat_q, torch.zeros_like(flat_q))).sum(1)
     return torch.where(any_ok[:, 0], v, torch.zeros_like(v))
@@ -125,9 +191,11 @@ def sample_masked(
     epsilon: float,
     rng: np.random.Generator,
     greedy: bool,
+    prior: torch.Tensor | None = None,
 ) -> int:
-    """One flat index into scores (1, ...): argmax when greedy; else epsilon-uniform over the
-    admissible entries, otherwise a draw from softmax(scores / beta)."""
+    """One flat index into scores (1, ...): argmax when greedy; else with probability epsilon a
+    draw from softmax(prior) over the admissible entries (uniform without a prior; primitive-first
+    with `count_prior`), otherwise a draw from softmax(scores / beta + prior)."""
     s = scores.flatten().double()
     m = mask.flatten()
     allowed = torch.nonzero(m).flatten().cpu().numpy()
@@ -137,9 +205,8 @@ def sample_masked(
         raise FloatingPointError("non-finite action scores: training diverged (lower the lr?)")
     if greedy:
         return int(torch.where(m, s, torch.full_like(s, -torch.inf)).argmax())
-    if rng.random() < epsilon:
-        return int(rng.choice(allowed))
-    logits = (s[m] / beta).cpu().numpy()
+    lp = np.zeros(len(allowed)) if prior is None else prior.flatten()[m].double().cpu().numpy()
+    logits = lp if rng.random() < epsilon else (s[m] / beta).cpu().numpy() + lp
     p = np.exp(logits - logits.max())
     return int(allowed[rng.choice(len(allowed), p=p / p.sum())])
 
@@ -212,6 +279,7 @@ class TD3Agent:
         self.critic_target = copy.deepcopy(self.critic)
         for p in list(self.actor_target.parameters()) + list(self.critic_target.parameters()):
             p.requires_grad_(False)
+        self._set_train(False)
         self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=self.hp.lr)
         self.critic_opt = torch.optim.Adam(self.critic.parameters(), lr=self.hp.lr)
         self.updates = 0
@@ -226,7 +294,9 @@ class TD3Agent:
     def target_value(self, ob: ObsBatch) -> torch.Tensor:
         raise NotImplementedError
 
-    def actor_objective(self, ob: ObsBatch) -> torch.Tensor:
+    def actor_objective(self, b: Batch) -> torch.Tensor:
+        """(B,) what the actor maximises on a replayed batch (the critic's features without
+        gradients: the actor's loss does not train the critic)."""
         raise NotImplementedError
 
     def act(self, obs: dict[str, np.ndarray], explore: bool) -> tuple[dict, np.ndarray]:
@@ -239,19 +309,43 @@ class TD3Agent:
     def _autocast(self):
         return torch.autocast(self.device.type, dtype=torch.bfloat16, enabled=self.hp.bf16)
 
-    def smoothed(self, a: torch.Tensor) -> torch.Tensor:
-        """Target policy smoothing: clipped Gaussian noise, then back into (-1, 1)."""
+    def _set_train(self, mode: bool) -> None:
+        """All networks in train mode inside an update, eval mode otherwise (acting). The
+        targets, too, normalise with their own batch's statistics inside an update: with
+        running statistics in the targets and batch statistics in the online critic, the two
+        disagree and the critic drifts pessimistic (measured here on LiftCube; CrossQ, Bhatt et
+        al. 2024, makes the same point). Their running statistics are copied from the online
+        networks at every target update, for evaluation-mode use."""
+        for net in (self.actor, self.critic, self.actor_target, self.critic_target):
+            net.train(mode)
+
+    def smoothed(self, a: torch.Tensor, mask: torch.Tensor | None = None) -> torch.Tensor:
+        """Target policy smoothing: clipped Gaussian noise, then back into (-1, 1); times `mask`
+        (the unused parameter dimensions stay 0)."""
         noise = (torch.randn_like(a) * self.hp.target_noise).clamp(
             -self.hp.target_noise_clip, self.hp.target_noise_clip
         )
-        return (a + noise).clamp(-1.0, 1.0)
+        out = (a + noise).clamp(-1.0, 1.0)
+        return out if mask is None else out * mask
 
-    def td_loss(self, b: Batch) -> torch.Tensor:
+    def explore_noise(self, a: np.ndarray, mask: np.ndarray | float = 1.0) -> np.ndarray:
+        """Gaussian exploration noise on an action, clipped into [-1, 1], times `mask`."""
+        noisy = np.clip(a + self.rng.normal(0, self.hp.action_noise, a.shape), -1, 1) * mask
+        return noisy.astype(np.float32)
+
+    def td_target(self, b: Batch) -> torch.Tensor:
+        """reward_scale x r + gamma x V(s'), clamped to [td_min, td_max]."""
         with torch.no_grad(), self._autocast():
             v = self.target_value(b.next_obs).float()
             # where instead of a product: a terminal next state's value may be undefined
             v = torch.where(b.done > 0, torch.zeros_like(v), v)
             y = self.hp.reward_scale * b.reward + self.hp.gamma * v
+            if self.hp.td_min is not None or self.hp.td_max is not None:
+                y = y.clamp(min=self.hp.td_min, max=self.hp.td_max)
+        return y
+
+    def td_loss(self, b: Batch) -> torch.Tensor:
+        y = self.td_target(b)
         with self._autocast():
             q1, q2 = self.q_taken(b.obs, b.k, b.i, b.cont)
         self._last_q = float(q1.detach().float().mean())
@@ -259,6 +353,13 @@ class TD3Agent:
 
     def update(self, b: Batch) -> dict[str, float]:
         """One TD3 update. Returns the losses and the mean Q of the taken actions."""
+        self._set_train(True)
+        try:
+            return self._update(b)
+        finally:
+            self._set_train(False)
+
+    def _update(self, b: Batch) -> dict[str, float]:
         loss = self.td_loss(b)
         if not torch.isfinite(loss):
             raise FloatingPointError(f"{self.name}: non-finite TD loss at update {self.updates}")
@@ -269,7 +370,7 @@ class TD3Agent:
         out = {"critic_loss": float(loss.detach()), "q_mean": self._last_q}
         if self.updates % self.hp.actor_update_interval == 0:
             with self._autocast():
-                actor_loss = -self.actor_objective(b.obs).float().mean()
+                actor_loss = -self.actor_objective(b).float().mean()
                 if self.hp.action_l2 or self.hp.preact_l2:
                     actor_loss = actor_loss + self._action_penalty()
             self.actor_opt.zero_grad(set_to_none=True)
@@ -298,6 +399,8 @@ class TD3Agent:
         for net, tgt in ((self.actor, self.actor_target), (self.critic, self.critic_target)):
             for p, pt in zip(net.parameters(), tgt.parameters(), strict=True):
                 pt.mul_(1 - tau).add_(p, alpha=tau)
+            for buf, buf_t in zip(net.buffers(), tgt.buffers(), strict=True):
+                buf_t.copy_(buf)  # BatchNorm running statistics: copied, not averaged
 
     def state_dict(self) -> dict[str, Any]:
         return {
@@ -309,7 +412,7 @@ class TD3Agent:
             "critic_opt": self.critic_opt.state_dict(),
             "updates": self.updates,
             "rng": self.rng.bit_generator.state,
-            "hyper": self.hp.__dict__,
+            "hyper": dict(self.hp.__dict__),
         }
 
     def load_state_dict(self, d: dict[str, Any]) -> None:

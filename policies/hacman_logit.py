@@ -13,42 +13,55 @@ import torch
 from torch import nn
 
 from policies.common import (
+    FLOW,
+    GROUNDING,
     N_FEATS,
     NOWHERE,
+    PARAM_MASK,
     K,
     TD3Agent,
+    grounded_slices,
     masked_softmax_expectation,
+    n_object_points,
     pair_mask,
     pair_mask_np,
     sample_logits,
     sample_masked,
     single,
+    uniform_pair,
+    yaw_indices,
 )
 from policies.networks import PointNet2, Squash, mlp
 from sgmp_bench.primitives import PARAM_DIM
 
 A_DIM = K * PARAM_DIM + K  # all primitives' parameters, then K logits (all in (-1, 1))
+A_MASK = np.concatenate([PARAM_MASK.reshape(-1), np.ones(K)])  # unused parameters held at 0
 LOGIT_SCALE = 3.0
 
 
 class PointActor(nn.Module):
-    def __init__(self, cfg):
+    def __init__(self, cfg, norm: str):
         super().__init__()
-        self.backbone = PointNet2(N_FEATS, cfg)
-        self.head = mlp((cfg.point_dim, cfg.head_hidden, A_DIM), last_act=False)
-        self.squash = Squash()
+        self.backbone = PointNet2(N_FEATS, cfg, norm, FLOW)
+        self.head = mlp((cfg.point_dim, *cfg.heads, A_DIM), last_act=False)
+        self.squash = Squash(torch.tensor(A_MASK, dtype=torch.float32), yaw_indices(PARAM_DIM))
+
+    def features(self, ob):
+        return self.backbone(ob.pos, ob.feats, ob.geom)[0]
+
+    def act(self, f):  # f (..., D) -> (..., A)
+        return self.squash(self.head(f))
 
     def forward(self, ob):
-        return self.squash(self.head(self.backbone(ob.pos, ob.feats, ob.geom)[0]))  # (B, N, A)
+        return self.act(self.features(ob))  # (B, N, A)
 
 
 class PointCritic(nn.Module):
-    def __init__(self, cfg):
+    def __init__(self, cfg, norm: str):
         super().__init__()
-        self.backbone = PointNet2(N_FEATS, cfg)
-        h = cfg.head_hidden
+        self.backbone = PointNet2(N_FEATS, cfg, norm, FLOW)
         self.heads = nn.ModuleList(
-            [mlp((cfg.point_dim + A_DIM, h, h, 1), last_act=False) for _ in range(2)]
+            [mlp((cfg.point_dim + A_DIM, *cfg.heads, 1), last_act=False) for _ in range(2)]
         )
 
     def features(self, ob):
@@ -69,28 +82,47 @@ class HacmanLogit(TD3Agent):
     cont_dim = A_DIM
 
     def build(self) -> None:
-        self.actor = PointActor(self.cfg)
-        self.critic = PointCritic(self.cfg)
+        self.actor = PointActor(self.cfg, self.hp.norm)
+        self.critic = PointCritic(self.cfg, self.hp.norm)
+        self.mask = torch.tensor(A_MASK, dtype=torch.float32, device=self.device)
 
     def q_taken(self, ob, k, i, cont):
         fi = self.critic.features(ob)[torch.arange(len(i)), i]
         return self.critic.q(fi, cont, 0), self.critic.q(fi, cont, 1)
 
     def target_value(self, ob):
-        a = self.smoothed(self.actor_target(ob))
-        f = self.critic_target.features(ob)
-        q = torch.minimum(self.critic_target.q(f, a, 0), self.critic_target.q(f, a, 1))
+        actor, critic = self.actor_target, self.critic_target
+        fa, fc = actor.features(ob), critic.features(ob)
+        b, n, _ = fa.shape
+        q = fa.new_zeros(b, n)
+        # only the selectable points of each row (object points when nothing is held, the
+        # background and point 0 when something is): the rest is masked below
+        slices = grounded_slices(n_object_points(ob), n)
+        for g in ("object", "background", "none"):
+            ks = torch.as_tensor(GROUNDING == g)
+            rows = torch.nonzero(ob.valid[:, ks].any(1)).flatten()
+            if len(rows):
+                sl = slices[int(np.flatnonzero(GROUNDING == g)[0])]
+                a = self.smoothed(actor.act(fa[rows, sl]), self.mask)
+                f = fc[rows, sl]
+                q[rows, sl] = torch.minimum(critic.q(f, a, 0), critic.q(f, a, 1))
         return masked_softmax_expectation(q, _point_mask(ob), self.hp.temperature)
 
-    def actor_objective(self, ob):
-        q = self.critic.q(self.critic.features(ob), self.actor(ob), 0)
-        m = _point_mask(ob).float()
-        return (q * m).sum(1) / m.sum(1).clamp(min=1)
+    def actor_objective(self, b):
+        """-Q at the replayed point (as HACMan++'s default: the authors' per-point actor loss)."""
+        rows = torch.arange(len(b.i))
+        with torch.no_grad():
+            fi = self.critic.features(b.obs)[rows, b.i]
+        return self.critic.q(fi, self.actor(b.obs)[rows, b.i], 0)
 
     @torch.no_grad()
     def act(self, obs, explore: bool):
         ob = single(obs, self.cfg, self.device)
         a = self.actor(ob)
+        if explore and self.rng.random() < self.hp.epsilon:  # primitive-first, as random_action
+            i, k = uniform_pair(pair_mask_np(obs), self.rng)
+            ai = self.explore_noise(a[0, i].cpu().numpy(), A_MASK)
+            return self._env_action(k, i, ai), ai
         q = self.critic.q(self.critic.features(ob), a, 0)[0]
         i = sample_masked(
             q,
@@ -102,21 +134,22 @@ class HacmanLogit(TD3Agent):
         )
         ai = a[0, i].cpu().numpy()
         if explore:
-            ai = np.clip(ai + self.rng.normal(0, self.hp.action_noise, A_DIM), -1, 1)
+            ai = self.explore_noise(ai, A_MASK)
         pm = pair_mask_np(obs)
         allowed = pm[i] | (pm.any(0) & NOWHERE)
         # the primitive is drawn from the point's logits (no epsilon: that is the location's)
         k = sample_logits(
             ai[K * PARAM_DIM :], allowed, LOGIT_SCALE, 0.0, self.rng, greedy=not explore
         )
+        return self._env_action(k, i, ai), ai.astype(np.float32)
+
+    @staticmethod
+    def _env_action(k: int, i: int, ai: np.ndarray) -> dict:
         params = ai[k * PARAM_DIM : (k + 1) * PARAM_DIM].astype(np.float32)
-        return {"primitive": k, "point": int(i), "params": params}, ai.astype(np.float32)
+        return {"primitive": int(k), "point": int(i), "params": params}
 
     def random_action(self, obs):
-        pm = pair_mask_np(obs)
-        pts = np.flatnonzero(pm.any(1))
-        i = int(self.rng.choice(pts))
-        allowed = np.flatnonzero(pm[i] | (pm.any(0) & NOWHERE))
-        k = int(self.rng.choice(allowed))
-        ai = self.rng.uniform(-1, 1, A_DIM).astype(np.float32)
-        return {"primitive": k, "point": i, "params": ai[k * PARAM_DIM : (k + 1) * PARAM_DIM]}, ai
+        """Primitive-first: an admissible primitive uniformly, then one of its points."""
+        i, k = uniform_pair(pair_mask_np(obs), self.rng)
+        ai = (self.rng.uniform(-1, 1, A_DIM) * A_MASK).astype(np.float32)
+        return self._env_action(k, i, ai), ai

@@ -1,12 +1,18 @@
 """HACMan++: the hybrid actor-critic map (the paper's method).
 
 Actor map: a segmentation PointNet++ gives per-point actor features; one MLP per primitive maps
-them to that primitive's parameters, a_m[i, k] in (-1, 1)^5. Critic map: a second PointNet++
-gives per-point critic features f_i; per primitive, an MLP on [f_i, a_m[i, k]] gives Q[i, k]
-(two critics, TD3). Inadmissible (point, primitive) pairs are masked. Training samples (k, i) from
-softmax(Q / beta) with epsilon-greedy exploration and Gaussian noise on the parameters;
+them to that primitive's parameters, a_m[i, k] in (-1, 1)^5 (the dimensions a primitive does not
+read are 0). Critic map: a second PointNet++ gives per-point critic features f_i; per primitive,
+an MLP on [f_i, a_m[i, k]] gives Q[i, k] (two critics, TD3). Each primitive is evaluated only on
+the points it can be grounded on (object primitives on the object points, move_to on the
+background, move_delta and open_gripper on one entry), so inadmissible pairs cost nothing.
+
+Training samples (k, i) from softmax(Q / beta - log n_k) (primitive-first, see policies.common)
+with epsilon-greedy exploration drawn primitive-first too, and Gaussian noise on the parameters;
 evaluation takes the argmax. The TD target is the expectation of the target critics' minimum
-under that softmax over the next observation's admissible pairs.
+under that softmax over the next observation's admissible pairs. The actor loss is -Q at the
+replayed (point, primitive) (`actor_weighting: replayed`, the authors' code), or averaged over all
+admissible pairs (`mean`), or weighted by the acting softmax (`policy`).
 """
 
 from __future__ import annotations
@@ -16,104 +22,83 @@ import torch
 from torch import nn
 
 from policies.common import (
-    GROUNDING,
+    FLOW,
     N_FEATS,
+    PARAM_MASK,
     K,
     ObsBatch,
     TD3Agent,
+    count_prior,
+    grounded_slices,
     masked_softmax_expectation,
+    n_object_points,
     pair_mask,
     pair_mask_np,
     sample_masked,
     single,
+    uniform_pair,
+    yaw_indices,
 )
-from policies.networks import GroupedMLP, PointNet2, Squash
+from policies.networks import PointNet2, Squash, mlp
 from sgmp_bench.primitives import PARAM_DIM
 
 
 class ActorMap(nn.Module):
-    def __init__(self, cfg):
+    def __init__(self, cfg, norm: str):
         super().__init__()
-        self.backbone = PointNet2(N_FEATS, cfg)
-        d, h = cfg.point_dim, cfg.head_hidden
-        # one MLP per primitive: their first layers as one matmul, then per-primitive outputs
-        self.hidden = nn.Linear(d, K * h)
-        self.out = GroupedMLP(K, (h, PARAM_DIM))
-        self.squash = Squash()
-        self.h = h
+        self.backbone = PointNet2(N_FEATS, cfg, norm, FLOW)
+        self.heads = nn.ModuleList(
+            [mlp((cfg.point_dim, *cfg.heads, PARAM_DIM), last_act=False) for _ in range(K)]
+        )
+        self.squash = nn.ModuleList(
+            [
+                Squash(torch.tensor(PARAM_MASK[k], dtype=torch.float32), yaw_indices(0, 0, [k]))
+                for k in range(K)
+            ]
+        )
+
+    def features(self, ob: ObsBatch) -> torch.Tensor:
+        return self.backbone(ob.pos, ob.feats, ob.geom)[0]
+
+    def head(self, k: int, f: torch.Tensor) -> torch.Tensor:
+        """Primitive k's parameters at features f (..., D) -> (..., 5)."""
+        return self.squash[k](self.heads[k](f))
 
     def forward(self, ob: ObsBatch) -> torch.Tensor:
-        f, _ = self.backbone(ob.pos, ob.feats, ob.geom)
-        hid = torch.relu(self.hidden(f).unflatten(-1, (K, self.h)))
-        return self.squash(self.out(hid))  # (B, N, K, 5)
-
-
-class QHeads(nn.Module):
-    """One MLP per primitive on [f_i, a_m[i, k]] with one hidden layer, its first layer split
-    into a feature part (one matmul for all K primitives) and a parameter part: the same
-    function as concatenating, without materialising K copies of the features."""
-
-    def __init__(self, d: int, h: int):
-        super().__init__()
-        self.w_f = nn.Linear(d, K * h)
-        self.w_a = GroupedMLP(K, (PARAM_DIM, h))
-        self.out = GroupedMLP(K, (h, 1))
-        self.h = h
-
-    def forward(self, f: torch.Tensor, params: torch.Tensor) -> torch.Tensor:
-        """f (..., D), params (..., K, 5) -> (..., K)."""
-        hf = self.w_f(f).unflatten(-1, (K, self.h))
-        return self.out(torch.relu(hf + self.w_a(params)))[..., 0]
-
-    def one(self, k: int, f: torch.Tensor, a: torch.Tensor) -> torch.Tensor:
-        """Primitive k's head alone: f (..., D), a (..., 5) -> (...); equal to forward()[..., k]."""
-        sl = slice(k * self.h, (k + 1) * self.h)
-        hf = nn.functional.linear(f, self.w_f.weight[sl], self.w_f.bias[sl])
-        ha = a @ self.w_a.weights[0][k] + self.w_a.biases[0][k]
-        return (torch.relu(hf + ha) @ self.out.weights[0][k])[..., 0] + self.out.biases[0][k, 0]
+        """The full actor map (B, N, K, 5)."""
+        f = self.features(ob)
+        return torch.stack([self.head(k, f) for k in range(K)], -2)
 
 
 class CriticMap(nn.Module):
     """Per-point critic features and, per critic of the twin, one MLP per primitive."""
 
-    def __init__(self, cfg, layernorm: bool = False):
+    def __init__(self, cfg, norm: str):
         super().__init__()
-        self.backbone = PointNet2(N_FEATS, cfg)
-        self.heads = nn.ModuleList([QHeads(cfg.point_dim, cfg.head_hidden) for _ in range(2)])
-        # optional LayerNorm on the per-point critic features (Hyper.critic_layernorm)
-        self.norm = nn.LayerNorm(cfg.point_dim) if layernorm else nn.Identity()
+        self.backbone = PointNet2(N_FEATS, cfg, norm, FLOW)
+        d = cfg.point_dim + PARAM_DIM
+        self.heads = nn.ModuleList(
+            [
+                nn.ModuleList([mlp((d, *cfg.heads, 1), last_act=False) for _ in range(K)])
+                for _ in range(2)
+            ]
+        )
 
     def features(self, ob: ObsBatch) -> torch.Tensor:
-        return self.norm(self.backbone(ob.pos, ob.feats, ob.geom)[0])
+        return self.backbone(ob.pos, ob.feats, ob.geom)[0]
+
+    def q(self, twin: int, k: int, f: torch.Tensor, a: torch.Tensor) -> torch.Tensor:
+        """Q of primitive k, critic `twin`: f (..., D), a (..., 5) -> (...)."""
+        return self.heads[twin][k](torch.cat([f, a], -1))[..., 0]
+
+    def q_all(self, twin: int, f: torch.Tensor, a: torch.Tensor) -> torch.Tensor:
+        """Every primitive's Q at one action per row: f (..., D), a (..., 5) -> (..., K)."""
+        x = torch.cat([f, a], -1)
+        return torch.cat([h(x) for h in self.heads[twin]], -1)
 
     def q_map(self, f: torch.Tensor, params: torch.Tensor, twin: int) -> torch.Tensor:
-        """f (..., D), params (..., K, 5) -> Q (..., K) of critic `twin` (0 or 1)."""
-        return self.heads[twin](f, params)
-
-    def q_admissible(
-        self, f: torch.Tensor, params: torch.Tensor, twin: int, n_obj: int
-    ) -> torch.Tensor:
-        """Q (B, N, K) computed only where a primitive can be grounded: object primitives on the
-        object points (the first n_obj), background ones on the rest, the others on point 0;
-        zero elsewhere (those entries are masked by every caller). 3-4x fewer head evaluations
-        than `q_map` on DoubleBin observations."""
-        b, n, _ = f.shape
-        q = f.new_zeros(b, n, K)
-        for k, g in enumerate(GROUNDING):
-            sl = {"object": slice(0, n_obj), "background": slice(n_obj, n)}.get(g, slice(0, 1))
-            q[:, sl, k] = self.heads[twin].one(k, f[:, sl], params[:, sl, k])
-        return q
-
-
-def n_object_points(ob: ObsBatch) -> int:
-    """Observations list their object points first, the same count in every row; a row with no
-    object point at all (the zero observation after a simulation error) is allowed."""
-    counts = ob.is_obj.sum(1)
-    n_obj = int(counts.max())
-    layout = ob.is_obj[:, :n_obj].all(1) & ~ob.is_obj[:, n_obj:].any(1)
-    if not bool((layout | (counts == 0)).all()):
-        raise ValueError("HACMan++ expects object points first, the same count in every row")
-    return n_obj
+        """The full critic map: f (B, N, D), params (B, N, K, 5) -> Q (B, N, K)."""
+        return torch.stack([self.q(twin, k, f, params[..., k, :]) for k in range(K)], -1)
 
 
 class HacmanPP(TD3Agent):
@@ -121,56 +106,100 @@ class HacmanPP(TD3Agent):
     cont_dim = PARAM_DIM
 
     def build(self) -> None:
-        self.actor = ActorMap(self.cfg)
-        self.critic = CriticMap(self.cfg, layernorm=self.hp.critic_layernorm)
+        self.actor = ActorMap(self.cfg, self.hp.norm)
+        self.critic = CriticMap(self.cfg, self.hp.norm)
+        self.param_mask = torch.tensor(PARAM_MASK, dtype=torch.float32, device=self.device)
+
+    # ---- the grounded critic map -------------------------------------------------------------
+    def grounded_q(
+        self, actor: ActorMap, critic: CriticMap, ob: ObsBatch, smooth: bool, twins=(0,)
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """Q (B, N, K) (the minimum over `twins`) and the actor's parameters (B, N, K, 5), both
+        computed only on each primitive's grounded points; zero elsewhere (every caller masks
+        those entries). `smooth` adds target-policy smoothing noise to the parameters."""
+        fa, fc = actor.features(ob), critic.features(ob)
+        b, n, _ = fa.shape
+        q = fa.new_zeros(b, n, K)
+        params = fa.new_zeros(b, n, K, PARAM_DIM)
+        for k, sl in enumerate(grounded_slices(n_object_points(ob), n)):
+            # only the rows where primitive k is valid (a row is either grasped or not, so this
+            # halves the head evaluations)
+            rows = torch.nonzero(ob.valid[:, k]).flatten()
+            if len(rows) == 0:
+                continue
+            a = actor.head(k, fa[rows, sl])
+            if smooth:
+                a = self.smoothed(a, self.param_mask[k])
+            f = fc[rows, sl]
+            qk = critic.q(twins[0], k, f, a)
+            for t in twins[1:]:
+                qk = torch.minimum(qk, critic.q(t, k, f, a))
+            q[rows, sl, k] = qk.to(q.dtype)
+            params[rows, sl, k] = a.to(params.dtype)
+        return q, params
 
     def q_taken(self, ob, k, i, cont):
         fi = self.critic.features(ob)[torch.arange(len(k)), i]  # (B, D)
-        a = cont[:, None].expand(-1, K, -1)
-        return tuple(self.critic.q_map(fi, a, t).gather(1, k[:, None])[:, 0] for t in (0, 1))
+        return tuple(self.critic.q_all(t, fi, cont).gather(1, k[:, None])[:, 0] for t in (0, 1))
 
     def target_value(self, ob) -> torch.Tensor:
-        a = self.smoothed(self.actor_target(ob))
-        c, n_obj = self.critic_target, n_object_points(ob)
-        f = c.features(ob)
-        q = torch.minimum(c.q_admissible(f, a, 0, n_obj), c.q_admissible(f, a, 1, n_obj))
-        return masked_softmax_expectation(q, pair_mask(ob), self.hp.temperature)
+        q, _ = self.grounded_q(self.actor_target, self.critic_target, ob, True, (0, 1))
+        mask = pair_mask(ob)
+        return masked_softmax_expectation(q, mask, self.hp.temperature, prior=count_prior(mask))
 
-    def actor_objective(self, ob) -> torch.Tensor:
-        """Q of every admissible (point, primitive) pair at the actor's parameters, averaged
-        (`actor_weighting: mean`) or weighted by the acting policy's softmax(Q / beta)
-        (`policy`: the parameters that get used are the ones that get tuned)."""
-        f = self.critic.features(ob)
-        q = self.critic.q_admissible(f, self.actor(ob), 0, n_object_points(ob))
+    def actor_objective(self, b) -> torch.Tensor:
+        ob = b.obs
+        if self.hp.actor_weighting == "replayed":
+            rows = torch.arange(len(b.k))
+            with torch.no_grad():
+                fc = self.critic.features(ob)[rows, b.i]
+            fa = self.actor.features(ob)[rows, b.i]  # (B, D)
+            a = torch.stack([self.actor.head(k, fa) for k in range(K)], 1)[rows, b.k]
+            return self.critic.q_all(0, fc, a).gather(1, b.k[:, None])[:, 0]
+        fa = self.actor.features(ob)
+        with torch.no_grad():
+            fc = self.critic.features(ob)
+        n = fa.shape[1]
+        q = fa.new_zeros(fa.shape[0], n, K)
+        for k, sl in enumerate(grounded_slices(n_object_points(ob), n)):
+            q[:, sl, k] = self.critic.q(0, k, fc[:, sl], self.actor.head(k, fa[:, sl]))
         mask = pair_mask(ob)
         if self.hp.actor_weighting == "policy":
-            return masked_softmax_expectation(q, mask, self.hp.temperature, q.detach())
+            return masked_softmax_expectation(
+                q, mask, self.hp.temperature, q.detach(), prior=count_prior(mask)
+            )
         m = mask.float()
         return (q * m).flatten(1).sum(1) / m.flatten(1).sum(1).clamp(min=1)
 
+    # ---- acting ------------------------------------------------------------------------------
     @torch.no_grad()
     def critic_map(self, obs: dict[str, np.ndarray]) -> tuple[torch.Tensor, torch.Tensor, ObsBatch]:
-        """Q (N, K), parameters (N, K, 5) and the batch of one observation."""
+        """Q (N, K), parameters (N, K, 5) and the batch of one observation (zero where a
+        primitive cannot be grounded)."""
         ob = single(obs, self.cfg, self.device)
-        a = self.actor(ob)
-        q = self.critic.q_admissible(self.critic.features(ob), a, 0, n_object_points(ob))
+        q, a = self.grounded_q(self.actor, self.critic, ob, False)
         return q[0], a[0], ob
 
     def act(self, obs, explore: bool):
         q, a, ob = self.critic_map(obs)
-        mask = pair_mask(ob)[0]
+        mask = pair_mask(ob)
         flat = sample_masked(
-            q, mask, self.hp.temperature, self.hp.epsilon, self.rng, greedy=not explore
+            q,
+            mask[0],
+            self.hp.temperature,
+            self.hp.epsilon,
+            self.rng,
+            greedy=not explore,
+            prior=count_prior(mask)[0],
         )
         i, k = divmod(flat, K)
         params = a[i, k].cpu().numpy()
         if explore:
-            params = np.clip(params + self.rng.normal(0, self.hp.action_noise, PARAM_DIM), -1, 1)
+            params = self.explore_noise(params, PARAM_MASK[k])
         params = params.astype(np.float32)
         return {"primitive": k, "point": i, "params": params}, params
 
     def random_action(self, obs):
-        pairs = np.argwhere(pair_mask_np(obs))
-        i, k = pairs[self.rng.integers(len(pairs))]
-        params = self.rng.uniform(-1, 1, PARAM_DIM).astype(np.float32)
-        return {"primitive": int(k), "point": int(i), "params": params}, params
+        i, k = uniform_pair(pair_mask_np(obs), self.rng)
+        params = (self.rng.uniform(-1, 1, PARAM_DIM) * PARAM_MASK[k]).astype(np.float32)
+        return {"primitive": k, "point": i, "params": params}, params

@@ -8,8 +8,20 @@ batch is the stack of its observations' geometries.
 
 Two named sizes (`NET_SIZES`): `paper` (set abstraction at ratio 0.2 / radius 0.2 m and ratio 0.25
 / radius 0.4 m with 64 neighbours, a global SA, three feature-propagation levels, 128-d per point,
-as in the paper's code) and `cpu` (8 neighbours, narrow layers, 32-d per point; meant for 400-point
-clouds).
+heads of [128, 128, 128], as in the authors' code) and `cpu` (8 neighbours, narrower layers,
+64-d per point, heads of two hidden layers of 64; meant for clouds of a few hundred points).
+
+As in the authors' code, each cloud is mean-centred and scaled to unit max-abs before the
+backbone, positions are not a per-point input feature (set abstraction sees each neighbour's
+offset from its centroid, the global level the centroids' normalised positions), and every
+backbone layer is Linear -> BatchNorm -> ReLU (`norm="batch"`; "none" leaves BatchNorm out).
+BatchNorm normalises each channel over batch x points, so per-point features differ between
+points at a scale the heads can use; LayerNorm, which normalises over channels, does not.
+The agents put their networks in train mode only inside an update and copy the running
+statistics to the target networks.
+
+The geometry (sampling, grouping, interpolation) is computed on the clouds in metres: it only
+picks indices, and the radii are the paper's.
 """
 
 from __future__ import annotations
@@ -33,7 +45,7 @@ class NetConfig:
     sa: tuple[SALevel, SALevel]
     global_mlp: tuple[int, ...]
     fp_mlps: tuple[tuple[int, ...], tuple[int, ...], tuple[int, ...]]  # coarse -> fine
-    head_hidden: int
+    heads: tuple[int, ...]  # hidden layers of every head (actor, critic, per primitive)
 
     @property
     def point_dim(self) -> int:
@@ -49,69 +61,104 @@ NET_SIZES: dict[str, NetConfig] = {
         sa=(SALevel(0.2, 0.2, 64, (64, 64, 128)), SALevel(0.25, 0.4, 64, (128, 128, 256))),
         global_mlp=(256, 512, 1024),
         fp_mlps=((256, 256), (256, 128), (128, 128, 128)),
-        head_hidden=256,
+        heads=(128, 128, 128),
     ),
     "cpu": NetConfig(
-        sa=(SALevel(0.25, 0.2, 8, (16, 32)), SALevel(0.25, 0.4, 8, (32, 64))),
-        global_mlp=(64, 64),
-        fp_mlps=((64,), (64, 32), (32, 32)),
-        head_hidden=32,
+        sa=(SALevel(0.25, 0.2, 8, (32, 32)), SALevel(0.25, 0.4, 8, (64, 64))),
+        global_mlp=(64, 128),
+        fp_mlps=((64,), (64, 64), (64, 64)),
+        heads=(64, 64),
     ),
 }
+NORMS = ("batch", "cloud", "none")
 
 
-def mlp(sizes: tuple[int, ...] | list[int], last_act: bool = True) -> nn.Sequential:
+class PointBatchNorm(nn.BatchNorm1d):
+    """BatchNorm1d over every leading dimension of (..., C): batch x points (x neighbours)."""
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return super().forward(x.reshape(-1, x.shape[-1])).reshape(x.shape)
+
+
+class CloudNorm(nn.Module):
+    """Each channel normalised over the points (and neighbours) of its own cloud, then a learned
+    affine: x (B, ..., C). The same function in training, acting and targets (no running
+    statistics, no dependence on the rest of the batch)."""
+
+    def __init__(self, c: int, eps: float = 1e-5):
+        super().__init__()
+        self.weight = nn.Parameter(torch.ones(c))
+        self.bias = nn.Parameter(torch.zeros(c))
+        self.eps = eps
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        dims = tuple(range(1, x.dim() - 1))
+        var, mean = torch.var_mean(x, dim=dims, keepdim=True, unbiased=False)
+        inv = torch.rsqrt(var + self.eps) * self.weight
+        return torch.addcmul(self.bias - mean * inv, x, inv)
+
+
+def mlp(
+    sizes: tuple[int, ...] | list[int], last_act: bool = True, norm: str = "none"
+) -> nn.Sequential:
+    """Linear layers with ReLU between them (after the last too when `last_act`); with
+    norm="batch" a BatchNorm before every ReLU."""
+    if norm not in NORMS:
+        raise ValueError(f"unknown norm {norm!r}; have {NORMS}")
     layers: list[nn.Module] = []
     for i in range(len(sizes) - 1):
         layers.append(nn.Linear(sizes[i], sizes[i + 1]))
         if i < len(sizes) - 2 or last_act:
+            if norm == "batch":
+                layers.append(PointBatchNorm(sizes[i + 1]))
+            elif norm == "cloud":
+                layers.append(CloudNorm(sizes[i + 1]))
             layers.append(nn.ReLU())
     return nn.Sequential(*layers)
 
 
 class Squash(nn.Module):
-    """tanh into (-1, 1) that keeps its input from the last forward pass, for the actors'
-    penalties (computed only when one is on): `Hyper.action_l2` on the action (HER's DDPG) and
-    `Hyper.preact_l2` on the pre-activation (rlkit's TD3), which still pulls once tanh has
-    saturated."""
+    """The actors' output layer: tanh into (-1, 1), except that each (theta_x, theta_y) pair at
+    `yaw_at` (the indices of theta_x) is squashed radially, tanh(|v|) v / |v|, into the unit disk.
+    A yaw is atan2(theta_x, theta_y), so only the pair's direction matters: with two independent
+    tanh the actor saturates both and can then only express the four diagonal yaws (measured on
+    LiftCube: every grasp at one of them); radially the direction stays free however far the
+    pair's magnitude saturates. Then times an optional fixed mask (0 for the parameter dimensions
+    a primitive does not read, so they neither reach the critic nor get tuned).
+
+    Keeps its input from the last forward pass for the actors' penalties (computed only when one
+    is on): `Hyper.action_l2` on the action (HER's DDPG) and `Hyper.preact_l2` on the
+    pre-activation (rlkit's TD3), which still pulls once tanh has saturated."""
+
+    def __init__(self, mask: torch.Tensor | None = None, yaw_at: tuple[int, ...] = ()):
+        super().__init__()
+        self.register_buffer("mask", mask, persistent=False)
+        self.yaw_at = tuple(yaw_at)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         self.last_input = x
-        return torch.tanh(x)
-
-
-class GroupedMLP(nn.Module):
-    """K independent MLPs evaluated together: input (..., K, in) -> (..., K, out).
-
-    One batched einsum per layer instead of K small matmuls (the per-primitive heads)."""
-
-    def __init__(self, k: int, sizes: tuple[int, ...]):
-        super().__init__()
-        self.weights = nn.ParameterList()
-        self.biases = nn.ParameterList()
-        for a, b in zip(sizes[:-1], sizes[1:], strict=True):
-            w = torch.empty(k, a, b)
-            for j in range(k):  # the same initialisation as nn.Linear, per head
-                nn.init.kaiming_uniform_(w[j].T, a=5**0.5)
-            self.weights.append(nn.Parameter(w))
-            self.biases.append(nn.Parameter(torch.empty(k, b).uniform_(-(a**-0.5), a**-0.5)))
-
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        n = len(self.weights)
-        for j, (w, b) in enumerate(zip(self.weights, self.biases, strict=True)):
-            x = torch.einsum("...ki,kio->...ko", x, w) + b
-            if j < n - 1:
-                x = torch.relu(x)
-        return x
+        y = torch.tanh(x)
+        if self.yaw_at:
+            parts = []
+            start = 0
+            for j in self.yaw_at:
+                v = x[..., j : j + 2]
+                r = v.norm(dim=-1, keepdim=True)
+                parts += [y[..., start:j], v * (torch.tanh(r) / r.clamp(min=1e-6))]
+                start = j + 2
+            y = torch.cat([*parts, y[..., start:]], -1)
+        return y if self.mask is None else y * self.mask
 
 
 # ---- geometry (positions only, computed once per observation) ---------------------------------
 def farthest_point_sample(pos: torch.Tensor, n: int) -> torch.Tensor:
-    """(B, N, 3) -> (B, n) indices; deterministic start at point 0."""
+    """(B, N, 3) -> (B, n) indices, starting at the point farthest from the cloud's mean
+    (deterministic, and not tied to an index: starting at point 0, the first object point,
+    made that one point a centroid at every level, and the critic map preferred it)."""
     b, npts, _ = pos.shape
     idx = torch.zeros(b, n, dtype=torch.long)
     dist = torch.full((b, npts), float("inf"))
-    far = torch.zeros(b, dtype=torch.long)
+    far = ((pos - pos.mean(1, keepdim=True)) ** 2).sum(-1).argmax(-1)
     ar = torch.arange(b)
     for i in range(n):
         idx[:, i] = far
@@ -197,30 +244,54 @@ def _interpolate(coarse: torch.Tensor, nn_idx: torch.Tensor, w: torch.Tensor) ->
     return (_gather(coarse, nn_idx) * w[..., None].to(coarse.dtype)).sum(2)
 
 
+def normalise_cloud(pos: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Each cloud (B, N, 3) mean-centred and scaled to unit max-abs, and the scale (B, 1, 1)
+    (an all-zero cloud, the observation after a simulation error, stays zero)."""
+    centred = pos - pos.mean(1, keepdim=True)
+    scale = centred.abs().amax(dim=(1, 2), keepdim=True).clamp(min=1e-6)
+    return centred / scale, scale
+
+
 class PointNet2(nn.Module):
     """PointNet++ with per-point (segmentation) and global (classification) outputs.
 
-    forward(pos (B, N, 3), feats (B, N, F), geom) -> (per_point (B, N, D), global (B, G)).
-    The absolute position is a per-point input feature too (set abstraction itself only sees
-    positions relative to each centroid).
+    forward(pos (B, N, 3) in metres, feats (B, N, F), geom, per_point) -> (per_point (B, N, D)
+    or None, global (B, G)). The `vectors` channels of feats (the goal flow) are divided by the
+    cloud's scale like the positions. With per_point=False the feature-propagation levels are
+    skipped (the baselines that use the global feature only).
     """
 
-    def __init__(self, in_feats: int, cfg: NetConfig):
+    def __init__(
+        self,
+        in_feats: int,
+        cfg: NetConfig,
+        norm: str = "batch",
+        vectors: slice | None = None,
+        per_point: bool = True,
+    ):
         super().__init__()
         self.cfg = cfg
-        in_feats = in_feats + 3
+        self.per_point = per_point  # False: global feature only, no propagation levels built
+        self.vectors = vectors  # input channels that are displacements in metres (goal flow)
         sa1, sa2 = cfg.sa
-        self.sa1 = mlp((in_feats + 3, *sa1.mlp))
-        self.sa2 = mlp((sa1.mlp[-1] + 3, *sa2.mlp))
-        self.glob = mlp((sa2.mlp[-1] + 3, *cfg.global_mlp))
+        # "cloud" normalises the local encoders only: below the global feature a per-cloud
+        # normalisation would subtract what is common to the cloud, the global state itself
+        top = "none" if norm == "cloud" else norm
+        self.sa1 = mlp((in_feats + 3, *sa1.mlp), norm=norm)
+        self.sa2 = mlp((sa1.mlp[-1] + 3, *sa2.mlp), norm=norm)
+        self.glob = mlp((sa2.mlp[-1] + 3, *cfg.global_mlp), norm=top)
         g, c2, c1 = cfg.global_dim, sa2.mlp[-1], sa1.mlp[-1]
-        f3, f2, f1 = cfg.fp_mlps
-        self.fp3 = mlp((g + c2, *f3))
-        self.fp2 = mlp((f3[-1] + c1, *f2))
-        self.fp1 = mlp((f2[-1] + in_feats, *f1))
+        if per_point:
+            f3, f2, f1 = cfg.fp_mlps
+            self.fp3 = mlp((g + c2, *f3), norm=top)
+            self.fp2 = mlp((f3[-1] + c1, *f2), norm=top)
+            self.fp1 = mlp((f2[-1] + in_feats, *f1), norm=top)
 
-    def forward(self, pos: torch.Tensor, feats: torch.Tensor, geom: Geometry):
-        feats = torch.cat([pos, feats], -1)
+    def forward(self, pos: torch.Tensor, feats: torch.Tensor, geom: Geometry, per_point=True):
+        pos, scale = normalise_cloud(pos)
+        if self.vectors is not None:  # displacements scale with the cloud
+            feats = feats.clone()
+            feats[..., self.vectors] = feats[..., self.vectors] / scale
         c1 = _gather(pos, geom["fps1"])  # (B, S1, 3)
         g1 = _gather(torch.cat([pos, feats], -1), geom["group1"])  # (B, S1, k, 3 + F)
         g1 = torch.cat([g1[..., :3] - c1[:, :, None], g1[..., 3:]], -1)
@@ -230,6 +301,10 @@ class PointNet2(nn.Module):
         g2 = torch.cat([g2[..., :3] - c2[:, :, None], g2[..., 3:]], -1)
         f2 = self.sa2(g2).amax(dim=2)  # (B, S2, C2)
         glob = self.glob(torch.cat([c2, f2], -1)).amax(dim=1)  # (B, G)
+        if not per_point:
+            return None, glob
+        if not self.per_point:
+            raise ValueError("this PointNet2 was built with per_point=False (global feature only)")
         up3 = self.fp3(torch.cat([glob[:, None].expand(-1, f2.shape[1], -1), f2], -1))
         interp2 = _interpolate(up3, geom["nn21"], geom["w21"])
         up2 = self.fp2(torch.cat([interp2, f1], -1))

@@ -13,38 +13,53 @@ import numpy as np
 import torch
 from torch import nn
 
-from policies.common import N_FEATS, K, TD3Agent, sample_masked, single, snap_location
+from policies.common import (
+    FLOW,
+    GROUNDING,
+    N_FEATS,
+    PARAM_MASK,
+    K,
+    TD3Agent,
+    sample_masked,
+    single,
+    snap_location,
+    yaw_indices,
+)
 from policies.networks import PointNet2, Squash, mlp
 from sgmp_bench.primitives import PARAM_DIM
 
 X_DIM = PARAM_DIM + 3  # parameters + regressed location, per primitive
+# (K * X_DIM,): the dimensions that matter (each primitive's parameters, the location of those
+# grounded somewhere); the rest are held at 0
+X_MASK = np.concatenate(
+    [np.concatenate([PARAM_MASK[k], np.full(3, float(GROUNDING[k] != "none"))]) for k in range(K)]
+)
 
 
 class GlobalActor(nn.Module):
-    def __init__(self, cfg, out_dim: int):
+    def __init__(self, cfg, out_dim: int, mask: np.ndarray, norm: str, yaw_at: tuple[int, ...]):
         super().__init__()
-        self.backbone = PointNet2(N_FEATS, cfg)
-        h = cfg.head_hidden
-        self.head = mlp((cfg.global_dim, h, h, out_dim), last_act=False)
-        self.squash = Squash()
+        self.backbone = PointNet2(N_FEATS, cfg, norm, FLOW, per_point=False)
+        self.head = mlp((cfg.global_dim, *cfg.heads, out_dim), last_act=False)
+        self.squash = Squash(torch.tensor(mask, dtype=torch.float32), yaw_at)
 
     def forward(self, ob):
-        return self.squash(self.head(self.backbone(ob.pos, ob.feats, ob.geom)[1]))
+        g = self.backbone(ob.pos, ob.feats, ob.geom, per_point=False)[1]
+        return self.squash(self.head(g))
 
 
 class GlobalCritic(nn.Module):
     """Twin heads on one global critic feature: (B, G) and an action (B, A) -> (B, out) each."""
 
-    def __init__(self, cfg, act_dim: int, out_dim: int):
+    def __init__(self, cfg, act_dim: int, out_dim: int, norm: str):
         super().__init__()
-        self.backbone = PointNet2(N_FEATS, cfg)
-        h = cfg.head_hidden
+        self.backbone = PointNet2(N_FEATS, cfg, norm, FLOW, per_point=False)
         self.heads = nn.ModuleList(
-            [mlp((cfg.global_dim + act_dim, h, h, out_dim), last_act=False) for _ in range(2)]
+            [mlp((cfg.global_dim + act_dim, *cfg.heads, out_dim), last_act=False) for _ in range(2)]
         )
 
     def features(self, ob):
-        return self.backbone(ob.pos, ob.feats, ob.geom)[1]
+        return self.backbone(ob.pos, ob.feats, ob.geom, per_point=False)[1]
 
     def q(self, g, a, twin: int):
         return self.heads[twin](torch.cat([g, a], -1))
@@ -66,19 +81,22 @@ class PDQN(TD3Agent):
     cont_dim = K * X_DIM
 
     def build(self) -> None:
-        self.actor = GlobalActor(self.cfg, K * X_DIM)
-        self.critic = GlobalCritic(self.cfg, K * X_DIM, K)
+        self.actor = GlobalActor(self.cfg, K * X_DIM, X_MASK, self.hp.norm, yaw_indices(X_DIM))
+        self.critic = GlobalCritic(self.cfg, K * X_DIM, K, self.hp.norm)
+        self.mask = torch.tensor(X_MASK, dtype=torch.float32, device=self.device)
 
     def q_taken(self, ob, k, i, cont):
         return tuple(q.gather(1, k[:, None])[:, 0] for q in self.critic(ob, cont))
 
     def target_value(self, ob):
-        a = self.smoothed(self.actor_target(ob))
+        a = self.smoothed(self.actor_target(ob), self.mask)
         return _masked_max(torch.minimum(*self.critic_target(ob, a)), ob.valid)
 
-    def actor_objective(self, ob):
-        q = self.critic.q(self.critic.features(ob), self.actor(ob), 0)
-        return (q * ob.valid.float()).sum(1)
+    def actor_objective(self, b):
+        with torch.no_grad():
+            g = self.critic.features(b.obs)
+        q = self.critic.q(g, self.actor(b.obs), 0)
+        return (q * b.obs.valid.float()).sum(1)
 
     @torch.no_grad()
     def act(self, obs, explore: bool):
@@ -87,7 +105,7 @@ class PDQN(TD3Agent):
         q = self.critic.q(self.critic.features(ob), x, 0)[0]
         x = x[0].cpu().numpy()
         if explore:
-            x = np.clip(x + self.rng.normal(0, self.hp.action_noise, x.shape), -1, 1)
+            x = self.explore_noise(x, X_MASK)
         k = sample_masked(
             q, ob.valid[0], self.hp.temperature, self.hp.epsilon, self.rng, greedy=not explore
         )
@@ -101,5 +119,5 @@ class PDQN(TD3Agent):
     def random_action(self, obs):
         valid = np.flatnonzero(obs["valid_primitives"])
         k = int(self.rng.choice(valid))
-        x = self.rng.uniform(-1, 1, K * X_DIM).astype(np.float32)
+        x = (self.rng.uniform(-1, 1, K * X_DIM) * X_MASK).astype(np.float32)
         return self._env_action(obs, k, x), x

@@ -2,8 +2,9 @@
 
 A small, fast experiment on the property the paper's comparison turns on: choosing *where* to
 act (the object point nearest a target marked by the goal flow) together with *which* primitive
-(grasp left of x = 0, poke right of it). Writes results/toy/summary.json, curves.csv and
-curves.png. Usage: python scripts/compare_toy.py [--steps 1200] [--seeds 0 1 2] [--workers 2]
+(grasp when the target is in the upper half of the object layer, poke otherwise). Writes
+results/toy/summary.json, curves.csv and curves.png.
+Usage: python scripts/compare_toy.py [--steps 1200] [--seeds 0 1 2] [--workers 2]
 """
 
 from __future__ import annotations
@@ -18,7 +19,8 @@ from pathlib import Path
 import numpy as np
 
 AGENTS = ("hacman_pp", "pdqn", "raps", "hacman_logit")
-HYPER = {"lr": 1e-3, "batch_size": 32, "tau": 0.01, "target_update_interval": 1}
+# as tests/test_train.py: no BatchNorm (on this 16-point toy it needs ~3x the steps)
+HYPER = {"norm": "none", "lr": 1e-3, "batch_size": 32, "tau": 0.01, "target_update_interval": 1}
 
 
 def trial(agent: str, seed: int, steps: int, out: Path) -> dict:

@@ -1,4 +1,9 @@
-"""Agent hyperparameters: plain data, importable without torch (suites validate against it)."""
+"""Agent hyperparameters: plain data, importable without torch (suites validate against it).
+
+Precedence, lowest first: these defaults (the paper's), an agent's `default_hyper` (the baselines'
+update intervals), the task's `agent_defaults()` (reward scale, TD-target clamp and temperature per
+task, the authors' values), then the suite's `agent_options`.
+"""
 
 from __future__ import annotations
 
@@ -22,20 +27,31 @@ class Hyper:
     target_noise: float = 0.2
     target_noise_clip: float = 0.5
     reward_scale: float = 1.0  # the critic learns the return of reward_scale x reward
+    # the TD target is clamped to [td_min, td_max] (the authors' clamp_critic_min/max); None: open
+    td_min: float | None = None
+    td_max: float | None = None
     action_l2: float = 0.0  # actor loss + action_l2 * mean(a^2) (HER's DDPG); the paper has none
     preact_l2: float = 0.0  # actor loss + preact_l2 * mean(pre-tanh^2) (rlkit's TD3); none either
-    # how HACMan++ aggregates its per-(point, primitive) actor loss: "mean" over the admissible
-    # pairs, or "policy": weighted by softmax(Q / temperature), the pairs the agent would pick
-    actor_weighting: str = "mean"
-    critic_layernorm: bool = False  # HACMan++: LayerNorm on the per-point critic features
+    # where HACMan++'s actor loss is taken: "replayed": at the stored (point, primitive) of each
+    # transition (the authors' code); "mean" over every admissible pair; "policy": over every
+    # admissible pair weighted by the acting policy's softmax
+    actor_weighting: str = "replayed"
+    norm: str = "batch"  # backbone normalisation: "batch" (the authors' BatchNorm) or "none"
     net: str = "cpu"  # a key of policies.networks.NET_SIZES: "cpu" or "paper"
     bf16: bool = False
 
     def __post_init__(self) -> None:
-        if self.actor_weighting not in ("mean", "policy"):
+        if self.actor_weighting not in ("replayed", "mean", "policy"):
             raise ValueError(
-                f"actor_weighting must be 'mean' or 'policy', got {self.actor_weighting!r}"
+                "actor_weighting must be 'replayed', 'mean' or 'policy', "
+                f"got {self.actor_weighting!r}"
             )
+        if self.norm not in ("batch", "cloud", "none"):
+            raise ValueError(f"norm must be 'batch', 'cloud' or 'none', got {self.norm!r}")
+        if self.td_min is not None and self.td_max is not None and self.td_min >= self.td_max:
+            raise ValueError(f"td_min ({self.td_min}) must be below td_max ({self.td_max})")
+        if self.temperature <= 0:
+            raise ValueError(f"temperature must be positive, got {self.temperature}")
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> Hyper:

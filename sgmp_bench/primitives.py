@@ -44,14 +44,15 @@ class Primitive:
     grounding: Grounding
     param_dim: int
     requires_grasp: bool
+    yaw_at: int | None  # index of theta_x in the parameters (theta_y follows); None: no yaw
 
 
 PRIMITIVES: tuple[Primitive, ...] = (
-    Primitive("poke", "object", 5, False),
-    Primitive("grasp", "object", 2, False),
-    Primitive("move_to", "background", 5, True),
-    Primitive("move_delta", "none", 5, True),
-    Primitive("open_gripper", "none", 0, True),
+    Primitive("poke", "object", 5, False, 3),
+    Primitive("grasp", "object", 2, False, 0),
+    Primitive("move_to", "background", 5, True, 3),
+    Primitive("move_delta", "none", 5, True, 3),
+    Primitive("open_gripper", "none", 0, True, None),
 )
 PRIMITIVE_NAMES = tuple(p.name for p in PRIMITIVES)
 K = len(PRIMITIVES)

@@ -3,7 +3,9 @@
 Each one-step episode scatters object and background points; a target location is marked
 through the object points' goal flow (the vector from each point to the target). The optimum is
 to choose the object point nearest the target with the right primitive: `grasp` when the target
-lies at x < 0, `poke` otherwise. Reward 1 for that, 0 otherwise. It is what
+lies in the upper half of the object layer (z > 2.5 cm above the background plane), `poke`
+otherwise. (A rule of local geometry: the networks see positions relative to their neighbours,
+not absolute positions, as in the authors' code.) Reward 1 for that, 0 otherwise. It is what
 Stable-Baselines3's IdentityEnv is for a learner: proof that an agent can learn the mapping from
 per-point features to a grounded discrete-continuous action.
 """
@@ -17,6 +19,7 @@ from sgmp_bench.env import action_space, observation_space
 from sgmp_bench.primitives import PARAM_DIM, PRIMITIVE_NAMES
 
 POKE, GRASP = PRIMITIVE_NAMES.index("poke"), PRIMITIVE_NAMES.index("grasp")
+Z_SPLIT = 0.025  # grasp above, poke below (object points lie 0-5 cm above the background)
 
 
 class ToyPointEnv(gym.Env):
@@ -55,12 +58,12 @@ class ToyPointEnv(gym.Env):
 
     def optimal_action(self) -> dict:
         i = int(np.argmin(np.linalg.norm(self._pts[: self.n_obj] - self.target, axis=1)))
-        k = GRASP if self.target[0] < 0 else POKE
+        k = GRASP if self.target[2] > Z_SPLIT else POKE
         return {"primitive": k, "point": i, "params": np.zeros(PARAM_DIM, np.float32)}
 
     def step(self, action):
         k, i = int(action["primitive"]), int(action["point"])
-        right = GRASP if self.target[0] < 0 else POKE
+        right = GRASP if self.target[2] > Z_SPLIT else POKE
         near = i < self.n_obj and np.linalg.norm(self._pts[i] - self.target) <= self.radius
         success = bool(near and k == right)
         obs = self._obs()

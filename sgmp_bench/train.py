@@ -49,11 +49,20 @@ class AgentPolicy:
         return self.agent.act(obs, explore=False)[0]
 
 
-def make_agent(name: str, n_points: int, hyper: dict[str, Any], seed: int, device: str = "cpu"):
+def make_agent(
+    name: str,
+    n_points: int,
+    hyper: dict[str, Any],
+    seed: int,
+    device: str = "cpu",
+    task_defaults: dict[str, Any] | None = None,
+):
+    """An agent whose options are, lowest first: Hyper's, the agent's `default_hyper`, the
+    task's `agent_defaults()` (`task_defaults`), then `hyper` (the suite's agent_options)."""
     from sgmp_bench.hyper import Hyper
 
     cls = registry.resolve("policy", name)
-    merged = {**getattr(cls, "default_hyper", {}), **hyper}
+    merged = {**getattr(cls, "default_hyper", {}), **(task_defaults or {}), **hyper}
     return cls(n_points, Hyper.from_dict(merged), seed=seed, device=device)
 
 
@@ -137,7 +146,8 @@ def train_agent(
 
     run_dir.mkdir(parents=True, exist_ok=True)
     env = make_env()
-    agent = make_agent(agent_name, env.n_points, hyper or {}, seed, device)
+    task_defaults = env.task.agent_defaults() if env.task is not None else {}  # toy env: none
+    agent = make_agent(agent_name, env.n_points, hyper or {}, seed, device, task_defaults)
     buffer = ReplayBuffer(min(cfg.buffer_size, max(cfg.steps, 1)), agent.cont_dim)
     rng = np.random.default_rng(seed)
     step, episodes, wall0 = 0, 0, 0.0
@@ -275,9 +285,11 @@ def load_trained(
     seed: int,
     device: str = "cpu",
 ):
-    """The agent saved by a finished `train_agent` run."""
+    """The agent saved by a finished `train_agent` run, with the options it was trained with
+    (saved with it: the task's defaults included); `hyper` is used for older saves without."""
     import torch
 
-    agent = make_agent(agent_name, n_points, hyper, seed, device)
-    agent.load_state_dict(torch.load(run_dir / "agent.pt", weights_only=False))
+    state = torch.load(run_dir / "agent.pt", weights_only=False)
+    agent = make_agent(agent_name, n_points, state.get("hyper", hyper), seed, device)
+    agent.load_state_dict(state)
     return agent

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 import torch
 
-from policies.common import ReplayBuffer, pair_mask_np
+from policies.common import K, ReplayBuffer, pair_mask_np
 from sgmp_bench.primitives import PARAM_DIM, PRIMITIVES
 from sgmp_bench.toy import ToyPointEnv
 from sgmp_bench.train import make_agent
@@ -66,7 +66,7 @@ def test_training_steps_lower_the_td_loss_on_a_fixed_batch(agent_env):
     torch.manual_seed(0)
     with torch.no_grad():
         before = float(agent.td_loss(batch))
-    for _ in range(25):
+    for _ in range(40):  # BatchNorm's running statistics (used in eval mode) settle too
         agent.update(batch)
     torch.manual_seed(0)
     with torch.no_grad():
@@ -97,24 +97,24 @@ def test_a_zero_terminal_observation_does_not_poison_the_target(agent_env):
         assert np.isfinite(float(agent.td_loss(batch)))
 
 
-def test_hacman_pp_admissible_q_equals_the_full_critic_map():
+def test_hacman_pp_grounded_q_equals_the_full_critic_map():
+    """Evaluating each primitive only on its grounded points, in the rows where it is valid,
+    gives the full map's values there."""
     env = ToyPointEnv(12, 20)
     agent = make_agent("hacman_pp", env.n_points, {}, seed=0)
     buf = filled_buffer(agent, env, n=8)
     ob = buf.sample(4, np.random.default_rng(0), agent.device).obs
+    ob = ob._replace(valid=torch.tensor([[1, 1, 0, 0, 0], [0, 0, 1, 1, 1]] * 2, dtype=torch.bool))
     c = agent.critic
     with torch.no_grad():
-        f, a = c.features(ob), agent.actor(ob)
-        full = c.q_map(f, a, 1)
-        fast = c.q_admissible(f, a, 1, 12)
-    from policies.common import pair_mask
-
-    m = pair_mask(ob)
-    # the primitives grounded nowhere are evaluated at point 0 only; the rest on their points
-    torch.testing.assert_close(fast[:, :12, :2], full[:, :12, :2])
-    torch.testing.assert_close(fast[:, 12:, 2], full[:, 12:, 2])
-    torch.testing.assert_close(fast[:, 0, 3:], full[:, 0, 3:])
-    assert m.sum() > 0
+        full = c.q_map(c.features(ob), agent.actor(ob), 1)
+        fast, params = agent.grounded_q(agent.actor, c, ob, False, (1,))
+    free, held = [0, 2], [1, 3]
+    torch.testing.assert_close(fast[free, :12, :2], full[free, :12, :2])
+    torch.testing.assert_close(fast[held, 12:, 2], full[held, 12:, 2])
+    torch.testing.assert_close(fast[held, 0, 3:], full[held, 0, 3:])
+    torch.testing.assert_close(params[free, :12, :2], agent.actor(ob)[free, :12, :2])
+    assert float(fast[free][..., 2:].abs().sum()) == 0.0  # not evaluated where invalid
 
 
 def test_dense_and_gathered_interpolation_agree():
@@ -174,29 +174,195 @@ def test_policy_weighted_actor_objective():
     from sgmp_bench.hyper import Hyper
 
     env = ToyPointEnv(24, 24)
-    mean_agent = make_agent("hacman_pp", env.n_points, {"batch_size": 32}, seed=0)
+    mean_agent = make_agent(
+        "hacman_pp", env.n_points, {"batch_size": 32, "actor_weighting": "mean"}, seed=0
+    )
     batch = filled_buffer(mean_agent, env).sample(32, np.random.default_rng(4), mean_agent.device)
     with torch.no_grad():
-        mean_obj = mean_agent.actor_objective(batch.obs)
+        mean_obj = mean_agent.actor_objective(batch)
         for beta, close in ((0.01, False), (1e6, True)):
             hp = {"batch_size": 32, "actor_weighting": "policy", "temperature": beta}
             agent = make_agent("hacman_pp", env.n_points, hp, seed=0)
             agent.load_state_dict(mean_agent.state_dict())
-            obj = agent.actor_objective(batch.obs)
+            obj = agent.actor_objective(batch)
             assert torch.all(obj >= mean_obj - 1e-5)
             assert torch.allclose(obj, mean_obj, atol=1e-5) == close
     with pytest.raises(ValueError, match="actor_weighting"):
         Hyper(actor_weighting="max")
 
 
-def test_critic_layernorm_normalises_the_per_point_features():
+@pytest.mark.parametrize("name", AGENTS)
+def test_exploration_is_uniform_over_the_admissible_primitives(name):
+    """Random warm-up actions from grasped states choose move_to, move_delta and open_gripper
+    equally often (within 5 points of 1/3 over 2000 draws), though move_to has 24 background
+    points and the other two one entry each; from free states poke and grasp each get 1/2."""
     env = ToyPointEnv(24, 24)
-    agent = make_agent("hacman_pp", env.n_points, {"critic_layernorm": True}, seed=0)
-    plain = make_agent("hacman_pp", env.n_points, {}, seed=0)
-    batch = filled_buffer(agent, env).sample(16, np.random.default_rng(5), agent.device)
+    agent = make_agent(name, env.n_points, {}, seed=0)
+    obs, _ = env.reset(seed=3)
+    for o, allowed in ((_grasped_obs(obs), [2, 3, 4]), (obs, [0, 1])):
+        counts = np.bincount(
+            [agent.random_action(o)[0]["primitive"] for _ in range(2000)], minlength=len(PRIMITIVES)
+        )
+        freq = counts / counts.sum()
+        assert set(np.flatnonzero(counts)) <= set(allowed)
+        np.testing.assert_allclose(freq[allowed], 1 / len(allowed), atol=0.05, err_msg=name)
+
+
+@pytest.mark.parametrize("name", ["hacman_pp", "hacman_logit"])
+def test_the_epsilon_branch_is_primitive_first(name):
+    """With epsilon 1 every exploring action is the epsilon branch: primitive-first as well."""
+    env = ToyPointEnv(24, 24)
+    agent = make_agent(name, env.n_points, {"epsilon": 1.0}, seed=0)
+    o = _grasped_obs(env.reset(seed=4)[0])
+    ks = [agent.act(o, explore=True)[0]["primitive"] for _ in range(600)]
+    freq = np.bincount(ks, minlength=len(PRIMITIVES))[2:] / len(ks)
+    np.testing.assert_allclose(freq, 1 / 3, atol=0.06, err_msg=name)
+
+
+def test_the_critic_map_softmax_carries_the_count_prior():
+    """Equal Q everywhere: softmax(Q / beta - log n_k) gives each admissible primitive equal mass,
+    and the TD target's expectation uses the same weights."""
+    from policies.common import count_prior, masked_softmax_expectation, pair_mask, sample_masked
+
+    env = ToyPointEnv(24, 24)
+    agent = make_agent("hacman_pp", env.n_points, {}, seed=0)
+    buf = filled_buffer(agent, env, n=4)
+    ob = buf.sample(1, np.random.default_rng(0), agent.device).obs
+    ob = ob._replace(valid=torch.tensor([[False, False, True, True, True]]))
+    mask = pair_mask(ob)
+    prior = count_prior(mask)
+    rng = np.random.default_rng(0)
+    q = torch.zeros(mask.shape[1:])
+    ks = [sample_masked(q, mask[0], 0.1, 0.0, rng, False, prior[0]) % K for _ in range(1500)]
+    np.testing.assert_allclose(np.bincount(ks, minlength=K)[2:] / 1500, 1 / 3, atol=0.05)
+    # a Q of 1 on move_delta's single entry, 0 elsewhere: its weight is exactly 1/3
+    q = torch.zeros(mask.shape)
+    q[0, 0, 3] = 1.0
+    v = masked_softmax_expectation(q, mask, 1e6, prior=prior)
+    assert float(v) == pytest.approx(1 / 3, abs=1e-4)
+
+
+def test_actor_map_parameters_differ_between_points():
+    """After 1000 updates on a fixed buffer of random actions (half of them from grasped
+    states, so every head is trained) the actor's move_to parameters vary across the object
+    points of one observation (std > 0.03) and fewer than half of them are saturated: the
+    per-point features are not one vector broadcast to every point (issue 11, section 2)."""
+    torch.manual_seed(0)
+    env = ToyPointEnv(32, 64)
+    agent = make_agent("hacman_pp", env.n_points, {"batch_size": 32}, seed=0)
+    buf = filled_buffer(agent, env, n=256, capacity=256)
+    rng = np.random.default_rng(0)
+    held = np.arange(0, 256, 2)
+    buf.store["obs_valid"][held] = np.array([0, 0, 1, 1, 1], bool)
+    for j in held:
+        k = int(rng.integers(2, 5))
+        buf.store["k"][j] = k
+        buf.store["i"][j] = (
+            int(rng.choice(np.flatnonzero(~buf.store["obs_is_obj"][j]))) if k == 2 else 0
+        )
+    for _ in range(1000):
+        agent.update(buf.sample(32, rng, agent.device))
+    batch = buf.sample(32, rng, agent.device)
     with torch.no_grad():
-        f = agent.critic.features(batch.obs)
-        assert torch.allclose(f.mean(-1), torch.zeros(f.shape[:-1]), atol=1e-5)
-        assert torch.allclose(f.var(-1, unbiased=False), torch.ones(f.shape[:-1]), atol=1e-2)
-        assert not torch.allclose(plain.critic.features(batch.obs).mean(-1), f.mean(-1))
-    agent.update(batch)  # trains with it
+        move_to = agent.actor(batch.obs)[..., 2, :]  # (B, N, 5)
+    obj = batch.obs.is_obj
+    spread = torch.stack([move_to[r][obj[r]].std(0).mean() for r in range(len(obj))]).mean()
+    saturated = (move_to[obj].abs() > 0.99).float().mean()
+    assert float(spread) > 0.03, f"move_to parameters barely differ across points: {spread:.4f}"
+    assert float(saturated) < 0.5, f"{saturated:.0%} of the move_to parameters are saturated"
+
+
+def test_hacman_logit_target_on_selectable_points_equals_the_full_computation():
+    """The target evaluated only on each row's selectable points equals the one over all."""
+    from policies.common import masked_softmax_expectation
+    from policies.hacman_logit import _point_mask
+
+    env = ToyPointEnv(12, 20)
+    agent = make_agent("hacman_logit", env.n_points, {}, seed=0)
+    ob = filled_buffer(agent, env, n=8).sample(4, np.random.default_rng(0), agent.device).obs
+    ob = ob._replace(valid=torch.tensor([[1, 1, 0, 0, 0], [0, 0, 1, 1, 1]] * 2, dtype=torch.bool))
+    # without smoothing noise the two computations must agree exactly
+    agent.hp = agent.hp.__class__(**{**agent.hp.__dict__, "target_noise": 0.0})
+    with torch.no_grad():
+        fast = agent.target_value(ob)
+        f = agent.critic_target.features(ob)
+        a = agent.actor_target(ob)
+        q = torch.minimum(agent.critic_target.q(f, a, 0), agent.critic_target.q(f, a, 1))
+        full = masked_softmax_expectation(q, _point_mask(ob), agent.hp.temperature)
+    torch.testing.assert_close(fast, full)
+
+
+def test_yaw_pairs_are_squashed_radially():
+    """(theta_x, theta_y) keep their direction and land inside the unit disk however large the
+    pre-activation; the other outputs are tanh; masked dimensions are 0."""
+    from policies.networks import Squash
+
+    sq = Squash(torch.tensor([1.0, 1.0, 1.0, 1.0, 0.0, 1.0, 1.0]), yaw_at=(2, 5))
+    x = torch.tensor([[0.5, -20.0, 30.0, -40.0, 3.0, 1e-9, 0.0]])
+    y = sq(x)[0]
+    torch.testing.assert_close(y[:2], torch.tanh(x[0, :2]))
+    torch.testing.assert_close(torch.atan2(y[2], y[3]), torch.atan2(x[0, 2], x[0, 3]))
+    assert float(y[2:4].norm()) == pytest.approx(1.0, abs=1e-6)
+    assert float(y[4]) == 0.0 and torch.isfinite(y).all()
+    assert float(y[5:7].norm()) < 1e-6
+
+
+def test_task_defaults_sit_between_the_agent_defaults_and_the_suite_options():
+    task = {"temperature": 1.5, "td_min": -3.0, "td_max": 0.0, "actor_update_interval": 7}
+    agent = make_agent("pdqn", 48, {"temperature": 0.7}, seed=0, task_defaults=task)
+    assert agent.hp.temperature == 0.7  # the suite's option wins
+    assert (agent.hp.td_min, agent.hp.td_max) == (-3.0, 0.0)  # the task's default applies
+    assert agent.hp.actor_update_interval == 7  # over the agent's own default (1)
+    assert make_agent("pdqn", 48, {}, seed=0).hp.actor_update_interval == 1
+
+
+def test_every_task_gives_valid_agent_defaults():
+    from sgmp_bench import registry
+    from sgmp_bench.hyper import Hyper
+
+    for name in registry.names("task"):
+        defaults = registry.resolve("task", name)().agent_defaults()
+        Hyper.from_dict(defaults)  # known options, consistent values
+        if "td_min" in defaults:
+            assert defaults["td_min"] < 0 <= defaults.get("td_max", 0), name
+
+
+def test_the_td_target_is_clamped():
+    """With gamma 0 the target is reward_scale x reward, clamped to [td_min, td_max]."""
+    env = ToyPointEnv(24, 24)
+    hyper = {"batch_size": 32, "gamma": 0.0, "reward_scale": 3.0, "td_min": 0.5, "td_max": 2.0}
+    agent = make_agent("hacman_pp", env.n_points, hyper, seed=0)
+    batch = filled_buffer(agent, env).sample(32, np.random.default_rng(3), agent.device)
+    assert {0.0, 1.0} <= set(batch.reward.tolist())
+    y = agent.td_target(batch)
+    torch.testing.assert_close(y, (3.0 * batch.reward).clamp(0.5, 2.0))
+
+
+def test_batchnorm_statistics_reach_the_targets_and_acting_uses_eval_mode(agent_env):
+    from policies.networks import PointBatchNorm
+
+    agent, env = agent_env
+    buf = filled_buffer(agent, env)
+    for _ in range(4):
+        agent.update(buf.sample(32, np.random.default_rng(0), agent.device))
+    pairs = [
+        (m, mt)
+        for net, tgt in ((agent.critic, agent.critic_target), (agent.actor, agent.actor_target))
+        for m, mt in zip(net.modules(), tgt.modules(), strict=True)
+        if isinstance(m, PointBatchNorm)
+    ]
+    assert pairs, "the default backbone has BatchNorm layers"
+    for m, mt in pairs:
+        assert not m.training and not mt.training  # eval mode outside an update
+        torch.testing.assert_close(m.running_mean, mt.running_mean)
+    # the statistics did move (the baselines leave their unused propagation levels untouched)
+    assert any(float(m.running_var.sub(1).abs().max()) > 0 for m, _ in pairs)
+
+
+def test_a_trained_agent_is_loaded_with_the_options_it_was_trained_with(tmp_path):
+    from sgmp_bench.train import load_trained
+
+    agent = make_agent("hacman_pp", 48, {"temperature": 0.7, "td_min": -2.0}, seed=0)
+    torch.save(agent.state_dict(), tmp_path / "agent.pt")
+    loaded = load_trained("hacman_pp", tmp_path, 48, {}, seed=0)
+    assert (loaded.hp.temperature, loaded.hp.td_min) == (0.7, -2.0)

@@ -80,6 +80,13 @@ class TaskBase:
     def sample(self, rng: np.random.Generator) -> None:
         """Nothing in the scene varies per episode."""
 
+    def agent_defaults(self) -> dict[str, float]:
+        """Learning options this task sets for the agents, between the agents' own defaults and
+        the suite's `agent_options`: `reward_scale`, the TD-target clamp `td_min`/`td_max` and the
+        softmax `temperature`, from the authors' per-task configurations where they have one
+        (see sgmp_bench.hyper). None here: the paper's defaults."""
+        return {}
+
     def set_object_scale(self, factor: float) -> None:
         """Scale the manipulated object by `factor` from the next scene on (domain
         randomisation). Tasks whose geometry is fixed refuse anything but 1."""

@@ -67,6 +67,10 @@ class DoorTask(TaskBase):
     def episode_length(self) -> int:
         return self.cfg.episode_length
 
+    def agent_defaults(self) -> dict[str, float]:
+        """The authors' robosuite TD-target clamp, [-50, 0]."""
+        return {"td_min": -50.0, "td_max": 0.0}
+
     def _articulation(self) -> ArticulationSpec:
         c = self.cfg
         t = c.thickness

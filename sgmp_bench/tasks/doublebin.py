@@ -106,6 +106,10 @@ class DoubleBinTask(TaskBase):
     def episode_length(self) -> int:
         return self.cfg.episode_length
 
+    def agent_defaults(self) -> dict[str, float]:
+        """The authors' DoubleBin values: TD target in [-20, 0], temperature 0.1."""
+        return {"td_min": -20.0, "td_max": 0.0, "temperature": 0.1}
+
     def scene(self, cameras: tuple[CameraSpec, ...]) -> SceneSpec:
         return SceneSpec(objects=(self.object,), cameras=cameras)
 

@@ -79,6 +79,15 @@ class LiftCubeTask(TaskBase):
     def episode_length(self) -> int:
         return self.cfg.episode_length
 
+    def agent_defaults(self) -> dict[str, float]:
+        """Temperature 1.5 and the TD target clamped to the return's exact range, [-2.25 x
+        episode_length, 0]. The authors' LiftCube is one step long and uses 5, which there only
+        shapes exploration (a one-step target never bootstraps); here, three steps long, the
+        target's softmax(Q / 5) over ~64 points is close to their mean and the critic sank to
+        the value of a random grasp (measured). 1.5 is their StackCube temperature (2 for
+        rewards of up to 3 per step after its 0.2 scale) for LiftCube's 2.25 per step."""
+        return {"temperature": 1.5, "td_min": -self.REWARD_MAX * self.episode_length, "td_max": 0.0}
+
     def scene(self, cameras: tuple[CameraSpec, ...]) -> SceneSpec:
         return SceneSpec(bins=(), objects=(self.object,), cameras=cameras)
 

@@ -106,6 +106,15 @@ class PegInsertionTask(TaskBase):
     def episode_length(self) -> int:
         return self.cfg.episode_length
 
+    def agent_defaults(self) -> dict[str, float]:
+        """The authors' peg-insertion temperature (10); the TD target clamped to the return's
+        range, [-11 x episode_length, 0]."""
+        return {
+            "temperature": 10.0,
+            "td_min": -self.REWARD_MAX * self.episode_length,
+            "td_max": 0.0,
+        }
+
     def fixtures(self) -> tuple[BoxSpec, ...]:
         """The box around the hole: below, above, and the two sides."""
         c, s = self.cfg, self.hole_side

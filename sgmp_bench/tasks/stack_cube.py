@@ -117,6 +117,10 @@ class StackCubeTask(TaskBase):
     def episode_length(self) -> int:
         return self.cfg.episode_length
 
+    def agent_defaults(self) -> dict[str, float]:
+        """The authors' StackCube values: reward x 0.2, TD target in [-20, 0], temperature 2."""
+        return {"reward_scale": 0.2, "td_min": -20.0, "td_max": 0.0, "temperature": 2.0}
+
     def scene(self, cameras: tuple[CameraSpec, ...]) -> SceneSpec:
         return SceneSpec(bins=(), objects=(self.object, self.base), cameras=cameras)
 

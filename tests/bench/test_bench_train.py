@@ -1,6 +1,9 @@
-"""Training-step timings of HACMan++ at batch 64 for the two network sizes (one update =
-TD3 critic step, plus the delayed actor step every fourth update, on a batch of DoubleBin-sized
-observations: `cpu` with 100 + 300 points, `paper` with 400 + 1000 points)."""
+"""Training-step timings at batch 64 (one update = TD3 critic step, plus the delayed actor step
+at each agent's interval, on a batch of random-action transitions).
+
+`cpu` size: the four agents on 64 + 192 points (the learning suites' observation); issue 11's
+targets on one core are HACMan++ <= 50 ms, P-DQN and RAPS <= 35 ms. `paper` size: HACMan++ on
+400 + 1000 points. Run on one core with `make bench` (writes results/bench/latest.json)."""
 
 import numpy as np
 import pytest
@@ -10,15 +13,25 @@ from sgmp_bench.toy import ToyPointEnv
 from sgmp_bench.train import make_agent
 from tests.conftest import filled_buffer
 
-SIZES = {"cpu": (100, 300), "paper": (400, 1000)}
+CASES = [
+    ("hacman_pp", "cpu", (64, 192)),
+    ("pdqn", "cpu", (64, 192)),
+    ("raps", "cpu", (64, 192)),
+    ("hacman_logit", "cpu", (64, 192)),
+    ("hacman_pp", "paper", (400, 1000)),
+]
 
 
-@pytest.mark.parametrize("size", ["cpu", "paper"])
-def test_train_step(benchmark, size):
-    n_obj, n_bg = SIZES[size]
-    env = ToyPointEnv(n_obj, n_bg)
-    agent = make_agent("hacman_pp", env.n_points, {"net": size, "batch_size": 64}, seed=0)
+@pytest.mark.parametrize(
+    ("agent_name", "size", "points"), CASES, ids=[f"{a}-{s}" for a, s, _ in CASES]
+)
+def test_train_step(benchmark, agent_name, size, points):
+    env = ToyPointEnv(*points)
+    agent = make_agent(agent_name, env.n_points, {"net": size, "batch_size": 64}, seed=0)
     buf = filled_buffer(agent, env, n=70, capacity=128)
+    # half the rows grasped, as in a task's replay buffer
+    buf.store["obs_valid"][: buf.size : 2] = np.array([0, 0, 1, 1, 1], bool)
+    buf.store["next_valid"][1 : buf.size : 2] = np.array([0, 0, 1, 1, 1], bool)
     batch = buf.sample(64, np.random.default_rng(0), agent.device)
     rounds = 8 if size == "cpu" else 2
     losses = benchmark.pedantic(agent.update, args=(batch,), rounds=rounds, warmup_rounds=1)

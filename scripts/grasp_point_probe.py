@@ -1,0 +1,110 @@
+"""Can a critic tell good LiftCube grasp points from bad ones? A supervised probe.
+
+Collects `--grasps` random grasps on MuJoCo LiftCube-v0 (a uniformly drawn object point, random
+yaw; 64 + 192 points), labels each by whether the cube is held afterwards, fits HACMan++'s critic
+(backbone + grasp head, `--norm`) to the label by regression for `--updates` steps of batch 32,
+and reports the held-out AUC (last 300 grasps), next to a two-layer MLP on four object-centred
+features of the chosen point (its offset from the object points' centroid and its height).
+A scripted control (the top-face point nearest the centre, then move_delta up) succeeds in
+every episode, a random object point in about half, so the label is a function of the point.
+Usage: python scripts/grasp_point_probe.py [--grasps 1800] [--norm batch] [--updates 2000]
+"""
+
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+
+
+def auc(score: np.ndarray, label: np.ndarray) -> float:
+    pos, neg = score[label > 0.5], score[label < 0.5]
+    return float((pos[:, None] > neg[None]).mean())
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--grasps", type=int, default=1800)
+    ap.add_argument("--norm", default="batch")
+    ap.add_argument("--updates", type=int, default=2000)
+    args = ap.parse_args()
+    import torch
+
+    from policies.common import obs_arrays, to_obs_batch
+    from policies.networks import NET_SIZES
+    from sgmp_bench.env import SgmpEnv
+    from sgmp_bench.train import make_agent
+
+    torch.set_num_threads(1)
+    env = SgmpEnv(
+        "LiftCube-v0", "mujoco", camera_size=128, n_object_points=64, n_background_points=192
+    )
+    rng = np.random.default_rng(1)
+    rows = []
+    for j in range(args.grasps):
+        obs, _ = env.reset(seed=500_000 + j)
+        i = int(rng.choice(np.flatnonzero(obs["mask"] > 0.5)))
+        p = np.zeros(5, np.float32)
+        p[:2] = rng.uniform(-1, 1, 2)
+        nxt, *_ = env.step({"primitive": 1, "point": i, "params": p})
+        rows.append((obs_arrays(obs, NET_SIZES["cpu"]), i, p, float(nxt["valid_primitives"][2])))
+    env.close()
+    n_test = min(300, len(rows) // 4)
+    train, test = rows[:-n_test], rows[-n_test:]
+    print(f"{len(rows)} grasps, held {np.mean([r[3] for r in rows]):.2f}")
+
+    agent = make_agent("hacman_pp", 256, {"norm": args.norm}, seed=0)
+
+    def batch(rs):
+        ob = to_obs_batch({k: np.stack([r[0][k] for r in rs]) for k in rs[0][0]}, agent.device)
+        k = torch.ones(len(rs), dtype=torch.long)
+        i = torch.tensor([r[1] for r in rs])
+        cont = torch.tensor(np.stack([r[2] for r in rs]))
+        return ob, k, i, cont, torch.tensor([r[3] for r in rs])
+
+    opt = torch.optim.Adam(agent.critic.parameters(), lr=3e-4)
+    agent.critic.train()
+    for _ in range(args.updates):
+        ob, k, i, cont, y = batch([train[j] for j in rng.integers(0, len(train), 32)])
+        q1, q2 = agent.q_taken(ob, k, i, cont)
+        loss = ((q1 - y) ** 2).mean() + ((q2 - y) ** 2).mean()
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    agent.critic.eval()
+    with torch.no_grad():
+        scores = {}
+        for name, rs in (("train", train[:300]), ("test", test)):
+            ob, k, i, cont, y = batch(rs)
+            scores[name] = auc(agent.q_taken(ob, k, i, cont)[0].numpy(), y.numpy())
+    print(
+        f"critic (norm {args.norm}): train AUC {scores['train']:.3f}, test AUC {scores['test']:.3f}"
+    )
+
+    def feats(r):
+        pts, m = r[0]["pos"].astype(np.float32), r[0]["is_obj"]
+        return np.r_[pts[r[1]] - pts[m].mean(0), pts[r[1]][2]] * 10
+
+    x = torch.tensor(np.array([feats(r) for r in rows]))
+    y = torch.tensor([r[3] for r in rows], dtype=torch.float32)
+    net = torch.nn.Sequential(
+        torch.nn.Linear(4, 64),
+        torch.nn.ReLU(),
+        torch.nn.Linear(64, 64),
+        torch.nn.ReLU(),
+        torch.nn.Linear(64, 1),
+    )
+    mopt = torch.optim.Adam(net.parameters(), 1e-3)
+    for _ in range(3000):
+        j = rng.integers(0, len(train), 64)
+        loss = ((net(x[j])[:, 0] - y[j]) ** 2).mean()
+        mopt.zero_grad()
+        loss.backward()
+        mopt.step()
+    with torch.no_grad():
+        s = net(x[-n_test:])[:, 0].numpy()
+    print(f"object-centred 4-feature MLP: test AUC {auc(s, y[-n_test:].numpy()):.3f}")
+
+
+if __name__ == "__main__":
+    main()
