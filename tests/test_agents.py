@@ -366,3 +366,19 @@ def test_a_trained_agent_is_loaded_with_the_options_it_was_trained_with(tmp_path
     torch.save(agent.state_dict(), tmp_path / "agent.pt")
     loaded = load_trained("hacman_pp", tmp_path, 48, {}, seed=0)
     assert (loaded.hp.temperature, loaded.hp.td_min) == (0.7, -2.0)
+
+
+def test_cloud_norm_depends_on_its_own_cloud_only():
+    """`norm: cloud` normalises each channel over one cloud's points: zero mean, unit variance,
+    and the same output for a cloud whatever else is in the batch (no batch statistics)."""
+    from policies.networks import CloudNorm
+
+    torch.manual_seed(0)
+    norm = CloudNorm(6)
+    x = torch.randn(3, 40, 8, 6) * 5 + 2
+    y = norm(x)
+    torch.testing.assert_close(y.mean((1, 2)), torch.zeros(3, 6), atol=1e-5, rtol=0)
+    torch.testing.assert_close(y.var((1, 2), unbiased=False), torch.ones(3, 6), atol=1e-3, rtol=0)
+    torch.testing.assert_close(norm(x[:1]), y[:1])
+    agent = make_agent("hacman_pp", 48, {"norm": "cloud"}, seed=0)
+    assert any(isinstance(m, CloudNorm) for m in agent.critic.modules())
