@@ -37,6 +37,11 @@ from sgmp_bench.primitives import PARAM_DIM
 A_DIM = K * PARAM_DIM + K  # all primitives' parameters, then K logits (all in (-1, 1))
 A_MASK = np.concatenate([PARAM_MASK.reshape(-1), np.ones(K)])  # unused parameters held at 0
 LOGIT_SCALE = 3.0
+# the primitives of each grounding (a mask over K) and the first of them, whose points they share
+_GROUNDING_GROUPS = tuple(
+    (torch.as_tensor(GROUNDING == g), int(np.flatnonzero(GROUNDING == g)[0]))
+    for g in dict.fromkeys(GROUNDING)
+)
 
 
 class PointActor(nn.Module):
@@ -98,11 +103,10 @@ class HacmanLogit(TD3Agent):
         # only the selectable points of each row (object points when nothing is held, the
         # background and point 0 when something is): the rest is masked below
         slices = grounded_slices(n_object_points(ob), n)
-        for g in ("object", "background", "none"):
-            ks = torch.as_tensor(GROUNDING == g)
+        for ks, first in _GROUNDING_GROUPS:
             rows = torch.nonzero(ob.valid[:, ks].any(1)).flatten()
             if len(rows):
-                sl = slices[int(np.flatnonzero(GROUNDING == g)[0])]
+                sl = slices[first]
                 a = self.smoothed(actor.act(fa[rows, sl]), self.mask)
                 f = fc[rows, sl]
                 q[rows, sl] = torch.minimum(critic.q(f, a, 0), critic.q(f, a, 1))

@@ -117,7 +117,12 @@ class HacmanPP(TD3Agent):
         """Q (B, N, K) (the minimum over `twins`) and the actor's parameters (B, N, K, 5), both
         computed only on each primitive's grounded points; zero elsewhere (every caller masks
         those entries). `smooth` adds target-policy smoothing noise to the parameters."""
-        fa, fc = actor.features(ob), critic.features(ob)
+        return self._grounded(
+            actor, critic, ob, actor.features(ob), critic.features(ob), smooth, twins
+        )
+
+    def _grounded(self, actor, critic, ob, fa, fc, smooth: bool, twins):
+        """`grounded_q` from given actor and critic features (B, N, D)."""
         b, n, _ = fa.shape
         q = fa.new_zeros(b, n, K)
         params = fa.new_zeros(b, n, K, PARAM_DIM)
@@ -156,13 +161,9 @@ class HacmanPP(TD3Agent):
             fa = self.actor.features(ob)[rows, b.i]  # (B, D)
             a = torch.stack([self.actor.head(k, fa) for k in range(K)], 1)[rows, b.k]
             return self.critic.q_all(0, fc, a).gather(1, b.k[:, None])[:, 0]
-        fa = self.actor.features(ob)
         with torch.no_grad():
             fc = self.critic.features(ob)
-        n = fa.shape[1]
-        q = fa.new_zeros(fa.shape[0], n, K)
-        for k, sl in enumerate(grounded_slices(n_object_points(ob), n)):
-            q[:, sl, k] = self.critic.q(0, k, fc[:, sl], self.actor.head(k, fa[:, sl]))
+        q, _ = self._grounded(self.actor, self.critic, ob, self.actor.features(ob), fc, False, (0,))
         mask = pair_mask(ob)
         if self.hp.actor_weighting == "policy":
             return masked_softmax_expectation(

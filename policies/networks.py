@@ -14,7 +14,8 @@ heads of [128, 128, 128], as in the authors' code) and `cpu` (8 neighbours, narr
 As in the authors' code, each cloud is mean-centred and scaled to unit max-abs before the
 backbone, positions are not a per-point input feature (set abstraction sees each neighbour's
 offset from its centroid, the global level the centroids' normalised positions), and every
-backbone layer is Linear -> BatchNorm -> ReLU (`norm="batch"`; "none" leaves BatchNorm out).
+backbone layer is Linear -> BatchNorm -> ReLU (`norm="batch"`; "cloud" normalises each cloud on
+its own in the set-abstraction levels only, "none" leaves normalisation out).
 BatchNorm normalises each channel over batch x points, so per-point features differ between
 points at a scale the heads can use; LayerNorm, which normalises over channels, does not.
 The agents put their networks in train mode only inside an update and copy the running
@@ -102,7 +103,7 @@ def mlp(
     sizes: tuple[int, ...] | list[int], last_act: bool = True, norm: str = "none"
 ) -> nn.Sequential:
     """Linear layers with ReLU between them (after the last too when `last_act`); with
-    norm="batch" a BatchNorm before every ReLU."""
+    norm="batch" (or "cloud") a BatchNorm (a CloudNorm) before every ReLU."""
     if norm not in NORMS:
         raise ValueError(f"unknown norm {norm!r}; have {NORMS}")
     layers: list[nn.Module] = []
@@ -255,10 +256,10 @@ def normalise_cloud(pos: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
 class PointNet2(nn.Module):
     """PointNet++ with per-point (segmentation) and global (classification) outputs.
 
-    forward(pos (B, N, 3) in metres, feats (B, N, F), geom, per_point) -> (per_point (B, N, D)
-    or None, global (B, G)). The `vectors` channels of feats (the goal flow) are divided by the
-    cloud's scale like the positions. With per_point=False the feature-propagation levels are
-    skipped (the baselines that use the global feature only).
+    forward(pos (B, N, 3) in metres, feats (B, N, F), geom) -> (per_point (B, N, D), global
+    (B, G)). The `vectors` channels of feats (the goal flow) are divided by the cloud's scale
+    like the positions. Built with per_point=False (the baselines that use the global feature
+    only) it has no feature-propagation levels and returns (None, global).
     """
 
     def __init__(
@@ -287,7 +288,7 @@ class PointNet2(nn.Module):
             self.fp2 = mlp((f3[-1] + c1, *f2), norm=top)
             self.fp1 = mlp((f2[-1] + in_feats, *f1), norm=top)
 
-    def forward(self, pos: torch.Tensor, feats: torch.Tensor, geom: Geometry, per_point=True):
+    def forward(self, pos: torch.Tensor, feats: torch.Tensor, geom: Geometry):
         pos, scale = normalise_cloud(pos)
         if self.vectors is not None:  # displacements scale with the cloud
             feats = feats.clone()
@@ -301,10 +302,8 @@ class PointNet2(nn.Module):
         g2 = torch.cat([g2[..., :3] - c2[:, :, None], g2[..., 3:]], -1)
         f2 = self.sa2(g2).amax(dim=2)  # (B, S2, C2)
         glob = self.glob(torch.cat([c2, f2], -1)).amax(dim=1)  # (B, G)
-        if not per_point:
-            return None, glob
         if not self.per_point:
-            raise ValueError("this PointNet2 was built with per_point=False (global feature only)")
+            return None, glob
         up3 = self.fp3(torch.cat([glob[:, None].expand(-1, f2.shape[1], -1), f2], -1))
         interp2 = _interpolate(up3, geom["nn21"], geom["w21"])
         up2 = self.fp2(torch.cat([interp2, f1], -1))

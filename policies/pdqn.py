@@ -44,7 +44,7 @@ class GlobalActor(nn.Module):
         self.squash = Squash(torch.tensor(mask, dtype=torch.float32), yaw_at)
 
     def forward(self, ob):
-        g = self.backbone(ob.pos, ob.feats, ob.geom, per_point=False)[1]
+        g = self.backbone(ob.pos, ob.feats, ob.geom)[1]
         return self.squash(self.head(g))
 
 
@@ -59,7 +59,7 @@ class GlobalCritic(nn.Module):
         )
 
     def features(self, ob):
-        return self.backbone(ob.pos, ob.feats, ob.geom, per_point=False)[1]
+        return self.backbone(ob.pos, ob.feats, ob.geom)[1]
 
     def q(self, g, a, twin: int):
         return self.heads[twin](torch.cat([g, a], -1))
