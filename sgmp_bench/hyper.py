@@ -36,7 +36,9 @@ class Hyper:
     # transition (the authors' code); "mean" over every admissible pair; "policy": over every
     # admissible pair weighted by the acting policy's softmax
     actor_weighting: str = "replayed"
-    norm: str = "batch"  # backbone normalisation: "batch" (the authors' BatchNorm) or "none"
+    # backbone normalisation: "batch" (the authors' BatchNorm), "cloud" (per cloud, in the
+    # set-abstraction levels only) or "none"
+    norm: str = "batch"
     net: str = "cpu"  # a key of policies.networks.NET_SIZES: "cpu" or "paper"
     bf16: bool = False
 

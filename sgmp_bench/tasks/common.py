@@ -31,6 +31,16 @@ def check_positive(**values: float) -> None:
             raise ValueError(f"{k} must be a positive number, got {v!r}")
 
 
+# the authors' TD-target clamp for their robosuite tasks (PickPlace, Door): [-50, 0]
+ROBOSUITE_TD_CLAMP = {"td_min": -50.0, "td_max": 0.0}
+
+
+def return_range_clamp(reward_max: float, episode_length: int) -> dict[str, float]:
+    """The TD-target clamp at a return's exact range, [-reward_max x episode_length, 0], for a
+    task whose reward per step lies in [-reward_max, 0]."""
+    return {"td_min": -reward_max * episode_length, "td_max": 0.0}
+
+
 def check_episode_length(n: int) -> None:
     if not isinstance(n, int) or isinstance(n, bool) or n < 1:
         raise ValueError(f"episode_length must be an integer >= 1, got {n!r}")

@@ -29,7 +29,7 @@ from sgmp_bench.spec import (
     SceneSpec,
 )
 from sgmp_bench.tasks.base import Outcome, Pose, TaskBase, object_pose
-from sgmp_bench.tasks.common import check_episode_length
+from sgmp_bench.tasks.common import ROBOSUITE_TD_CLAMP, check_episode_length
 
 
 @dataclass(frozen=True)
@@ -69,7 +69,7 @@ class DoorTask(TaskBase):
 
     def agent_defaults(self) -> dict[str, float]:
         """The authors' robosuite TD-target clamp, [-50, 0]."""
-        return {"td_min": -50.0, "td_max": 0.0}
+        return dict(ROBOSUITE_TD_CLAMP)
 
     def _articulation(self) -> ArticulationSpec:
         c = self.cfg

@@ -30,6 +30,7 @@ from sgmp_bench.tasks.common import (
     check_positive,
     cube,
     place_resting,
+    return_range_clamp,
     tanh_reward,
     tcp_distance,
 )
@@ -86,7 +87,7 @@ class LiftCubeTask(TaskBase):
         target's softmax(Q / 5) over ~64 points is close to their mean and the critic sank to
         the value of a random grasp (measured). 1.5 is their StackCube temperature (2 for
         rewards of up to 3 per step after its 0.2 scale) for LiftCube's 2.25 per step."""
-        return {"temperature": 1.5, "td_min": -self.REWARD_MAX * self.episode_length, "td_max": 0.0}
+        return {"temperature": 1.5, **return_range_clamp(self.REWARD_MAX, self.episode_length)}
 
     def scene(self, cameras: tuple[CameraSpec, ...]) -> SceneSpec:
         return SceneSpec(bins=(), objects=(self.object,), cameras=cameras)

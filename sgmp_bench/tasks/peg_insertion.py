@@ -37,6 +37,7 @@ from sgmp_bench.tasks.common import (
     check_episode_length,
     check_positive,
     place_resting,
+    return_range_clamp,
     tanh_reward,
     tcp_distance,
 )
@@ -109,11 +110,7 @@ class PegInsertionTask(TaskBase):
     def agent_defaults(self) -> dict[str, float]:
         """The authors' peg-insertion temperature (10); the TD target clamped to the return's
         range, [-11 x episode_length, 0]."""
-        return {
-            "temperature": 10.0,
-            "td_min": -self.REWARD_MAX * self.episode_length,
-            "td_max": 0.0,
-        }
+        return {"temperature": 10.0, **return_range_clamp(self.REWARD_MAX, self.episode_length)}
 
     def fixtures(self) -> tuple[BoxSpec, ...]:
         """The box around the hole: below, above, and the two sides."""

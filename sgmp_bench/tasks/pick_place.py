@@ -44,6 +44,7 @@ from sgmp_bench.spec import (
 )
 from sgmp_bench.tasks.base import Outcome, Pose, TaskBase, object_pose
 from sgmp_bench.tasks.common import (
+    ROBOSUITE_TD_CLAMP,
     check_episode_length,
     check_positive,
     place_resting,
@@ -129,7 +130,7 @@ class PickPlaceTask(TaskBase):
 
     def agent_defaults(self) -> dict[str, float]:
         """The authors' robosuite TD-target clamp, [-50, 0]."""
-        return {"td_min": -50.0, "td_max": 0.0}
+        return dict(ROBOSUITE_TD_CLAMP)
 
     @property
     def target(self) -> int:
