@@ -71,7 +71,7 @@ class Batch(NamedTuple):
 def obs_arrays(obs: dict[str, np.ndarray], cfg: NetConfig) -> dict[str, np.ndarray]:
     """The compact stored form of one observation, geometry included."""
     pos = torch.as_tensor(obs["points"], dtype=torch.float32)[None]
-    geom = compute_geometry(pos, cfg)
+    geom = compute_geometry(pos, cfg, torch.as_tensor(obs["mask"] > 0.5)[None])
     out = {
         "pos": obs["points"].astype(np.float16),
         "feats": np.concatenate([obs["mask"][:, None], obs["goal_flow"]], 1).astype(np.float16),

@@ -152,21 +152,59 @@ class Squash(nn.Module):
 
 
 # ---- geometry (positions only, computed once per observation) ---------------------------------
-def farthest_point_sample(pos: torch.Tensor, n: int) -> torch.Tensor:
+def farthest_point_sample(
+    pos: torch.Tensor, n: int, member: torch.Tensor | None = None
+) -> torch.Tensor:
     """(B, N, 3) -> (B, n) indices, starting at the point farthest from the cloud's mean
     (deterministic, and not tied to an index: starting at point 0, the first object point,
-    made that one point a centroid at every level, and the critic map preferred it)."""
+    made that one point a centroid at every level, and the critic map preferred it).
+    With `member` (B, N) bool, only member points are sampled (each row needs >= 1; rows with
+    fewer than n members repeat points once the members are used up)."""
     b, npts, _ = pos.shape
     idx = torch.zeros(b, n, dtype=torch.long)
     dist = torch.full((b, npts), float("inf"))
-    far = ((pos - pos.mean(1, keepdim=True)) ** 2).sum(-1).argmax(-1)
+    if member is not None:
+        dist = dist.masked_fill(~member, -1.0)
+        w = member[..., None].float()
+        mean = (pos * w).sum(1, keepdim=True) / w.sum(1, keepdim=True).clamp(min=1.0)
+        far = (((pos - mean) ** 2).sum(-1) - 1e9 * (~member)).argmax(-1)
+    else:
+        far = ((pos - pos.mean(1, keepdim=True)) ** 2).sum(-1).argmax(-1)
     ar = torch.arange(b)
     for i in range(n):
         idx[:, i] = far
         d = ((pos - pos[ar, far][:, None]) ** 2).sum(-1)
-        dist = torch.minimum(dist, d)
+        dist = torch.where(dist < 0, dist, torch.minimum(dist, d))
         far = dist.argmax(-1)
     return idx
+
+
+def split_sample(pos: torch.Tensor, n: int, is_obj: torch.Tensor | None) -> torch.Tensor:
+    """n centroid indices (B, n) of a cloud (B, N, 3): plain farthest-point sampling without a
+    segmentation; with `is_obj` (B, N), farthest-point sampling within the object and within the
+    background separately, each getting its share of the n (at least one centroid for an object
+    that has points), object centroids first.
+
+    Why: on one metric cloud a 4 cm cube among a 0.8 m table got 1 of 64 set-abstraction
+    centroids (measured on LiftCube, 64 + 192 points), so all its points interpolated the same
+    features and the critic map could not tell one grasp point from another. Sampling each part
+    at the same ratio keeps the object as finely described as the observation has it."""
+    if is_obj is None:
+        return farthest_point_sample(pos, n)
+    rows = []
+    for b in range(pos.shape[0]):
+        m = is_obj[b]
+        n_obj = int(m.sum())
+        if n_obj in (0, pos.shape[1]):
+            rows.append(farthest_point_sample(pos[b : b + 1], n)[0])
+            continue
+        k_obj = min(n - 1, n_obj, max(1, int(round(n * n_obj / pos.shape[1]))))
+        parts = [
+            farthest_point_sample(pos[b : b + 1], k_obj, m[None])[0],
+            farthest_point_sample(pos[b : b + 1], n - k_obj, ~m[None])[0],
+        ]
+        rows.append(torch.cat(parts))
+    return torch.stack(rows)
 
 
 def ball_query(pos: torch.Tensor, centres: torch.Tensor, radius: float, k: int) -> torch.Tensor:
@@ -193,16 +231,21 @@ GEOMETRY_KEYS = ("fps1", "group1", "fps2", "group2", "nn21", "w21", "nn10", "w10
 
 
 @torch.no_grad()
-def compute_geometry(pos: torch.Tensor, cfg: NetConfig) -> Geometry:
-    """Sampling, grouping and interpolation indices for positions (B, N, 3)."""
+def compute_geometry(
+    pos: torch.Tensor, cfg: NetConfig, is_obj: torch.Tensor | None = None
+) -> Geometry:
+    """Sampling, grouping and interpolation indices for positions (B, N, 3); with the object
+    mask `is_obj` (B, N) the centroids are drawn from object and background separately
+    (`split_sample`)."""
     pos = pos.float()
     n0 = pos.shape[1]
     s1 = max(1, int(round(cfg.sa[0].ratio * n0)))
     s2 = max(1, int(round(cfg.sa[1].ratio * s1)))
-    fps1 = farthest_point_sample(pos, s1)
+    fps1 = split_sample(pos, s1, is_obj)
     c1 = torch.gather(pos, 1, fps1[..., None].expand(-1, -1, 3))
     group1 = ball_query(pos, c1, cfg.sa[0].radius, cfg.sa[0].k)
-    fps2 = farthest_point_sample(c1, s2)
+    obj1 = None if is_obj is None else torch.gather(is_obj, 1, fps1)
+    fps2 = split_sample(c1, s2, obj1)
     c2 = torch.gather(c1, 1, fps2[..., None].expand(-1, -1, 3))
     group2 = ball_query(c1, c2, cfg.sa[1].radius, cfg.sa[1].k)
     nn21, w21 = three_nn(c1, c2)

@@ -8,13 +8,16 @@ features of the chosen point (its offset from the object points' centroid and it
 A scripted control (the top-face point nearest the centre, then move_delta up) succeeds in
 every episode, a random object point in about half, so the label is a function of the point.
 Usage: python scripts/grasp_point_probe.py [--grasps 1800] [--norm batch] [--updates 2000]
+       [--cache grasps.npz]
 """
 
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
 import numpy as np
+from lift_diagnostic import good_points  # scripts/ is on the path when run as a script
 
 
 def auc(score: np.ndarray, label: np.ndarray) -> float:
@@ -27,6 +30,10 @@ def main() -> None:
     ap.add_argument("--grasps", type=int, default=1800)
     ap.add_argument("--norm", default="batch")
     ap.add_argument("--updates", type=int, default=2000)
+    ap.add_argument(
+        "--n-background", type=int, default=None, help="keep only this many background points"
+    )
+    ap.add_argument("--cache", help="npz of collected grasps: read if it exists, else written")
     args = ap.parse_args()
     import torch
 
@@ -36,19 +43,44 @@ def main() -> None:
     from sgmp_bench.train import make_agent
 
     torch.set_num_threads(1)
-    env = SgmpEnv(
-        "LiftCube-v0", "mujoco", camera_size=128, n_object_points=64, n_background_points=192
-    )
     rng = np.random.default_rng(1)
-    rows = []
-    for j in range(args.grasps):
-        obs, _ = env.reset(seed=500_000 + j)
-        i = int(rng.choice(np.flatnonzero(obs["mask"] > 0.5)))
-        p = np.zeros(5, np.float32)
-        p[:2] = rng.uniform(-1, 1, 2)
-        nxt, *_ = env.step({"primitive": 1, "point": i, "params": p})
-        rows.append((obs_arrays(obs, NET_SIZES["cpu"]), i, p, float(nxt["valid_primitives"][2])))
-    env.close()
+    keys = ("points", "mask", "goal_flow", "valid_primitives")
+    if args.cache and Path(args.cache).exists():
+        with np.load(args.cache) as f:  # each f[k] decompresses the whole array: once
+            z = {k: f[k] for k in f.files}
+        raw = [
+            ({k: z[k][j] for k in keys}, int(z["point"][j]), z["params"][j], float(z["held"][j]))
+            for j in range(len(z["held"]))
+        ]
+    else:
+        env = SgmpEnv(
+            "LiftCube-v0", "mujoco", camera_size=128, n_object_points=64, n_background_points=192
+        )
+        raw = []
+        for j in range(args.grasps):
+            obs, _ = env.reset(seed=500_000 + j)
+            i = int(rng.choice(np.flatnonzero(obs["mask"] > 0.5)))
+            p = np.zeros(5, np.float32)
+            p[:2] = rng.uniform(-1, 1, 2)
+            nxt, *_ = env.step({"primitive": 1, "point": i, "params": p})
+            raw.append(({k: obs[k] for k in keys}, i, p, float(nxt["valid_primitives"][2])))
+        env.close()
+        if args.cache:
+            np.savez_compressed(
+                args.cache,
+                **{k: np.stack([r[0][k] for r in raw]) for k in keys},
+                point=np.array([r[1] for r in raw]),
+                params=np.stack([r[2] for r in raw]),
+                held=np.array([r[3] for r in raw]),
+            )
+    if args.n_background is not None:  # points are object first, then background
+        for r in raw:
+            n_obj = int((r[0]["mask"] > 0.5).sum())
+            assert r[1] < n_obj and (r[0]["mask"][:n_obj] > 0.5).all()
+            keep = n_obj + args.n_background
+            for k in ("points", "mask", "goal_flow"):
+                r[0][k] = r[0][k][:keep]
+    rows = [(obs_arrays(o, NET_SIZES["cpu"]), i, p, y) for o, i, p, y in raw]
     n_test = min(300, len(rows) // 4)
     train, test = rows[:-n_test], rows[-n_test:]
     print(f"{len(rows)} grasps, held {np.mean([r[3] for r in rows]):.2f}")
@@ -77,8 +109,26 @@ def main() -> None:
         for name, rs in (("train", train[:300]), ("test", test)):
             ob, k, i, cont, y = batch(rs)
             scores[name] = auc(agent.q_taken(ob, k, i, cont)[0].numpy(), y.numpy())
+        # the policy's question: is the critic's best object point a good one?
+        good, chance = [], []
+        for r in test:
+            pts, m = r[0]["pos"].astype(np.float32), r[0]["is_obj"]
+            obj = np.flatnonzero(m)
+            n = len(obj)
+            ob = to_obs_batch({k: np.repeat(v[None], n, 0) for k, v in r[0].items()}, agent.device)
+            q = agent.q_taken(
+                ob,
+                torch.ones(n, dtype=torch.long),
+                torch.tensor(obj),
+                torch.tensor(np.repeat(r[2][None], n, 0)),
+            )[0].numpy()
+            ok = good_points(pts, m)
+            good.append(bool(ok[obj[int(q.argmax())]]))
+            chance.append(ok[obj].mean())
     print(
         f"critic (norm {args.norm}): train AUC {scores['train']:.3f}, test AUC {scores['test']:.3f}"
+        f", best point good in {np.mean(good):.2f} of test clouds (a random object point"
+        f" {np.mean(chance):.2f})"
     )
 
     def feats(r):

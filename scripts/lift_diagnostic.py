@@ -1,6 +1,6 @@
 """Where a trained agent's LiftCube episodes fail: per held-out episode, the cube's yaw, the
 first grasp's yaw relative to the cube's faces (0-45 degrees, 0 = square to a face), whether it
-held, and the outcome. Usage:
+held, whether its point was a good one (top face, near the centre), and the outcome. Usage:
 python scripts/lift_diagnostic.py RUN_DIR/train/hacman_pp/seed0 SUITE.yaml [--episodes 40]"""
 
 from __future__ import annotations
@@ -21,6 +21,15 @@ def face_offset(grasp_yaw: float, cube_yaw: float) -> float:
     """Degrees between the grasp's closing axis and the nearest cube face normal (0-45)."""
     d = math.degrees(grasp_yaw - cube_yaw) % 90.0
     return min(d, 90.0 - d)
+
+
+def good_points(pts: np.ndarray, is_obj: np.ndarray) -> np.ndarray:
+    """Points on the cube's top face within 1.5 cm (horizontally) of the object's centre: in the
+    collected grasps every such grasp held the cube (150 of 150), against 0.55-0.66 elsewhere."""
+    obj = pts[is_obj]
+    top = pts[:, 2] > obj[:, 2].max() - 0.008
+    near = np.linalg.norm(pts[:, :2] - obj[:, :2].mean(0), axis=1) < 0.015
+    return is_obj & top & near
 
 
 def main() -> None:
@@ -51,6 +60,9 @@ def main() -> None:
             k = action["primitive"]
             rec = {"primitive": PRIMITIVE_NAMES[k], "point": action["point"]}
             if PRIMITIVE_NAMES[k] == "grasp":
+                good = good_points(obs["points"], obs["mask"] > 0.5)
+                rec["good_point"] = bool(good[action["point"]])
+                rec["good_share"] = float(good.sum() / max(1, (obs["mask"] > 0.5).sum()))
                 y = yaw_from_params(*action["params"][:2])
                 rec["face_offset_deg"] = round(face_offset(y, cube_yaw), 1)
             obs, _, term, trunc, info = env.step(action)
@@ -80,6 +92,13 @@ def main() -> None:
         key = " ".join(s["primitive"] for s in r["steps"])
         seq[key] = seq.get(key, 0) + 1
     print("primitive sequences:", seq)
+    if grasps:
+        good = np.mean([s["good_point"] for s in grasps])
+        share = np.mean([s["good_share"] for s in grasps])
+        print(
+            f"grasps at a top-face point near the centre: {good:.2f}"
+            f" (such points are {share:.2f} of the object's)"
+        )
 
 
 if __name__ == "__main__":

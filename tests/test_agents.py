@@ -382,3 +382,33 @@ def test_cloud_norm_depends_on_its_own_cloud_only():
     torch.testing.assert_close(norm(x[:1]), y[:1])
     agent = make_agent("hacman_pp", 48, {"norm": "cloud"}, seed=0)
     assert any(isinstance(m, CloudNorm) for m in agent.critic.modules())
+
+
+def test_set_abstraction_samples_a_small_object_as_finely_as_its_points():
+    """A 4 cm cube among a 0.8 m table (LiftCube's 64 + 192 points): one metric farthest-point
+    sampling gave the cube 1 of 64 centroids, so every cube point interpolated the same features.
+    With the mask, object and background are sampled apart at the same ratio."""
+    from policies.networks import NET_SIZES, compute_geometry
+
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        n_obj = int(rng.integers(20, 100))
+        cube = rng.uniform(-0.02, 0.02, (n_obj, 3)) + [rng.uniform(-0.3, 0.3), 0.0, 0.02]
+        table = np.c_[rng.uniform(-0.4, 0.4, (256 - n_obj, 2)), np.zeros(256 - n_obj)]
+        pos = torch.tensor(np.r_[cube, table], dtype=torch.float32)[None]
+        is_obj = torch.zeros(1, 256, dtype=torch.bool)
+        is_obj[0, :n_obj] = True
+        cfg = NET_SIZES["cpu"]
+        plain = compute_geometry(pos, cfg)
+        split = compute_geometry(pos, cfg, is_obj)
+        n1 = split["fps1"].shape[1]
+        assert plain["fps1"].shape == split["fps1"].shape
+        assert int(is_obj[0, plain["fps1"][0]].sum()) <= 3  # the defect
+        on_obj = is_obj[0, split["fps1"][0]]
+        assert abs(int(on_obj.sum()) - round(n1 * n_obj / 256)) <= 1
+        assert len(set(split["fps1"][0].tolist())) == n1  # no centroid twice
+        assert int(on_obj[split["fps2"][0]].sum()) >= 1
+        # cube points interpolate mostly from cube centroids, and not all from the same three
+        nn = split["nn10"][0, :n_obj]
+        assert float(on_obj[nn].float().mean()) > 0.8
+        assert len({tuple(sorted(r)) for r in nn.tolist()}) >= n1 * n_obj // 256
