@@ -1,0 +1,20 @@
+name: probe-lift-split
+task: LiftCube-v0
+observation: {camera_size: 128, n_object_points: 64, n_background_points: 192}
+backends: [mujoco]
+policies: [hacman_pp]
+agent_options:
+  hacman_pp: {lr: 0.0003, batch_size: 32}
+episodes: 20
+seed: 0
+train:
+  backend: mujoco
+  steps: 5000
+  random_steps: 1000
+  updates_per_step: 1.0
+  eval_every: 1000
+  eval_episodes: 20
+  checkpoint_every: 1000
+  seeds: [0, 1]
+  torch_threads: 1
+  workers: 2
