@@ -9,6 +9,9 @@ pad on each finger (a link of its own, so contacts name the pad).
 
 from __future__ import annotations
 
+import contextlib
+import os
+import sys
 import weakref
 
 import numpy as np
@@ -57,6 +60,21 @@ def _remove_state(client_ref, state_id: int) -> None:
         client.removeState(state_id)
 
 
+@contextlib.contextmanager
+def _quiet_stdout():
+    """File descriptor 1 sent to /dev/null: PyBullet's C code prints an "argv[0]=" line on every
+    connect, which Python's sys.stdout cannot catch."""
+    sys.stdout.flush()
+    saved = os.dup(1)
+    try:
+        with open(os.devnull, "w") as null:
+            os.dup2(null.fileno(), 1)
+        yield
+    finally:
+        os.dup2(saved, 1)
+        os.close(saved)
+
+
 class PybulletBackend:
     """The Backend protocol on PyBullet 3.2.x."""
 
@@ -64,7 +82,8 @@ class PybulletBackend:
 
     def __init__(self, scene: SceneSpec):
         self.scene = scene
-        self.p = bullet_client.BulletClient(connection_mode=pb.DIRECT)
+        with _quiet_stdout():
+            self.p = bullet_client.BulletClient(connection_mode=pb.DIRECT)
         ph = scene.physics
         p = self.p
         p.setGravity(*ph.gravity)

@@ -1,4 +1,10 @@
-"""Command line: `python -m sgmp_bench {run,validate,list} ...`."""
+"""Command line: `sgmp-bench COMMAND ...` (the console script; `python -m sgmp_bench` is the same).
+
+Commands: `run` (a suite: train its agents, evaluate its policies on its backends), `transfer`
+(train on each training backend, score on every backend), `report` (HTML + Markdown of a run
+folder), `validate` (check a suite and print it resolved), `parity` (the cross-backend parity
+report) and `list` (the registered backends, tasks and policies). Bad input exits 2 with a message.
+"""
 
 from __future__ import annotations
 
@@ -102,16 +108,20 @@ def _cmd_parity(args) -> int:
 
 
 def _cmd_list(args) -> int:
-    for kind in ("backend", "task", "policy"):
-        print(f"{kind}s: {', '.join(registry.names(kind))}")
+    for kind, plural in (("backend", "backends"), ("task", "tasks"), ("policy", "policies")):
+        print(f"{plural}: {', '.join(registry.names(kind))}")
     return 0
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from sgmp_bench import __version__
+
     p = argparse.ArgumentParser(
-        prog="python -m sgmp_bench",
-        description="Cross-simulator benchmark for spatially-grounded motion primitives.",
+        prog="sgmp-bench",
+        description="Cross-simulator benchmark for spatially-grounded motion primitives "
+        "(`python -m sgmp_bench` is the same command).",
     )
+    p.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
     run = sub.add_parser("run", help="run a suite: evaluate its policies on its backends")
     run.add_argument("suite", nargs="?", help="a suite YAML file, e.g. suites/doublebin.yaml")
@@ -137,7 +147,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="output folder (default results/<suite>/<timestamp>/); "
         "rerunning into it skips finished training trials",
     )
-    tra.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    tra.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a suite key, e.g. --set episodes=5 (repeatable)",
+    )
     tra.add_argument("--quiet", action="store_true", help="no progress bars")
     tra.set_defaults(func=_cmd_transfer)
     rep = sub.add_parser("report", help="write an HTML + Markdown report of a run folder")
@@ -146,13 +162,29 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--no-gifs", action="store_true", help="skip the rollout GIFs")
     rep.set_defaults(func=_cmd_report)
     val = sub.add_parser("validate", help="check a suite file and print it resolved")
-    val.add_argument("suite")
-    val.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    val.add_argument("suite", help="a suite YAML file")
+    val.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a suite key, e.g. --set episodes=5 (repeatable)",
+    )
     val.set_defaults(func=_cmd_validate)
     par = sub.add_parser("parity", help="measure cross-backend parity and write a report")
     par.add_argument("--out", default="results/parity", help="output folder (default %(default)s)")
-    par.add_argument("--backends", nargs="+", default=["mujoco", "pybullet", "sapien"])
-    par.add_argument("--grasp-tries", type=int, default=100)
+    par.add_argument(
+        "--backends",
+        nargs="+",
+        default=["mujoco", "pybullet", "sapien"],
+        help="engines to measure (default: %(default)s)",
+    )
+    par.add_argument(
+        "--grasp-tries",
+        type=int,
+        default=100,
+        help="grasps per engine for the grasp-success rate (default %(default)s)",
+    )
     par.set_defaults(func=_cmd_parity)
     lst = sub.add_parser("list", help="list the registered backends, tasks and policies")
     lst.set_defaults(func=_cmd_list)
