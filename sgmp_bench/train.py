@@ -18,6 +18,7 @@ import sys
 import time
 from collections import Counter
 from collections.abc import Callable
+from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
@@ -165,6 +166,14 @@ def train_agent(
         buffer.load(buf_path)
     curve = _read_curve(curve_path, upto=step)
     writer = SummaryWriter(str(run_dir / "tb"), purge_step=step if step else None)
+    if not step:  # the resolved configuration, once per run
+        config = {
+            "agent": agent_name,
+            "seed": seed,
+            "hyper": asdict(agent.hp),
+            "train": asdict(cfg),
+        }
+        writer.add_text("config", "```\n" + json.dumps(config, indent=2, default=str) + "\n```", 0)
     eval_env = None
     stop = {"signal": None}
     previous = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
@@ -228,6 +237,8 @@ def train_agent(
                 ep.update(steps=step - ep["start_step"], success=bool(info["success"]))
                 ep_log.write(json.dumps(ep) + "\n")
                 ep_log.flush()
+                writer.add_scalar("train/episode_return", ep["return"], step)
+                writer.add_scalar("train/episode_success", float(ep["success"]), step)
                 obs = None
                 episodes += 1
             if step >= cfg.random_steps and buffer.size >= agent.hp.batch_size:

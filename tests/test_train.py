@@ -128,3 +128,24 @@ def test_truncation_option_sets_the_stored_done_flag(tmp_path, one_thread, trunc
     with np.load(tmp_path / "buffer.npz") as buf:
         done = buf["done"][: int(buf["size"])]
     assert len(done) == 12 and np.all(done == expected)
+
+
+def test_tensorboard_gets_training_episodes_and_the_configuration(tmp_path, one_thread):
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    cfg = TrainOptions(
+        steps=40, random_steps=10, eval_every=40, eval_episodes=2, checkpoint_every=40
+    )
+    train_agent(
+        "hacman_pp", lambda: ToyPointEnv(8, 8), cfg, tmp_path, TOY_HYPER, seed=0, progress=False
+    )
+    acc = EventAccumulator(str(tmp_path / "tb"))
+    acc.Reload()
+    tags = acc.Tags()
+    returns = acc.Scalars("train/episode_return")
+    assert len(returns) == 40  # the toy is one step long: one episode per step
+    assert {e.value for e in acc.Scalars("train/episode_success")} <= {0.0, 1.0}
+    assert "eval/success_rate" in tags["scalars"]
+    (text,) = acc.Tensors("config/text_summary")
+    config = text.tensor_proto.string_val[0].decode()
+    assert '"lr": 0.001' in config and '"steps": 40' in config and '"norm": "none"' in config
