@@ -7,16 +7,11 @@ from __future__ import annotations
 
 import gymnasium
 
+from sgmp_bench import registry  # plain dicts of names; imports nothing further
+
 __version__ = "0.1.0"
 
-TASK_IDS = (
-    "DoubleBin-v0",
-    "LiftCube-v0",
-    "StackCube-v0",
-    "PegInsertion-v0",
-    "PickPlace-v0",
-    "Door-v0",
-)
+TASK_IDS = tuple(registry.TASKS)  # the gymnasium ids are the task registry's names
 
 for _task in TASK_IDS:  # sgmp/<task id>, e.g. gymnasium.make("sgmp/Door-v0", backend="sapien")
     if f"sgmp/{_task}" not in gymnasium.registry:
@@ -24,5 +19,6 @@ for _task in TASK_IDS:  # sgmp/<task id>, e.g. gymnasium.make("sgmp/Door-v0", ba
             id=f"sgmp/{_task}",
             entry_point="sgmp_bench.env:SgmpEnv",
             kwargs={"task": _task},
+            max_episode_steps=registry.TASKS[_task].horizon,
             disable_env_checker=False,
         )

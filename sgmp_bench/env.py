@@ -89,6 +89,7 @@ class SgmpEnv(gym.Env):
         goal_flow: str = "ground_truth",
     ):
         self.task = registry.resolve("task", task)(**(task_options or {}))
+        self._horizon_option = (task_options or {}).get("episode_length")
         self.cameras = default_rig(camera_size, camera_size)
         self.backend_name = backend
         self._backend_cls = registry.resolve("backend", backend)
@@ -185,6 +186,7 @@ class SgmpEnv(gym.Env):
 
     # ---- gymnasium API -----------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
+        self._under_time_limit()  # a conflicting horizon fails before anything is simulated
         super().reset(seed=seed)
         draw = None
         if self.randomizer is not None:
@@ -278,22 +280,48 @@ class SgmpEnv(gym.Env):
             out = self.task.evaluate(self.backend, self.grasped)
         except SimulationError as exc:
             info.update(
-                sim_error=str(exc), success=False, distance=float("nan"), grasped=self.grasped
+                sim_error=str(exc),
+                success=False,
+                is_success=False,
+                elapsed_steps=self._steps,
+                distance=float("nan"),
+                grasped=self.grasped,
             )
             obs = self._last_obs_or_zeros()
             return obs, -1.0, True, False, info
         success = out.success
         reward = out.reward - penalty
-        truncated = self._steps >= self.task.episode_length and not success
+        # under gymnasium.make the TimeLimit wrapper truncates (max_episode_steps, the task's
+        # horizon unless the caller gives another); built directly, the task's episode_length
+        truncated = (
+            not self._under_time_limit() and self._steps >= self.task.episode_length and not success
+        )
         if self.last_registration is not None:
             info["registration"] = self.last_registration
         info.update(
             success=success,
+            is_success=success,
+            elapsed_steps=self._steps,
             distance=out.distance,
             grasped=self.grasped,
             object_visible=self._cloud.n_object_observed > 0,
         )
         return obs, float(reward), bool(success), bool(truncated), info
+
+    def _under_time_limit(self) -> bool:
+        """Made by gymnasium.make, whose TimeLimit wrapper then truncates (at max_episode_steps:
+        the task's horizon registered with its id, or the caller's); built directly, the env
+        truncates at the task's episode_length itself. Under gymnasium a task_options
+        episode_length would be overridden silently by the time limit, so it is refused."""
+        if self.spec is None:
+            return False
+        if self._horizon_option is not None:
+            raise ValueError(
+                f"task_options episode_length={self._horizon_option} under gymnasium.make: there "
+                f"the horizon is the time limit; pass max_episode_steps={self._horizon_option} "
+                "to gymnasium.make instead"
+            )
+        return True
 
     def _last_obs_or_zeros(self) -> dict[str, np.ndarray]:
         return {k: np.zeros(s.shape, s.dtype) for k, s in self.observation_space.spaces.items()}

@@ -19,6 +19,7 @@ class Entry:
     target: str  # "package.module:Attr"
     requires: tuple[str, ...] = ()  # pip distributions the entry needs, named in errors
     tags: tuple[str, ...] = ()
+    horizon: int | None = None  # tasks: the default episode length (gymnasium's time limit)
 
 
 BACKENDS: dict[str, Entry] = {}
@@ -28,12 +29,21 @@ POLICIES: dict[str, Entry] = {}
 _KINDS = {"backend": BACKENDS, "task": TASKS, "policy": POLICIES}
 
 
-def register(kind: str, name: str, target: str, requires: tuple[str, ...] = (), tags=()) -> None:
-    """Add `name` -> `target` to the registry of `kind` ('backend', 'task' or 'policy')."""
+def register(
+    kind: str,
+    name: str,
+    target: str,
+    requires: tuple[str, ...] = (),
+    tags=(),
+    horizon: int | None = None,
+) -> None:
+    """Add `name` -> `target` to the registry of `kind` ('backend', 'task' or 'policy'); a task
+    names its default episode length (`horizon`, checked against the task by the tests) so that
+    the gymnasium id carries it without importing the task."""
     table = _KINDS[kind]
     if name in table and table[name].target != target:
         raise RegistryError(f"{kind} {name!r} is already registered as {table[name].target}")
-    table[name] = Entry(target, tuple(requires), tuple(tags))
+    table[name] = Entry(target, tuple(requires), tuple(tags), horizon)
 
 
 def names(kind: str) -> list[str]:
@@ -66,12 +76,30 @@ def resolve(kind: str, name: str) -> Any:
 register("backend", "mujoco", "backends.mujoco:MujocoBackend", requires=("mujoco==3.3.7",))
 register("backend", "pybullet", "backends.pybullet:PybulletBackend", requires=("pybullet==3.2.7",))
 register("backend", "sapien", "backends.sapien:SapienBackend", requires=("sapien==3.0.3",))
-register("task", "DoubleBin-v0", "sgmp_bench.tasks.doublebin:DoubleBinTask", tags=("goal_pose",))
-register("task", "LiftCube-v0", "sgmp_bench.tasks.lift_cube:LiftCubeTask")
-register("task", "StackCube-v0", "sgmp_bench.tasks.stack_cube:StackCubeTask", tags=("goal_pose",))
-register("task", "PegInsertion-v0", "sgmp_bench.tasks.peg_insertion:PegInsertionTask")
-register("task", "PickPlace-v0", "sgmp_bench.tasks.pick_place:PickPlaceTask", tags=("goal_pose",))
-register("task", "Door-v0", "sgmp_bench.tasks.door:DoorTask")
+register(
+    "task",
+    "DoubleBin-v0",
+    "sgmp_bench.tasks.doublebin:DoubleBinTask",
+    tags=("goal_pose",),
+    horizon=10,
+)
+register("task", "LiftCube-v0", "sgmp_bench.tasks.lift_cube:LiftCubeTask", horizon=3)
+register(
+    "task",
+    "StackCube-v0",
+    "sgmp_bench.tasks.stack_cube:StackCubeTask",
+    tags=("goal_pose",),
+    horizon=8,
+)
+register("task", "PegInsertion-v0", "sgmp_bench.tasks.peg_insertion:PegInsertionTask", horizon=6)
+register(
+    "task",
+    "PickPlace-v0",
+    "sgmp_bench.tasks.pick_place:PickPlaceTask",
+    tags=("goal_pose",),
+    horizon=10,
+)
+register("task", "Door-v0", "sgmp_bench.tasks.door:DoorTask", horizon=5)
 register("policy", "random", "policies.random:RandomPolicy")
 register("policy", "scripted", "policies.scripted:ScriptedPolicy")
 register("policy", "scripted_flow", "policies.scripted:FlowScriptedPolicy")

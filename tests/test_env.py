@@ -120,6 +120,38 @@ def test_gymnasium_make_and_env_checker():
         env.close()
 
 
+def test_every_task_id_carries_its_horizon_and_time_limit_truncates():
+    from sgmp_bench import registry
+
+    for name in registry.names("task"):
+        spec = gymnasium.spec(f"sgmp/{name}")
+        assert spec.max_episode_steps == registry.resolve("task", name)().episode_length, name
+    open_gripper = PRIMITIVE_NAMES.index("open_gripper")  # inadmissible at reset: no physics
+    for limit in (None, 2, 5):  # LiftCube's own horizon is 3
+        kw = {} if limit is None else {"max_episode_steps": limit}
+        env = gymnasium.make("sgmp/LiftCube-v0", backend="mujoco", **SMALL, **kw)
+        try:
+            env.reset(seed=0)
+            n = 0
+            while True:
+                _, _, term, trunc, info = env.step((open_gripper, 0, np.zeros(5)))
+                n += 1
+                assert info["elapsed_steps"] == n and info["is_success"] is False
+                if term or trunc:
+                    break
+            assert not term and n == (limit or 3)
+        finally:
+            env.close()
+    env = gymnasium.make(
+        "sgmp/LiftCube-v0", backend="mujoco", task_options={"episode_length": 4}, **SMALL
+    )
+    try:
+        with pytest.raises(ValueError, match="pass max_episode_steps=4"):
+            env.reset(seed=0)
+    finally:
+        env.close()
+
+
 def test_a_simulation_blow_up_ends_the_episode_as_a_failure(monkeypatch):
     env = SgmpEnv(backend="mujoco", **SMALL)
     try:
