@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import time
 from pathlib import Path
 
 from sgmp_bench import registry
@@ -31,6 +32,7 @@ def _cmd_run(args) -> int:
         suite = load_suite(args.suite, args.set)
         out = Path(args.out) if args.out else default_out_dir(suite)
     print(f"sgmp_bench: running suite {suite.name!r} -> {out}", file=sys.stderr)
+    t0 = time.perf_counter()
     try:
         summary = run_suite(suite, out, progress=not args.quiet, resume=bool(args.resume))
     except KeyboardInterrupt:
@@ -43,9 +45,13 @@ def _cmd_run(args) -> int:
         print(
             f"{row['task']:14s} {row['backend']:9s} {row['policy']:10s} "
             f"success {row['success_rate']:.3f} [{lo:.3f}, {hi:.3f}] over {row['episodes']} "
-            f"episodes, {row['primitive_steps_per_s']:.1f} primitive steps/s"
+            f"episodes, mean return {row['mean_return']:.2f}, "
+            f"{row['primitive_steps_per_s']:.1f} primitive steps/s"
         )
-    print(f"wrote {out / 'summary.json'}")
+    print(f"wrote {out / 'summary.json'} (total wall time {time.perf_counter() - t0:.0f} s)")
+    print(f"next: sgmp-bench report {out}")
+    if (out / "train").exists():
+        print(f"      tensorboard --logdir {out / 'train'}")
     return 0
 
 

@@ -24,6 +24,8 @@ import yaml
 
 from sgmp_bench import __version__, registry
 from sgmp_bench.executor import run_jobs
+from sgmp_bench.progress import bar as progress_bar
+from sgmp_bench.progress import stage
 from sgmp_bench.stats import wilson_interval
 from sgmp_bench.suite import Suite, TaskEntry
 
@@ -155,14 +157,23 @@ def _device(choice: str) -> str:
 
 
 def _train_trial(
-    suite: Suite, pname: str, seed: int, run_dir: Path, resume: bool, progress: bool
+    suite: Suite,
+    pname: str,
+    seed: int,
+    run_dir: Path,
+    resume: bool,
+    progress: bool | str,
+    stage_of: tuple[int, int] | None = None,
 ) -> None:
-    """One (agent, seed) trial; also the body of a worker process."""
+    """One (agent, seed) trial; also the body of a worker process. `progress` as train_agent's;
+    `stage_of` (i, n) prints the run's stage line when the trial starts."""
     import torch
 
     from sgmp_bench.train import train_agent
 
     t = suite.train
+    if stage_of is not None:
+        stage(*stage_of, f"train {pname} seed {seed} on {t.backend} ({t.steps} steps)")
     torch.set_num_threads(t.torch_threads)
     train_agent(
         pname,
@@ -177,12 +188,25 @@ def _train_trial(
     )
 
 
-def train_learning_agents(suite: Suite, out_dir: Path, progress: bool, resume: bool):
+def learning_trials(suite: Suite, out_dir: Path) -> list[tuple[str, int, Path]]:
+    """(policy, seed, run folder) of every learning agent's training trial of the suite."""
+    return [
+        (pname, seed, out_dir / "train" / pname / f"seed{seed}")
+        for pname in suite.policies
+        if registry.is_learning(pname)
+        for seed in suite.train.seeds
+    ]
+
+
+def train_learning_agents(
+    suite: Suite, out_dir: Path, progress: bool, resume: bool, n_stages: int | None = None
+):
     """Train (or, when finished before, load) every learning agent of the suite, per seed.
 
     Trials are independent: with `train.workers` > 1 they run in that many processes at once
-    (each with `train.torch_threads` threads). Returns {policy: [(seed, agent), ...]}; run
-    folders are out_dir/train/<policy>/seed<k>/."""
+    (each with `train.torch_threads` threads, showing plain progress lines). Each trial still to
+    run is a stage of the run ([i/n_stages], numbered from 1; n_stages defaults to the trials).
+    Returns {policy: [(seed, agent), ...]}; run folders are out_dir/train/<policy>/seed<k>/."""
     import torch
 
     from sgmp_bench.train import load_trained
@@ -190,15 +214,15 @@ def train_learning_agents(suite: Suite, out_dir: Path, progress: bool, resume: b
     t = suite.train
     torch.set_num_threads(t.torch_threads)
     device = _device(t.device)
-    trials = [
-        (pname, seed, out_dir / "train" / pname / f"seed{seed}")
-        for pname in suite.policies
-        if registry.is_learning(pname)
-        for seed in t.seeds
-    ]
+    trials = learning_trials(suite, out_dir)
     todo = [tr for tr in trials if not (tr[2] / "done.json").exists()]
     parallel = suite.executor == "ray" or t.workers > 1
-    jobs = [(suite, p, s, d, resume, progress and not parallel) for p, s, d in todo]
+    mode = ("lines" if parallel else "auto") if progress else "off"
+    n = n_stages or len(todo)
+    jobs = [
+        (suite, p, s, d, resume, mode, (j + 1, n) if progress else None)
+        for j, (p, s, d) in enumerate(todo)
+    ]
     run_jobs(_train_trial, jobs, suite.executor, t.workers)
     n = suite.observation.n_object_points + suite.observation.n_background_points
     trained: dict[str, list] = {}
@@ -273,7 +297,10 @@ def run_suite(
     folder; return the summary."""
     out_dir.mkdir(parents=True, exist_ok=True)
     (out_dir / "suite.yaml").write_text(yaml.safe_dump(suite.to_dict(), sort_keys=False))
-    trained = train_learning_agents(suite, out_dir, progress, resume)
+    n_train = sum(not (d / "done.json").exists() for _, _, d in learning_trials(suite, out_dir))
+    n_stages = n_train + len(suite.entries) * len(suite.backends) * len(suite.policies)
+    trained = train_learning_agents(suite, out_dir, progress, resume, n_stages)
+    stage_no = n_train
     summary: dict[str, Any] = {
         "suite": suite.name,
         "version": __version__,
@@ -293,6 +320,9 @@ def run_suite(
                 env = make_env(suite, backend, entry)
                 try:
                     for pname in suite.policies:
+                        stage_no += 1
+                        if progress:
+                            stage(stage_no, n_stages, f"evaluate {pname} on {entry.name}/{backend}")
                         _run_cell(
                             suite, entry, env, backend, pname, trained, log, cells, flush, progress
                         )
@@ -304,8 +334,6 @@ def run_suite(
 def _run_cell(suite, entry, env, backend, pname, trained, log, cells, flush, progress=True):
     """All episodes of one (task, backend, policy): every trained seed, or the scripted one.
     Each episode is appended to `log` and `flush()` rewrites the summary after it."""
-    from tqdm import tqdm
-
     from sgmp_bench.train import AgentPolicy
 
     if pname in trained:
@@ -318,13 +346,10 @@ def _run_cell(suite, entry, env, backend, pname, trained, log, cells, flush, pro
     cells.append(cell)
     for train_seed, policy in runs:
         label = pname if train_seed is None else f"{pname}/s{train_seed}"
-        bar = tqdm(
-            range(suite.episodes),
-            desc=f"{entry.name}/{backend}/{label}",
-            disable=not progress,
-            file=sys.stderr,
+        bar = progress_bar(
+            suite.episodes, f"{entry.name}/{backend}/{label}", "auto" if progress else "off"
         )
-        for ep in bar:
+        for ep in range(suite.episodes):
             rec = _episode_record(env, policy, suite.seed + ep)
             rec = {
                 "task": entry.name,
@@ -338,6 +363,8 @@ def _run_cell(suite, entry, env, backend, pname, trained, log, cells, flush, pro
             log.write(json.dumps(rec) + "\n")
             flush()
             bar.set_postfix(success=f"{cell.row()['success_rate']:.2f}")
+            bar.update(1)
+        bar.close()
 
 
 def _episode_record(env, policy, seed: int) -> dict[str, Any]:

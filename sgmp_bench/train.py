@@ -14,7 +14,6 @@ import csv
 import json
 import os
 import signal
-import sys
 import time
 from collections import Counter
 from collections.abc import Callable
@@ -26,6 +25,7 @@ import numpy as np
 
 from sgmp_bench import registry
 from sgmp_bench.primitives import PRIMITIVE_NAMES
+from sgmp_bench.progress import bar as progress_bar
 from sgmp_bench.stats import wilson_interval
 from sgmp_bench.suite import TrainOptions
 
@@ -67,11 +67,20 @@ def make_agent(
     return cls(n_points, Hyper.from_dict(merged), seed=seed, device=device)
 
 
-def evaluate_agent(agent, env, episodes: int, seed0: int) -> dict[str, float]:
+def evaluate_agent(
+    agent, env, episodes: int, seed0: int, desc: str = "evaluate", progress: str = "off"
+) -> dict[str, float]:
+    """Success (with its Wilson interval) and mean return over held-out seeds seed0, seed0+1, ...;
+    `progress` a mode of sgmp_bench.progress, the bar labelled `desc`."""
     from sgmp_bench.evaluate import run_episode
 
     pol = AgentPolicy(agent)
-    recs = [run_episode(env, pol, seed0 + j) for j in range(episodes)]
+    bar = progress_bar(episodes, desc, progress, parts=1)  # as lines: one when done
+    recs = []
+    for j in range(episodes):
+        recs.append(run_episode(env, pol, seed0 + j))
+        bar.update(1)
+    bar.close()
     s = sum(r["success"] for r in recs)
     lo, hi = wilson_interval(s, episodes)
     return {
@@ -134,14 +143,14 @@ def train_agent(
     seed: int = 0,
     device: str = "cpu",
     resume: bool = False,
-    progress: bool = True,
+    progress: bool | str = True,
 ):
     """Train one agent with one seed on the env `make_env` builds; returns the trained agent.
     `cfg` is a suite's `train:` block (its backend, seeds, device, threads and workers are the
-    caller's business)."""
+    caller's business). `progress`: True (a bar on a terminal, lines elsewhere), False, or a
+    mode of sgmp_bench.progress ("lines" in parallel workers)."""
     import torch
     from torch.utils.tensorboard import SummaryWriter
-    from tqdm import tqdm
 
     from policies.common import ReplayBuffer, obs_arrays
 
@@ -202,13 +211,8 @@ def train_agent(
     t_start = time.perf_counter()
     usage: Counter[str] = Counter()
     pending_updates = 0.0
-    bar = tqdm(
-        total=cfg.steps,
-        initial=step,
-        desc=f"train {agent_name} s{seed}",
-        disable=not progress,
-        file=sys.stderr,
-    )
+    mode = {True: "auto", False: "off"}.get(progress, progress)
+    bar = progress_bar(cfg.steps, f"train {agent_name} s{seed}", mode, initial=step)
     obs = None
     ep_log = open(run_dir / "train_episodes.jsonl", "a")  # one line per training episode
     try:
@@ -252,7 +256,14 @@ def train_agent(
                             writer.add_scalar(tag, v, step)
             if step % cfg.eval_every == 0 or step == cfg.steps:
                 eval_env = eval_env or make_env()
-                row = evaluate_agent(agent, eval_env, cfg.eval_episodes, cfg.eval_seed)
+                row = evaluate_agent(
+                    agent,
+                    eval_env,
+                    cfg.eval_episodes,
+                    cfg.eval_seed,
+                    desc=f"evaluate {agent_name} s{seed} at step {step}",
+                    progress=mode,
+                )
                 row.update(
                     step=step, episodes=episodes, wall_s=wall0 + time.perf_counter() - t_start
                 )
@@ -265,7 +276,7 @@ def train_agent(
                 for name in PRIMITIVE_NAMES:
                     writer.add_scalar(f"usage/{name}", usage[name] / total, step)
                 usage.clear()
-                bar.set_postfix(success=f"{row['success_rate']:.2f}")
+                bar.set_postfix(held_out_success=f"{row['success_rate']:.2f}")
             if step % cfg.checkpoint_every == 0:
                 checkpoint()
             if stop["signal"] is not None:

@@ -109,9 +109,21 @@ def test_cli_smoke_run_writes_summary(tmp_path):
     assert (out / "suite.yaml").exists()
 
 
-def test_cli_trains_learning_agents_and_tags_their_rows(tmp_path):
+def test_cli_trains_learning_agents_and_tags_their_rows(tmp_path, capfd):
     out = tmp_path / "run"
-    assert main(["run", str(SUITES / "smoke-train.yaml"), "--out", str(out), "--quiet"]) == 0
+    assert main(["run", str(SUITES / "smoke-train.yaml"), "--out", str(out)]) == 0
+    # progress off a terminal (here, and in the two worker processes): plain labelled lines
+    cap = capfd.readouterr()
+    assert "\r" not in cap.err
+    for agent in ("hacman_pp", "pdqn", "raps", "hacman_logit"):
+        assert f"train {agent} seed 0 on mujoco (24 steps)" in cap.err
+        assert f"train {agent} s0: 24/24" in cap.err
+        assert f"evaluate {agent} s0 at step 12: 2/2" in cap.err
+        assert f"evaluate {agent} on DoubleBin-v0/mujoco" in cap.err
+    stages = sorted(int(x.split("/")[0][1:]) for x in cap.err.split() if x.endswith("/8]"))
+    assert stages == list(range(1, 9))  # 4 trials, then 4 evaluation cells
+    assert "mean return" in cap.out and "total wall time" in cap.out
+    assert f"next: sgmp-bench report {out}" in cap.out
     summary = json.loads((out / "summary.json").read_text())
     rows = {r["policy"]: r for r in summary["results"]}
     assert set(rows) == {"hacman_pp", "pdqn", "raps", "hacman_logit"}
