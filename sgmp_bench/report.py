@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from sgmp_bench import registry
-from sgmp_bench.stats import bootstrap_ci, wilson_interval
+from sgmp_bench.stats import bootstrap_ci, iqm, stratified_bootstrap_ci, wilson_interval
 
 
 def _plt():
@@ -322,6 +322,36 @@ def rollout_gifs(run: Path, out: Path, every: int = 6, max_frames: int = 80) -> 
 
 
 # ---- the document ----------------------------------------------------------------------------
+def aggregate_rows(records: list[dict[str, Any]]) -> list[list[Any]]:
+    """Per (policy, trained on, engine): IQM and mean of the per-run success rates over every
+    task and training seed, each with a stratified-bootstrap 95% interval (rliable's
+    recommendation; a run is one trained seed on one task, or the one run of a fixed policy)."""
+    runs: dict[tuple, dict[str, dict[Any, list[float]]]] = {}
+    for r in records:
+        pol = r["policy"] + (f" ({r['variant']})" if r.get("variant") else "")
+        key = (pol, r.get("train_backend") or "-", r["backend"])
+        task = r.get("task", "-")  # transfer runs have one task and do not name it per episode
+        runs.setdefault(key, {}).setdefault(task, {}).setdefault(r.get("train_seed"), [])
+        runs[key][task][r.get("train_seed")].append(float(r["success"]))
+    rows = []
+    for (pol, tb, be), by_task in runs.items():
+        per_task = [[float(np.mean(v)) for v in seeds.values()] for seeds in by_task.values()]
+        pooled = [x for t in per_task for x in t]
+        lo, hi = stratified_bootstrap_ci(per_task)
+        mlo, mhi = stratified_bootstrap_ci(per_task, stat=np.mean)
+        rows.append(
+            [
+                pol,
+                tb,
+                be,
+                f"{len(pooled)} ({len(per_task)} task{'s' * (len(per_task) > 1)})",
+                f"{iqm(pooled):.2f} [{lo:.2f}, {hi:.2f}]",
+                f"{np.mean(pooled):.2f} [{mlo:.2f}, {mhi:.2f}]",
+            ]
+        )
+    return rows
+
+
 def _b64(path: Path) -> str:
     mime = "image/gif" if path.suffix == ".gif" else "image/png"
     return f"data:{mime};base64," + base64.b64encode(path.read_bytes()).decode()
@@ -376,7 +406,22 @@ def write_report(run: Path, critic_step: int = 0, gifs: bool = True) -> Path:
             f" Training budget: {b['train_steps']} steps per trial, seeds {b['seeds']}, "
             f"train backends {b['train_backends']}, variants {b['variants']}."
         )
-    sections.append(("Run", intro, intro.replace("<b>", "**").replace("</b>", "**"), []))
+    pkgs = meta.get("packages") or {}
+    if pkgs:
+        intro += " Packages: " + ", ".join(f"{k} {v}" for k, v in pkgs.items()) + "."
+    if meta.get("python"):
+        intro += f" Python {html.escape(str(meta['python']))}."
+    resolved = (run / "suite.yaml").read_text()
+    sections.append(
+        (
+            "Run",
+            intro + f"<details><summary>resolved suite</summary><pre>{html.escape(resolved)}"
+            "</pre></details>",
+            intro.replace("<b>", "**").replace("</b>", "**")
+            + f"\n\nResolved suite:\n\n```yaml\n{resolved}```",
+            [],
+        )
+    )
     if s.get("results"):
         rows = [
             [
@@ -395,6 +440,17 @@ def write_report(run: Path, critic_step: int = 0, gifs: bool = True) -> Path:
             rows,
         )
         sections.append(("Results", h, md, []))
+    if records:
+        h, md = _table(
+            ["policy", "trained on", "engine", "runs", "IQM [95% CI]", "mean [95% CI]"],
+            aggregate_rows(records),
+        )
+        note = (
+            "<p>Over tasks and training seeds, as rliable recommends: the interquartile mean "
+            "of the per-run success rates, stratified-bootstrap 95% intervals (runs resampled "
+            "within each task). With one run per cell the interval only reflects that run.</p>"
+        )
+        sections.append(("Aggregate over seeds and tasks", note + h, md, []))
     if t.get("matrix"):
         rows = []
         for pol, by_v in t["matrix"].items():

@@ -76,7 +76,13 @@ def test_transfer_cli_matrix_ranking_and_reuse(tmp_path):
     # the report: one self-contained page with every figure embedded, and its Markdown twin
     assert main(["report", str(out)]) == 0
     page = (out / "report" / "report.html").read_text()
-    for title in ("Transfer matrix", "Learning curves", "Critic maps", "Rollouts"):
+    for title in (
+        "Transfer matrix",
+        "Aggregate over seeds and tasks",
+        "Learning curves",
+        "Critic maps",
+        "Rollouts",
+    ):
         assert f"<h2>{title}" in page
     assert page.count("data:image/png;base64,") >= 5 and page.count("data:image/gif") == 4
     assert "transfer_heatmaps.png" in (out / "report" / "report.md").read_text()

@@ -1,0 +1,55 @@
+"""The statistics the reports use: Wilson intervals, IQM and the stratified bootstrap."""
+
+import numpy as np
+import pytest
+
+from sgmp_bench.stats import bootstrap_ci, iqm, stratified_bootstrap_ci, wilson_interval
+
+
+def test_wilson_interval_known_values():
+    lo, hi = wilson_interval(0, 10)
+    assert lo == 0.0 and hi == pytest.approx(0.2775, abs=1e-4)
+    lo, hi = wilson_interval(5, 10)
+    assert (lo, hi) == pytest.approx((0.2366, 0.7634), abs=1e-4)
+
+
+def test_iqm_is_the_mean_of_the_middle_half_and_ignores_outliers():
+    assert iqm(np.arange(100)) == pytest.approx(49.5)
+    assert iqm([0.5] * 8 + [100.0, -100.0]) == pytest.approx(0.5)
+    assert iqm([[0.2, 0.4], [0.6, 0.8]]) == pytest.approx(0.5)  # pooled
+
+
+def test_stratified_bootstrap_resamples_within_each_task():
+    # five runs that always succeed on one task and five that never do on another: resampling
+    # within tasks keeps the pooled mean at 0.5 exactly; pooled resampling would not
+    tasks = [np.ones(5), np.zeros(5)]
+    assert stratified_bootstrap_ci(tasks, stat=np.mean) == (0.5, 0.5)
+    assert bootstrap_ci(np.concatenate(tasks)) != (0.5, 0.5)
+    rng = np.random.default_rng(0)
+    runs = [rng.uniform(0, 1, 3) for _ in range(4)]
+    lo, hi = stratified_bootstrap_ci(runs)
+    assert lo <= iqm(np.concatenate(runs)) <= hi and lo < hi
+
+
+def test_report_aggregates_runs_per_policy_and_engine():
+    from sgmp_bench.report import aggregate_rows
+
+    recs = []
+    for seed, rate in ((0, 1.0), (1, 0.5), (2, 0.0)):
+        for ep in range(4):
+            ok = ep < rate * 4
+            recs.append(
+                dict(
+                    task="A",
+                    backend="mujoco",
+                    policy="p",
+                    train_backend="mujoco",
+                    train_seed=seed,
+                    success=ok,
+                )
+            )
+    recs += [dict(task="A", backend="mujoco", policy="scripted", success=True)] * 3
+    rows = {r[0]: r for r in aggregate_rows(recs)}
+    assert rows["p"][1:4] == ["mujoco", "mujoco", "3 (1 task)"]
+    assert rows["p"][4].startswith("0.50 [") and rows["p"][5].startswith("0.50 [")
+    assert rows["scripted"][1] == "-" and rows["scripted"][4] == "1.00 [1.00, 1.00]"
