@@ -59,10 +59,8 @@ def main() -> None:
     for (pol, be), by in per.items():
         rates = [float(np.mean(v)) for _, v in sorted(by.items(), key=lambda kv: str(kv[0]))]
         n = {len(v) for v in by.values()}
-        cells = ", ".join(f"{r:.2f}" for r in rates)
-        print(
-            f"| {pol} | {be} | {cells} ({'/'.join(map(str, n))} episodes each) | {np.mean(rates):.3f} |"
-        )
+        cells = ", ".join(f"{r:.2f}" for r in rates) + f" ({'/'.join(map(str, n))} episodes each)"
+        print(f"| {pol} | {be} | {cells} | {np.mean(rates):.3f} |")
 
 
 if __name__ == "__main__":
