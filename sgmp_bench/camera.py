@@ -17,6 +17,27 @@ import numpy as np
 
 from sgmp_bench.spec import SEG_BIN, SEG_OBJECT, SEG_TABLE, CameraSpec
 
+# colours by segmentation label: none, table, bin/fixture, hand, object, second object / fixture
+PALETTE = np.array(
+    [[0, 0, 0], [150, 150, 150], [120, 90, 60], [60, 120, 220], [230, 60, 50], [60, 180, 75]],
+    np.float32,
+)
+
+
+def shaded_frame(depth: np.ndarray, seg: np.ndarray) -> np.ndarray:
+    """An RGB picture (H, W, 3) uint8 from a depth and segmentation render: one flat colour per
+    label, darkened with distance. Built from what every engine renders alike, so the same
+    scene looks the same on MuJoCo, PyBullet and SAPIEN (the env's rgb_array and the report)."""
+    lab = np.clip(seg, 0, len(PALETTE) - 1)
+    rgb = PALETTE[lab]
+    valid = depth > 0
+    if valid.any():
+        d = depth[valid]
+        shade = np.ones_like(depth)
+        shade[valid] = 1.0 - 0.5 * (d - d.min()) / max(float(np.ptp(d)), 1e-6)
+        rgb = rgb * shade[..., None]
+    return rgb.clip(0, 255).astype(np.uint8)
+
 
 def intrinsics(cam: CameraSpec) -> np.ndarray:
     """3x3 pinhole matrix K of a camera (square pixels, principal point at the image centre)."""

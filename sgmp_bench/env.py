@@ -30,7 +30,13 @@ from gymnasium import spaces
 
 from sgmp_bench import registry
 from sgmp_bench.backend import SimulationError
-from sgmp_bench.camera import PointCloud, PointCloudConfig, fuse_rig, make_point_cloud
+from sgmp_bench.camera import (
+    PointCloud,
+    PointCloudConfig,
+    fuse_rig,
+    make_point_cloud,
+    shaded_frame,
+)
 from sgmp_bench.grasp import is_grasped
 from sgmp_bench.primitives import (
     PARAM_DIM,
@@ -73,7 +79,10 @@ def action_space(n: int) -> spaces.Dict:
 class SgmpEnv(gym.Env):
     """One task on one backend. `backend` is a registry name: 'mujoco', ..."""
 
-    metadata = {"render_modes": []}
+    # render() films the rig's first camera (the same view on every engine) as a shaded
+    # segmentation picture (rgb_array, sgmp_bench.camera.shaded_frame) or metric depth
+    # (depth_array); one frame per primitive step
+    metadata = {"render_modes": ["rgb_array", "depth_array"], "render_fps": 4}
 
     def __init__(
         self,
@@ -87,7 +96,14 @@ class SgmpEnv(gym.Env):
         motion: MotionConfig | None = None,
         randomize: RandomizeOptions | None = None,
         goal_flow: str = "ground_truth",
+        render_mode: str | None = None,
     ):
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(
+                f"render_mode must be one of {self.metadata['render_modes']} or None, "
+                f"got {render_mode!r}"
+            )
+        self.render_mode = render_mode
         self.task = registry.resolve("task", task)(**(task_options or {}))
         self._horizon_option = (task_options or {}).get("episode_length")
         self.cameras = default_rig(camera_size, camera_size)
@@ -307,6 +323,19 @@ class SgmpEnv(gym.Env):
             object_visible=self._cloud.n_object_observed > 0,
         )
         return obs, float(reward), bool(success), bool(truncated), info
+
+    def render(self):
+        """The current frame of the rig's first camera: (H, W, 3) uint8 for "rgb_array", (H, W)
+        float32 metres for "depth_array"; None (with gymnasium's warning) without a mode."""
+        if self.render_mode is None:
+            gym.logger.warn(
+                "render() without a render_mode: make the env with render_mode='rgb_array'"
+            )
+            return None
+        depth, seg = self.backend.render(self.scene.cameras[0])
+        if self.render_mode == "depth_array":
+            return depth.astype(np.float32)
+        return shaded_frame(depth, seg)
 
     def _under_time_limit(self) -> bool:
         """Made by gymnasium.make, whose TimeLimit wrapper then truncates (at max_episode_steps:

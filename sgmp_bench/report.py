@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from sgmp_bench import registry
+from sgmp_bench.camera import shaded_frame
 from sgmp_bench.stats import bootstrap_ci, iqm, stratified_bootstrap_ci, wilson_interval
 
 
@@ -255,24 +256,6 @@ def critic_maps(run: Path, out: Path, step: int = 0) -> list[Path]:
     return paths
 
 
-_PALETTE = np.array(
-    [[0, 0, 0], [150, 150, 150], [120, 90, 60], [60, 120, 220], [230, 60, 50], [60, 180, 75]],
-    np.float32,
-)
-
-
-def _frame(depth: np.ndarray, seg: np.ndarray) -> np.ndarray:
-    lab = np.clip(seg, 0, len(_PALETTE) - 1)
-    rgb = _PALETTE[lab]
-    valid = depth > 0
-    if valid.any():
-        d = depth[valid]
-        shade = np.ones_like(depth)
-        shade[valid] = 1.0 - 0.5 * (depth[valid] - d.min()) / max(np.ptp(d), 1e-6)
-        rgb = rgb * shade[..., None]
-    return rgb.clip(0, 255).astype(np.uint8)
-
-
 def rollout_gifs(run: Path, out: Path, every: int = 6, max_frames: int = 80) -> list[Path]:
     """One episode per policy (trained agents: first seed per label) filmed from the front
     camera, on the suite's first backend."""
@@ -300,17 +283,17 @@ def rollout_gifs(run: Path, out: Path, every: int = 6, max_frames: int = 80) -> 
         def film(env=env, frames=frames, tick=[0]) -> None:  # noqa: B006 - a per-rollout counter
             tick[0] += 1
             if tick[0] % every == 0 and len(frames) < max_frames:
-                frames.append(_frame(*env.backend.render(env.scene.cameras[0])))
+                frames.append(shaded_frame(*env.backend.render(env.scene.cameras[0])))
 
         try:
             obs, _ = env.reset(seed=suite.seed)
             pol.reset(suite.seed)
-            frames.append(_frame(*env.backend.render(env.scene.cameras[0])))
+            frames.append(shaded_frame(*env.backend.render(env.scene.cameras[0])))
             done = False
             while not done:
                 env.executor.frame_hook = film
                 obs, _, term, trunc, info = env.step(pol.act(obs, env))
-                frames.append(_frame(*env.backend.render(env.scene.cameras[0])))
+                frames.append(shaded_frame(*env.backend.render(env.scene.cameras[0])))
                 done = term or trunc
         finally:
             env.close()

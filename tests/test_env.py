@@ -193,3 +193,40 @@ def test_se3_goal_is_a_resting_pose_in_the_other_bin(name):
             assert env.task.distance(start) > 0.1
     finally:
         env.close()
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_record_video_writes_a_playable_video_on_every_engine(backend, tmp_path):
+    """gymnasium.make(..., render_mode="rgb_array") + RecordVideo, as a researcher would."""
+    import imageio.v3 as iio
+    from gymnasium.wrappers import RecordVideo
+
+    env = gymnasium.make("sgmp/LiftCube-v0", backend=backend, render_mode="rgb_array", **SMALL)
+    env = RecordVideo(env, str(tmp_path), episode_trigger=lambda i: True, disable_logger=True)
+    try:
+        env.reset(seed=0)
+        frame = env.render()
+        assert frame.shape == (96, 96, 3) and frame.dtype == np.uint8
+        obj = (frame[..., 0] > 100) & (frame[..., 1] < 80)  # the object's red
+        assert 5 < obj.sum() < frame.shape[0] * frame.shape[1] // 4
+        done, n = False, 1
+        while not done:  # open_gripper is inadmissible until a grasp: quick steps
+            _, _, term, trunc, _ = env.step((PRIMITIVE_NAMES.index("open_gripper"), 0, np.zeros(5)))
+            done, n = term or trunc, n + 1
+    finally:
+        env.close()
+    (video,) = tmp_path.glob("*.mp4")
+    frames = iio.imread(video)
+    assert frames.shape[0] == n and frames.shape[-1] == 3
+
+
+def test_depth_render_and_render_mode_checks():
+    env = SgmpEnv("LiftCube-v0", backend="mujoco", render_mode="depth_array", **SMALL)
+    try:
+        env.reset(seed=0)
+        depth = env.render()
+        assert depth.shape == (96, 96) and depth.dtype == np.float32 and depth.max() > 0.1
+    finally:
+        env.close()
+    with pytest.raises(ValueError, match="render_mode must be one of"):
+        SgmpEnv("LiftCube-v0", backend="mujoco", render_mode="human", **SMALL)
