@@ -285,6 +285,7 @@ def rollout_gifs(run: Path, out: Path, every: int = 6, max_frames: int = 80) -> 
             if tick[0] % every == 0 and len(frames) < max_frames:
                 frames.append(shaded_frame(*env.backend.render(env.scene.cameras[0])))
 
+        ret, info = 0.0, {"success": False}
         try:
             obs, _ = env.reset(seed=suite.seed)
             pol.reset(suite.seed)
@@ -292,7 +293,8 @@ def rollout_gifs(run: Path, out: Path, every: int = 6, max_frames: int = 80) -> 
             done = False
             while not done:
                 env.executor.frame_hook = film
-                obs, _, term, trunc, info = env.step(pol.act(obs, env))
+                obs, reward, term, trunc, info = env.step(pol.act(obs, env))
+                ret += float(reward)
                 frames.append(shaded_frame(*env.backend.render(env.scene.cameras[0])))
                 done = term or trunc
         finally:
@@ -300,8 +302,15 @@ def rollout_gifs(run: Path, out: Path, every: int = 6, max_frames: int = 80) -> 
         dst = out / f"rollout_{label.replace('/', '_')}.gif"
         imgs = [Image.fromarray(f) for f in frames]
         imgs[0].save(dst, save_all=True, append_images=imgs[1:], duration=100, loop=0)
+        outcome = "success" if info.get("success") else "failure"
+        ROLLOUT_CAPTIONS[dst] = (
+            f"{label} on {backend}, episode seed {suite.seed}: {outcome}, return {ret:.2f}"
+        )
         paths.append(dst)
     return paths
+
+
+ROLLOUT_CAPTIONS: dict[Path, str] = {}  # rollout GIF -> its caption (policy, engine, outcome)
 
 
 # ---- the document ----------------------------------------------------------------------------
@@ -343,7 +352,7 @@ def _b64(path: Path) -> str:
 def _figure(path: Path) -> str:
     """An embedded image with its name as caption (rollout GIFs shown at twice their size)."""
     cls = ' class="gif"' if path.suffix == ".gif" else ""
-    name = path.stem.removeprefix("rollout_").replace("_", " ")
+    name = ROLLOUT_CAPTIONS.get(path) or path.stem.removeprefix("rollout_").replace("_", " ")
     return (
         f'<figure><img{cls} src="{_b64(path)}" alt="{path.name}">'
         f"<figcaption>{html.escape(name)}</figcaption></figure>\n"
@@ -455,7 +464,10 @@ def write_report(run: Path, critic_step: int = 0, gifs: bool = True) -> Path:
                 "-"
                 if r["mean_max_rank_violation"] is None
                 else f"{r['mean_max_rank_violation']:.2f}",
-                "; ".join(f"{b}: {' > '.join(o)}" for b, o in r["order"].items()),
+                "; ".join(
+                    f"{b}: {r.get('order_text', {}).get(b) or ' > '.join(o)}"
+                    for b, o in r["order"].items()
+                ),
             ]
             for k, r in t["ranking"].items()
         ]
@@ -467,9 +479,12 @@ def write_report(run: Path, critic_step: int = 0, gifs: bool = True) -> Path:
         img = success_vs_length(t, out)
         if img:
             sections.append(("Success versus episode length", "", "", [img]))
+    omitted: list[str] = []
     img = learning_curves(run, out)
     if img:
         sections.append(("Learning curves", "Mean over seeds, 95% bootstrap interval.", "", [img]))
+    else:
+        omitted.append("learning curves and critic maps: no agent was trained in this run")
     bars = [per_group_bars(records, k, out) for k in ("split", "category")]
     bars = [b for b in bars if b]
     if bars:
@@ -482,6 +497,10 @@ def write_report(run: Path, critic_step: int = 0, gifs: bool = True) -> Path:
                 "points, background primitives on background points); grey: not admissible."
             )
             sections.append((f"Critic maps (step {critic_step})", text, text, maps))
+    if not gifs:
+        omitted.append("rollouts: the report was written with --no-gifs")
+    if not t.get("matrix"):
+        omitted.append("transfer matrix: this run is not a transfer run")
     if gifs:
         sections.append(
             (
@@ -492,6 +511,9 @@ def write_report(run: Path, critic_step: int = 0, gifs: bool = True) -> Path:
             )
         )
 
+    if omitted:
+        text = "Not in this report: " + "; ".join(omitted) + "."
+        sections.append(("Omitted sections", html.escape(text), text, []))
     body, md = "", f"# sgmp_bench report: {suite.name}\n\n"
     for title, text, mdtext, imgs in sections:
         body += (

@@ -164,13 +164,23 @@ def max_rank_violation(reference: dict[str, float], other: dict[str, float]) -> 
     return worst
 
 
+def ranked_text(scores: dict[str, float]) -> str:
+    """Policies best first, ties shown as ties: {"a": 0.5, "b": 0.2, "c": 0.5} -> "a = c > b"."""
+    order = sorted(scores, key=lambda p: -scores[p])
+    text = order[0] if order else ""
+    for prev, p in itertools.pairwise(order):
+        text += (" = " if scores[p] == scores[prev] else " > ") + p
+    return text
+
+
 def _ranking(scores: dict[str, dict[str, float]], train_backend: str) -> dict[str, Any]:
     """scores: eval backend -> policy -> success rate."""
     from scipy.stats import kendalltau
 
     backends = list(scores)
     out: dict[str, Any] = {
-        "order": {b: sorted(scores[b], key=lambda p: -scores[b][p]) for b in backends}
+        "order": {b: sorted(scores[b], key=lambda p: -scores[b][p]) for b in backends},
+        "order_text": {b: ranked_text(scores[b]) for b in backends},
     }
     taus = {}
     for a, b in itertools.combinations(backends, 2):

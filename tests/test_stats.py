@@ -53,3 +53,11 @@ def test_report_aggregates_runs_per_policy_and_engine():
     assert rows["p"][1:4] == ["mujoco", "mujoco", "3 (1 task)"]
     assert rows["p"][4].startswith("0.50 [") and rows["p"][5].startswith("0.50 [")
     assert rows["scripted"][1] == "-" and rows["scripted"][4] == "1.00 [1.00, 1.00]"
+
+
+def test_rankings_show_ties_as_ties():
+    from sgmp_bench.transfer import ranked_text
+
+    assert ranked_text({"a": 0.5, "b": 0.2, "c": 0.5}) == "a = c > b"
+    assert ranked_text({"x": 0.0, "y": 0.0}) == "x = y"
+    assert ranked_text({"x": 1.0}) == "x"
