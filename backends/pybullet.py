@@ -17,9 +17,9 @@ import weakref
 import numpy as np
 import pybullet as pb
 from pybullet_utils import bullet_client
-from scipy.spatial import ConvexHull
 
 from sgmp_bench.camera import camera_to_world
+from sgmp_bench.hull import outward_hull
 from sgmp_bench.spec import (
     SEG_HAND,
     ArticulationSpec,
@@ -172,12 +172,12 @@ class PybulletBackend:
             out.append((col, vis, float(np.prod(b.size)), np.asarray(b.pos, float)))
         for part in o.convex_parts:
             verts = np.asarray(part.vertices, float)
-            hull = ConvexHull(verts)
+            hull = outward_hull(verts)
             col = p.createCollisionShape(pb.GEOM_MESH, vertices=verts.tolist())
             vis = p.createVisualShape(
-                pb.GEOM_MESH, vertices=verts.tolist(), indices=hull.simplices.reshape(-1).tolist()
+                pb.GEOM_MESH, vertices=verts.tolist(), indices=hull.triangles.reshape(-1).tolist()
             )
-            out.append((col, vis, float(hull.volume), verts[hull.vertices].mean(axis=0)))
+            out.append((col, vis, hull.volume, hull.centroid))
         return out
 
     def _object(self, o, margin: float) -> int:

@@ -22,9 +22,9 @@ if "XDG_RUNTIME_DIR" not in os.environ:  # silences Mesa's warning about a missi
     os.environ["XDG_RUNTIME_DIR"] = _rt
 
 import sapien  # noqa: E402
-from scipy.spatial import ConvexHull  # noqa: E402
 
 from sgmp_bench.camera import camera_to_world  # noqa: E402
+from sgmp_bench.hull import outward_hull  # noqa: E402
 from sgmp_bench.spec import (  # noqa: E402
     SEG_HAND,
     ArticulationSpec,
@@ -164,7 +164,7 @@ class SapienBackend:
         ent.name = o.name
         body = sapien.physx.PhysxRigidDynamicComponent()
         render = sapien.render.RenderBodyComponent()
-        hulls = [ConvexHull(np.asarray(p.vertices, float)) for p in o.convex_parts]
+        hulls = [outward_hull(p.vertices) for p in o.convex_parts]
         volume = sum(float(np.prod(b.size)) for b in o.boxes) + sum(h.volume for h in hulls)
         density = o.mass / volume
         for b in o.boxes:
@@ -176,7 +176,7 @@ class SapienBackend:
             )
             shape.set_density(density)
             body.attach(shape)
-            tris = hull.simplices.astype(np.uint32)
+            tris = hull.triangles.astype(np.uint32)
             normals = np.zeros_like(verts)  # flat enough for depth and segmentation
             uvs = np.zeros((len(verts), 2), np.float32)
             render.attach(

@@ -181,3 +181,36 @@ def test_simplify_hull_caps_vertices():
     out = decomposition.simplify_hull(pts, 64)
     assert len(out) <= 64 and len(ConvexHull(out).vertices) == len(out)
     assert ConvexHull(out).volume > 0.8 * ConvexHull(pts).volume
+
+
+def _check_outward(vertices):
+    from sgmp_bench.hull import outward_hull
+
+    v = np.asarray(vertices, float)
+    h = outward_hull(v)
+    a, b, c = v[h.triangles[:, 0]], v[h.triangles[:, 1]], v[h.triangles[:, 2]]
+    normals = np.cross(b - a, c - a)
+    # each triangle's right-hand normal points away from the hull's interior
+    away = np.einsum("ij,ij->i", normals, (a + b + c) / 3 - v.mean(axis=0))
+    assert (away > 0).all()
+    assert h.volume == pytest.approx(ConvexHull(v).volume)
+    return h
+
+
+def test_hull_triangles_face_outward_on_every_object_part_and_random_clouds():
+    """scipy's simplices are unordered: half faced inward and were culled on PyBullet and SAPIEN
+    (see-through hulls). Every part of every object, and random clouds, wind outward here."""
+    raw_inward = 0
+    for name in ALL:
+        for part in get_object(name).convex_parts:
+            _check_outward(part.vertices)
+            v = np.asarray(part.vertices, float)
+            hull = ConvexHull(v)
+            a, b, c = (v[hull.simplices[:, j]] for j in range(3))
+            raw_inward += int(
+                (np.einsum("ij,ij->i", np.cross(b - a, c - a), hull.equations[:, :3]) < 0).sum()
+            )
+    assert raw_inward > 0  # the defect this guards against is real in scipy's output
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        _check_outward(rng.normal(size=(int(rng.integers(4, 60)), 3)) * rng.uniform(0.01, 1, 3))
