@@ -202,7 +202,9 @@ def test_record_video_writes_a_playable_video_on_every_engine(backend, tmp_path)
     from gymnasium.wrappers import RecordVideo
 
     env = gymnasium.make("sgmp/LiftCube-v0", backend=backend, render_mode="rgb_array", **SMALL)
-    env = RecordVideo(env, str(tmp_path), episode_trigger=lambda i: True, disable_logger=True)
+    env = RecordVideo(
+        env, str(tmp_path / "video"), episode_trigger=lambda i: True, disable_logger=True
+    )
     try:
         env.reset(seed=0)
         frame = env.render()
@@ -215,7 +217,7 @@ def test_record_video_writes_a_playable_video_on_every_engine(backend, tmp_path)
             done, n = term or trunc, n + 1
     finally:
         env.close()
-    (video,) = tmp_path.glob("*.mp4")
+    (video,) = (tmp_path / "video").glob("*.mp4")
     frames = iio.imread(video)
     assert frames.shape[0] == n and frames.shape[-1] == 3
 
