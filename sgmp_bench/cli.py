@@ -119,6 +119,16 @@ def _cmd_list(args) -> int:
     return 0
 
 
+def _add_set(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a suite key, e.g. --set episodes=5 (repeatable)",
+    )
+
+
 def build_parser() -> argparse.ArgumentParser:
     from sgmp_bench import __version__
 
@@ -135,13 +145,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--resume", metavar="RUN_DIR", help="continue an interrupted run from its checkpoints"
     )
     run.add_argument("--out", help="output folder (default results/<suite>/<timestamp>/)")
-    run.add_argument(
-        "--set",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="override a suite key, e.g. --set episodes=5 (repeatable)",
-    )
+    _add_set(run)
     run.add_argument("--quiet", action="store_true", help="no progress bars")
     run.set_defaults(func=_cmd_run)
     tra = sub.add_parser(
@@ -153,13 +157,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="output folder (default results/<suite>/<timestamp>/); "
         "rerunning into it skips finished training trials",
     )
-    tra.add_argument(
-        "--set",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="override a suite key, e.g. --set episodes=5 (repeatable)",
-    )
+    _add_set(tra)
     tra.add_argument("--quiet", action="store_true", help="no progress bars")
     tra.set_defaults(func=_cmd_transfer)
     rep = sub.add_parser("report", help="write an HTML + Markdown report of a run folder")
@@ -169,13 +167,7 @@ def build_parser() -> argparse.ArgumentParser:
     rep.set_defaults(func=_cmd_report)
     val = sub.add_parser("validate", help="check a suite file and print it resolved")
     val.add_argument("suite", help="a suite YAML file")
-    val.add_argument(
-        "--set",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="override a suite key, e.g. --set episodes=5 (repeatable)",
-    )
+    _add_set(val)
     val.set_defaults(func=_cmd_validate)
     par = sub.add_parser("parity", help="measure cross-backend parity and write a report")
     par.add_argument("--out", default="results/parity", help="output folder (default %(default)s)")

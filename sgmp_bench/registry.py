@@ -76,30 +76,16 @@ def resolve(kind: str, name: str) -> Any:
 register("backend", "mujoco", "backends.mujoco:MujocoBackend", requires=("mujoco==3.3.7",))
 register("backend", "pybullet", "backends.pybullet:PybulletBackend", requires=("pybullet==3.2.7",))
 register("backend", "sapien", "backends.sapien:SapienBackend", requires=("sapien==3.0.3",))
-register(
-    "task",
-    "DoubleBin-v0",
-    "sgmp_bench.tasks.doublebin:DoubleBinTask",
-    tags=("goal_pose",),
-    horizon=10,
-)
-register("task", "LiftCube-v0", "sgmp_bench.tasks.lift_cube:LiftCubeTask", horizon=3)
-register(
-    "task",
-    "StackCube-v0",
-    "sgmp_bench.tasks.stack_cube:StackCubeTask",
-    tags=("goal_pose",),
-    horizon=8,
-)
-register("task", "PegInsertion-v0", "sgmp_bench.tasks.peg_insertion:PegInsertionTask", horizon=6)
-register(
-    "task",
-    "PickPlace-v0",
-    "sgmp_bench.tasks.pick_place:PickPlaceTask",
-    tags=("goal_pose",),
-    horizon=10,
-)
-register("task", "Door-v0", "sgmp_bench.tasks.door:DoorTask", horizon=5)
+# tasks: name, target, tags, horizon (the default episode length, gymnasium's time limit)
+for _name, _target, _tags, _horizon in (
+    ("DoubleBin-v0", "sgmp_bench.tasks.doublebin:DoubleBinTask", ("goal_pose",), 10),
+    ("LiftCube-v0", "sgmp_bench.tasks.lift_cube:LiftCubeTask", (), 3),
+    ("StackCube-v0", "sgmp_bench.tasks.stack_cube:StackCubeTask", ("goal_pose",), 8),
+    ("PegInsertion-v0", "sgmp_bench.tasks.peg_insertion:PegInsertionTask", (), 6),
+    ("PickPlace-v0", "sgmp_bench.tasks.pick_place:PickPlaceTask", ("goal_pose",), 10),
+    ("Door-v0", "sgmp_bench.tasks.door:DoorTask", (), 5),
+):
+    register("task", _name, _target, tags=_tags, horizon=_horizon)
 register("policy", "random", "policies.random:RandomPolicy")
 register("policy", "scripted", "policies.scripted:ScriptedPolicy")
 register("policy", "scripted_flow", "policies.scripted:FlowScriptedPolicy")
