@@ -1,7 +1,7 @@
-# The default `make run` suite (11.7 minutes measured on the 2-core CPU machine): HACMan++ and the P-DQN
-# baseline train on MuJoCo for a short budget, then they and the scripted oracle and the random
-# policy are scored on DoubleBin (5 cm cube, se2 goals). The budget shows the pipeline end to
-# end to end; it is far too small for the agents to learn the task (see suites/learning-doublebin.yaml).
+# The default `make run` suite (11.7 minutes measured on the 2-core CPU machine): HACMan++ and
+# the P-DQN baseline train on MuJoCo for a short budget, then they and the scripted oracle and the
+# random policy are scored on DoubleBin (5 cm cube, se2 goals). The budget shows the pipeline end
+# to end; it is far too small for the agents to learn the task (see suites/learning-doublebin.yaml).
 name: doublebin
 description: DoubleBin (cube, se2 goals) on MuJoCo; short HACMan++ and P-DQN training, oracle, random
 task: DoubleBin-v0
