@@ -162,19 +162,20 @@ def farthest_point_sample(
     fewer than n members repeat points once the members are used up)."""
     b, npts, _ = pos.shape
     idx = torch.zeros(b, n, dtype=torch.long)
-    dist = torch.full((b, npts), float("inf"))
-    if member is not None:
-        dist = dist.masked_fill(~member, -1.0)
+    if member is None:
+        mean = pos.mean(1, keepdim=True)
+        dist = torch.full((b, npts), float("inf"))
+    else:
         w = member[..., None].float()
         mean = (pos * w).sum(1, keepdim=True) / w.sum(1, keepdim=True).clamp(min=1.0)
-        far = (((pos - mean) ** 2).sum(-1) - 1e9 * (~member)).argmax(-1)
-    else:
-        far = ((pos - pos.mean(1, keepdim=True)) ** 2).sum(-1).argmax(-1)
+        # non-members at -inf: never the farthest, and min() keeps them there
+        dist = torch.full((b, npts), float("inf")).masked_fill(~member, float("-inf"))
+    far = torch.minimum(((pos - mean) ** 2).sum(-1), dist).argmax(-1)
     ar = torch.arange(b)
     for i in range(n):
         idx[:, i] = far
         d = ((pos - pos[ar, far][:, None]) ** 2).sum(-1)
-        dist = torch.where(dist < 0, dist, torch.minimum(dist, d))
+        dist = torch.minimum(dist, d)
         far = dist.argmax(-1)
     return idx
 

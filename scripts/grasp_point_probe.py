@@ -114,14 +114,10 @@ def main() -> None:
         for r in test:
             pts, m = r[0]["pos"].astype(np.float32), r[0]["is_obj"]
             obj = np.flatnonzero(m)
-            n = len(obj)
-            ob = to_obs_batch({k: np.repeat(v[None], n, 0) for k, v in r[0].items()}, agent.device)
-            q = agent.q_taken(
-                ob,
-                torch.ones(n, dtype=torch.long),
-                torch.tensor(obj),
-                torch.tensor(np.repeat(r[2][None], n, 0)),
-            )[0].numpy()
+            ob = to_obs_batch({key: v[None] for key, v in r[0].items()}, agent.device)
+            f = agent.critic.features(ob)[0, torch.tensor(obj)]  # one backbone pass per cloud
+            params = torch.tensor(np.repeat(r[2][None], len(obj), 0))
+            q = agent.critic.q(0, 1, f, params).numpy()  # critic 0, grasp, as q_taken's first
             ok = good_points(pts, m)
             good.append(bool(ok[obj[int(q.argmax())]]))
             chance.append(ok[obj].mean())

@@ -198,6 +198,11 @@ def learning_trials(suite: Suite, out_dir: Path) -> list[tuple[str, int, Path]]:
     ]
 
 
+def pending_trials(suite: Suite, out_dir: Path) -> list[tuple[str, int, Path]]:
+    """The learning trials not finished yet (no done.json in their run folder)."""
+    return [tr for tr in learning_trials(suite, out_dir) if not (tr[2] / "done.json").exists()]
+
+
 def train_learning_agents(
     suite: Suite, out_dir: Path, progress: bool, resume: bool, n_stages: int | None = None
 ):
@@ -215,7 +220,7 @@ def train_learning_agents(
     torch.set_num_threads(t.torch_threads)
     device = _device(t.device)
     trials = learning_trials(suite, out_dir)
-    todo = [tr for tr in trials if not (tr[2] / "done.json").exists()]
+    todo = pending_trials(suite, out_dir)
     parallel = suite.executor == "ray" or t.workers > 1
     mode = ("lines" if parallel else "auto") if progress else "off"
     n = n_stages or len(todo)
@@ -297,7 +302,7 @@ def run_suite(
     folder; return the summary."""
     out_dir.mkdir(parents=True, exist_ok=True)
     (out_dir / "suite.yaml").write_text(yaml.safe_dump(suite.to_dict(), sort_keys=False))
-    n_train = sum(not (d / "done.json").exists() for _, _, d in learning_trials(suite, out_dir))
+    n_train = len(pending_trials(suite, out_dir))
     n_stages = n_train + len(suite.entries) * len(suite.backends) * len(suite.policies)
     trained = train_learning_agents(suite, out_dir, progress, resume, n_stages)
     stage_no = n_train

@@ -45,7 +45,7 @@ class _Silent:
 
 
 class _Lines:
-    """One line at every tenth of the way and at the end, with the latest postfix."""
+    """One line at every 1/parts of the way and at the end, with the latest postfix."""
 
     def __init__(self, total: int, desc: str, initial: int = 0, parts: int = 10):
         self.total, self.desc, self.n = max(1, total), desc, initial

@@ -256,9 +256,9 @@ def critic_maps(run: Path, out: Path, step: int = 0) -> list[Path]:
     return paths
 
 
-def rollout_gifs(run: Path, out: Path, every: int = 6, max_frames: int = 80) -> list[Path]:
+def rollout_gifs(run: Path, out: Path, every: int = 6, max_frames: int = 80) -> dict[Path, str]:
     """One episode per policy (trained agents: first seed per label) filmed from the front
-    camera, on the suite's first backend."""
+    camera, on the suite's first backend: {GIF: caption (policy, engine, seed, outcome)}."""
     from PIL import Image
 
     from sgmp_bench.evaluate import make_env
@@ -274,7 +274,7 @@ def rollout_gifs(run: Path, out: Path, every: int = 6, max_frames: int = 80) -> 
     for p in suite.policies:
         if not registry.is_learning(p):
             policies.append((p, registry.resolve("policy", p)(seed=suite.seed)))
-    paths = []
+    gifs: dict[Path, str] = {}
     backend = suite.backends[0]
     for label, pol in policies:
         env = make_env(suite, backend)
@@ -303,14 +303,8 @@ def rollout_gifs(run: Path, out: Path, every: int = 6, max_frames: int = 80) -> 
         imgs = [Image.fromarray(f) for f in frames]
         imgs[0].save(dst, save_all=True, append_images=imgs[1:], duration=100, loop=0)
         outcome = "success" if info.get("success") else "failure"
-        ROLLOUT_CAPTIONS[dst] = (
-            f"{label} on {backend}, episode seed {suite.seed}: {outcome}, return {ret:.2f}"
-        )
-        paths.append(dst)
-    return paths
-
-
-ROLLOUT_CAPTIONS: dict[Path, str] = {}  # rollout GIF -> its caption (policy, engine, outcome)
+        gifs[dst] = f"{label} on {backend}, episode seed {suite.seed}: {outcome}, return {ret:.2f}"
+    return gifs
 
 
 # ---- the document ----------------------------------------------------------------------------
@@ -349,10 +343,11 @@ def _b64(path: Path) -> str:
     return f"data:{mime};base64," + base64.b64encode(path.read_bytes()).decode()
 
 
-def _figure(path: Path) -> str:
-    """An embedded image with its name as caption (rollout GIFs shown at twice their size)."""
+def _figure(path: Path, caption: str | None = None) -> str:
+    """An embedded image with `caption`, or its name, below it (rollout GIFs shown at twice
+    their size)."""
     cls = ' class="gif"' if path.suffix == ".gif" else ""
-    name = ROLLOUT_CAPTIONS.get(path) or path.stem.removeprefix("rollout_").replace("_", " ")
+    name = caption or path.stem.removeprefix("rollout_").replace("_", " ")
     return (
         f'<figure><img{cls} src="{_b64(path)}" alt="{path.name}">'
         f"<figcaption>{html.escape(name)}</figcaption></figure>\n"
@@ -497,19 +492,15 @@ def write_report(run: Path, critic_step: int = 0, gifs: bool = True) -> Path:
                 "points, background primitives on background points); grey: not admissible."
             )
             sections.append((f"Critic maps (step {critic_step})", text, text, maps))
-    if not gifs:
-        omitted.append("rollouts: the report was written with --no-gifs")
     if not t.get("matrix"):
         omitted.append("transfer matrix: this run is not a transfer run")
+    captions: dict[Path, str] = {}
     if gifs:
-        sections.append(
-            (
-                "Rollouts",
-                f"One episode per policy on {suite.backends[0]}.",
-                "",
-                rollout_gifs(run, out),
-            )
-        )
+        captions = rollout_gifs(run, out)
+        text = f"One episode per policy on {suite.backends[0]}."
+        sections.append(("Rollouts", text, "", list(captions)))
+    else:
+        omitted.append("rollouts: the report was written with --no-gifs")
 
     if omitted:
         text = "Not in this report: " + "; ".join(omitted) + "."
@@ -521,7 +512,7 @@ def write_report(run: Path, critic_step: int = 0, gifs: bool = True) -> Path:
             if "<table" not in text
             else (f"<h2>{html.escape(title)}</h2>\n{text}\n")
         )
-        body += "".join(_figure(p) for p in imgs if p)
+        body += "".join(_figure(p, captions.get(p)) for p in imgs if p)
         md += f"## {title}\n\n{mdtext}\n\n" + "".join(f"![{p.name}]({p.name})\n" for p in imgs if p)
         md += "\n"
     style = (
