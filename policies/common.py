@@ -485,9 +485,13 @@ class ReplayBuffer:
         )
 
     def save(self, path) -> None:
-        np.savez(
-            path, size=self.size, pos=self.pos, **{k: v[: self.size] for k, v in self.store.items()}
-        )
+        with open(path, "wb") as f:  # a file object: np.savez would append ".npz" to a name
+            np.savez(
+                f,
+                size=self.size,
+                pos=self.pos,
+                **{k: v[: self.size] for k, v in self.store.items()},
+            )
 
     def load(self, path) -> None:
         with np.load(path) as d:

@@ -10,12 +10,16 @@ from __future__ import annotations
 
 import argparse
 import json
+import signal
 import sys
+import threading
 import time
 from pathlib import Path
 
 from sgmp_bench import registry
+from sgmp_bench.rundir import RunError, RunLock, check_out_dir
 from sgmp_bench.suite import SuiteError, load_suite
+from sgmp_bench.transfer import all_trial_configs
 
 
 def _cmd_run(args) -> int:
@@ -31,10 +35,13 @@ def _cmd_run(args) -> int:
     else:
         suite = load_suite(args.suite, args.set)
         out = Path(args.out) if args.out else default_out_dir(suite)
+    check_out_dir(out, suite, all_trial_configs)
     print(f"sgmp_bench: running suite {suite.name!r} -> {out}", file=sys.stderr)
     t0 = time.perf_counter()
     try:
-        summary = run_suite(suite, out, progress=not args.quiet, resume=bool(args.resume))
+        out.mkdir(parents=True, exist_ok=True)
+        with RunLock(out):
+            summary = run_suite(suite, out, progress=not args.quiet, resume=bool(args.resume))
     except KeyboardInterrupt:
         print(
             f"interrupted; continue with: python -m sgmp_bench run --resume {out}", file=sys.stderr
@@ -61,9 +68,12 @@ def _cmd_transfer(args) -> int:
 
     suite = load_suite(args.suite, args.set)
     out = Path(args.out) if args.out else default_out_dir(suite)
+    check_out_dir(out, suite, all_trial_configs)
     print(f"sgmp_bench: transfer suite {suite.name!r} -> {out}", file=sys.stderr)
     try:
-        summary = run_transfer(suite, out, progress=not args.quiet)
+        out.mkdir(parents=True, exist_ok=True)
+        with RunLock(out):
+            summary = run_transfer(suite, out, progress=not args.quiet)
     except KeyboardInterrupt:
         print(
             f"interrupted; finished training trials are kept: rerun with --out {out}",
@@ -189,16 +199,29 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _sigterm_as_interrupt(signum, frame) -> None:
+    raise KeyboardInterrupt(f"signal {signum}")
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    in_main = threading.current_thread() is threading.main_thread()
+    previous = signal.getsignal(signal.SIGTERM) if in_main else None
+    if in_main and args.command in ("run", "transfer"):
+        # `kill PID` stops a run as Ctrl-C does: workers are told, checkpoints are written
+        signal.signal(signal.SIGTERM, _sigterm_as_interrupt)
     try:
         return args.func(args)
-    except SuiteError as exc:
+    except (SuiteError, registry.RegistryError, FileNotFoundError, RunError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    except (registry.RegistryError, FileNotFoundError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
+    except OSError as exc:  # a read-only folder, a full disk, a path that is a file ...
+        where = f" {exc.filename}" if exc.filename else ""
+        print(f"error: cannot write or read{where}: {exc.strerror or exc}", file=sys.stderr)
         return 2
+    finally:
+        if in_main:
+            signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == "__main__":

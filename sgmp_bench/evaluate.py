@@ -1,13 +1,17 @@
 """Running policies on backends: episodes.jsonl and summary.json for one suite.
 
-Every finished episode is appended (and flushed) to episodes.jsonl, and summary.json is rewritten
-atomically after every episode, so an interrupted run leaves what it finished readable. An
-episode whose simulation blows up, or whose engine raises, is recorded as a failure with its
-error, and the run goes on.
+Every finished episode is appended to episodes.jsonl (pushed to disk) with the fingerprint of its
+evaluation job, and summary.json is rewritten atomically after every episode, so an interrupted
+run leaves what it finished readable; `--resume` keeps those episodes and runs only the rest.
+An episode whose simulation blows up, or whose engine raises during a step, is recorded as a
+failure with its error, and the run goes on. What would fail every episode instead -- an env that
+cannot be built, a reset or a policy that raises -- ends the run with a RunError (exit 2) naming
+the task, backend, policy and seed.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import platform
@@ -26,6 +30,14 @@ from sgmp_bench import __version__, registry
 from sgmp_bench.executor import run_jobs
 from sgmp_bench.progress import bar as progress_bar
 from sgmp_bench.progress import stage
+from sgmp_bench.rundir import (
+    RunError,
+    append_jsonl,
+    fingerprint,
+    read_jsonl,
+    without_execution_keys,
+    write_json_atomic,
+)
 from sgmp_bench.stats import wilson_interval
 from sgmp_bench.suite import Suite, TaskEntry
 
@@ -48,12 +60,6 @@ def machine_info() -> dict[str, Any]:
     }
 
 
-def write_json_atomic(path: Path, obj: Any) -> None:
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_text(json.dumps(obj, indent=2) + "\n")
-    os.replace(tmp, path)
-
-
 def make_env(suite: Suite, backend: str, entry: TaskEntry | None = None, training=False):
     """The env of one of the suite's tasks (its only task by default) on `backend`. The suite's
     `randomize` block applies to training envs, and to evaluation only if it says so."""
@@ -74,9 +80,18 @@ def make_env(suite: Suite, backend: str, entry: TaskEntry | None = None, trainin
 
 
 def run_episode(env, policy, seed: int) -> dict[str, Any]:
-    """One episode. Returns its record (success, return, steps, primitives, ...)."""
+    """One episode. Returns its record (success, return, steps, primitives, ...). An exception
+    raised by the engine during a step ends the episode as a failure (its error recorded); one
+    raised by the reset or by the policy is a RunError: it would fail every episode."""
+    from sgmp_bench.backend import SimulationError
+
     t0 = time.perf_counter()
-    obs, info = env.reset(seed=seed)
+    try:
+        obs, info = env.reset(seed=seed)
+    except SimulationError as exc:  # the engine blew up while settling the scene
+        return _failed(seed, exc, t0)
+    except Exception as exc:
+        raise RunError(f"reset(seed={seed}) failed: {type(exc).__name__}: {exc}") from exc
     randomization = info.get("randomization")
     obj = {"object": info.get("object"), "category": info.get("category")}
     registrations = [info["registration"]] if "registration" in info else []
@@ -85,9 +100,21 @@ def run_episode(env, policy, seed: int) -> dict[str, Any]:
     steps = 0
     done = False
     while not done:
-        action = policy.act(obs, env)
+        try:
+            action = policy.act(obs, env)
+        except Exception as exc:
+            raise RunError(
+                f"policy {getattr(policy, 'name', policy)!r} failed to act (episode seed {seed}, "
+                f"step {steps}): {type(exc).__name__}: {exc}"
+            ) from exc
         t_step = time.perf_counter()
-        obs, reward, terminated, truncated, info = env.step(action)
+        try:
+            obs, reward, terminated, truncated, info = env.step(action)
+        except Exception as exc:  # an engine fault fails the episode, not the run
+            traceback.print_exc(file=sys.stderr)
+            rec = _failed(seed, exc, t0)
+            rec.update(steps=steps + 1, primitives=prims, **obj, **{"return": float(ret)})
+            return rec
         step_wall += time.perf_counter() - t_step
         steps += 1
         ret += reward
@@ -185,7 +212,49 @@ def _train_trial(
         device=_device(t.device),
         resume=resume,
         progress=progress,
+        config=trial_config(suite, pname, seed),
     )
+
+
+def trial_config(suite: Suite, pname: str, seed: int) -> dict[str, Any]:
+    """What a training trial's result depends on (its fingerprint's input): the agent, seed and
+    options, the training block (without the worker count and the other seeds), the task,
+    observation and randomisation."""
+    train = dataclasses.asdict(suite.train)
+    for key in ("workers", "seeds"):  # how many run at once; which others run (its own: seed)
+        train.pop(key)
+    return json.loads(
+        json.dumps(
+            {
+                "agent": pname,
+                "seed": seed,
+                "hyper": dict(suite.agent_options.get(pname, {})),
+                "train": train,
+                "task": dataclasses.asdict(suite.entries[0]),
+                "observation": dataclasses.asdict(suite.observation),
+                "randomize": dataclasses.asdict(suite.randomize),
+            },
+            default=str,
+        )
+    )
+
+
+def check_trained(suite: Suite, pname: str, seed: int, run_dir: Path) -> None:
+    """Refuse a finished trial trained with another configuration than the suite's (a folder
+    from elsewhere, or one changed by hand); folders of earlier versions carry no record."""
+    from sgmp_bench.rundir import describe_difference, read_json
+
+    path = run_dir / "trial.json"
+    if not path.exists():
+        return
+    want = trial_config(suite, pname, seed)
+    stored = read_json(path, "trial record")
+    if stored.get("fingerprint") != fingerprint(want):
+        raise RunError(
+            f"{run_dir} was trained with another configuration than this suite's "
+            f"({describe_difference(stored.get('config'), want)}); train it again in a new run "
+            "folder, or point the suite at the folder it was trained for"
+        )
 
 
 def learning_trials(suite: Suite, out_dir: Path) -> list[tuple[str, int, Path]]:
@@ -233,6 +302,7 @@ def train_learning_agents(
     trained: dict[str, list] = {}
     for pname, seed, run_dir in trials:
         hyper = dict(suite.agent_options.get(pname, {}))
+        check_trained(suite, pname, seed, run_dir)
         agent = load_trained(pname, run_dir, n, hyper, seed, device)
         trained.setdefault(pname, []).append((seed, agent))
     if trained:
@@ -299,12 +369,17 @@ def run_suite(
     suite: Suite, out_dir: Path, progress: bool = True, resume: bool = False
 ) -> dict[str, Any]:
     """Train the suite's learning agents, then run every (task, backend, policy); write the run
-    folder; return the summary."""
+    folder; return the summary. Finished trials (same fingerprint) and finished episodes (same
+    evaluation job) already in `out_dir` are kept and not run again: a rerun, or `--resume`
+    after an interruption, does only what is missing. Interrupted trials continue from their
+    last checkpoint (`resume` is accepted for the callers that say so; it is always the case)."""
+    from sgmp_bench.rundir import write_text_atomic
+
     out_dir.mkdir(parents=True, exist_ok=True)
-    (out_dir / "suite.yaml").write_text(yaml.safe_dump(suite.to_dict(), sort_keys=False))
+    write_text_atomic(out_dir / "suite.yaml", yaml.safe_dump(suite.to_dict(), sort_keys=False))
     n_train = len(pending_trials(suite, out_dir))
     n_stages = n_train + len(suite.entries) * len(suite.backends) * len(suite.policies)
-    trained = train_learning_agents(suite, out_dir, progress, resume, n_stages)
+    trained = train_learning_agents(suite, out_dir, progress, True, n_stages)
     stage_no = n_train
     summary: dict[str, Any] = {
         "suite": suite.name,
@@ -313,32 +388,76 @@ def run_suite(
         "results": [],
     }
     cells: list[Cell] = []
+    log_path = out_dir / "episodes.jsonl"
+    wanted = {
+        job_fingerprint(suite, e.name, b, p, s)
+        for e in suite.entries
+        for b in suite.backends
+        for p in suite.policies
+        for s in (suite.train.seeds if p in trained else (None,))
+    }
+    # episodes of an earlier, interrupted attempt at the same jobs are kept (a torn last line
+    # dropped); anything else in the log is not this suite's and is dropped with the rest
+    kept = read_jsonl(log_path, keep=lambda r: r.get("job") in wanted)
 
     def flush() -> None:
-        log.flush()
         summary["results"] = [c.row() for c in cells]
         write_json_atomic(out_dir / "summary.json", summary)
 
-    with open(out_dir / "episodes.jsonl", "w") as log:
+    with open(log_path, "a") as log:
         for entry in suite.entries:
             for backend in suite.backends:
-                env = make_env(suite, backend, entry)
+                try:
+                    env = make_env(suite, backend, entry)
+                except Exception as exc:
+                    raise RunError(
+                        f"cannot build {entry.name} on {backend}: {type(exc).__name__}: {exc}; "
+                        "every episode would fail (check the suite's observation and task "
+                        "options)"
+                    ) from exc
                 try:
                     for pname in suite.policies:
                         stage_no += 1
                         if progress:
                             stage(stage_no, n_stages, f"evaluate {pname} on {entry.name}/{backend}")
                         _run_cell(
-                            suite, entry, env, backend, pname, trained, log, cells, flush, progress
+                            suite,
+                            entry,
+                            env,
+                            backend,
+                            pname,
+                            trained,
+                            log,
+                            cells,
+                            flush,
+                            kept,
+                            progress,
                         )
                 finally:
                     env.close()
+    flush()
     return summary
 
 
-def _run_cell(suite, entry, env, backend, pname, trained, log, cells, flush, progress=True):
+def job_fingerprint(suite: Suite, task: str, backend: str, policy: str, train_seed) -> str:
+    """The fingerprint of one evaluation job (what its episodes depend on)."""
+    return fingerprint(
+        {
+            "suite": without_execution_keys(suite.to_dict()),
+            "task": task,
+            "backend": backend,
+            "policy": policy,
+            "train_seed": train_seed,
+        }
+    )
+
+
+def _run_cell(
+    suite, entry, env, backend, pname, trained, log, cells, flush, kept=(), progress=True
+):
     """All episodes of one (task, backend, policy): every trained seed, or the scripted one.
-    Each episode is appended to `log` and `flush()` rewrites the summary after it."""
+    Each episode is appended to `log` and `flush()` rewrites the summary after it; episodes in
+    `kept` (earlier records of the same job) are taken as they are."""
     from sgmp_bench.train import AgentPolicy
 
     if pname in trained:
@@ -350,42 +469,52 @@ def _run_cell(suite, entry, env, backend, pname, trained, log, cells, flush, pro
     cell = Cell(entry.name, backend, pname, train_backend)
     cells.append(cell)
     for train_seed, policy in runs:
+        job = job_fingerprint(suite, entry.name, backend, pname, train_seed)
+        done = {r["seed"]: r for r in kept if r.get("job") == job}
         label = pname if train_seed is None else f"{pname}/s{train_seed}"
         bar = progress_bar(
             suite.episodes, f"{entry.name}/{backend}/{label}", "auto" if progress else "off"
         )
         for ep in range(suite.episodes):
-            rec = _episode_record(env, policy, suite.seed + ep)
+            seed = suite.seed + ep
+            if seed in done:
+                cell.records.append(done[seed])
+                bar.update(1)
+                continue
+            try:
+                rec = run_episode(env, policy, seed)
+            except RunError as exc:
+                raise RunError(
+                    f"{entry.name}/{backend}/{label}: {exc}; the episodes finished so far are "
+                    f"kept in {Path(log.name)}: fix the cause and continue with --resume"
+                ) from exc
             rec = {
                 "task": entry.name,
                 "backend": backend,
                 "policy": pname,
                 "train_backend": train_backend,
                 "train_seed": train_seed,
+                "job": job,
                 **rec,
             }
             cell.records.append(rec)
-            log.write(json.dumps(rec) + "\n")
+            append_jsonl(log, [rec])
             flush()
             bar.set_postfix(success=f"{cell.row()['success_rate']:.2f}")
             bar.update(1)
         bar.close()
 
 
-def _episode_record(env, policy, seed: int) -> dict[str, Any]:
-    """run_episode, with an engine fault recorded as a failed episode instead of ending the run."""
-    try:
-        return run_episode(env, policy, seed)
-    except Exception as exc:  # an engine fault fails the episode, not the run
-        traceback.print_exc(file=sys.stderr)
-        return {
-            "seed": seed,
-            "success": False,
-            "return": 0.0,
-            "final_distance": None,
-            "steps": 0,
-            "primitives": [],
-            "error": f"{type(exc).__name__}: {exc}",
-            "step_wall_s": 0.0,
-            "wall_s": 0.0,
-        }
+def _failed(seed: int, exc: BaseException, t0: float) -> dict[str, Any]:
+    """The record of an episode ended by an engine fault."""
+    return {
+        "seed": seed,
+        "success": False,
+        "return": 0.0,
+        "final_distance": None,
+        "steps": 0,
+        "primitives": [],
+        "error": f"{type(exc).__name__}: {exc}",
+        "step_wall_s": 0.0,
+        "wall_s": time.perf_counter() - t0,
+    }

@@ -12,6 +12,7 @@ with `workers` CPUs. A job's exception is re-raised here, after the other jobs w
 from __future__ import annotations
 
 import os
+import signal
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -31,16 +32,57 @@ def run_jobs(
 
         with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn")) as pool:
             futures = [pool.submit(fn, *job) for job in jobs]
+            try:
+                _stop_on_interrupt(futures)
+            except KeyboardInterrupt:
+                # this process was interrupted (SIGINT, or SIGTERM turned into one by the command
+                # line): no new job starts, and the running ones are asked to stop (a training
+                # trial checkpoints first); then their results are collected as usual
+                for f in futures:
+                    f.cancel()
+                for proc in list(getattr(pool, "_processes", {}).values()):
+                    if proc.is_alive():
+                        os.kill(proc.pid, signal.SIGTERM)
+                _wait_all(futures)
+                raise
             return _collect([f.result for f in futures])
     return [fn(*job) for job in jobs]
 
 
+def _stop_on_interrupt(futures) -> None:
+    """Wait for the jobs; once one ends by an interruption (a worker's KeyboardInterrupt, e.g. a
+    training trial stopped by SIGINT), cancel those not started yet instead of starting them."""
+    from concurrent.futures import FIRST_EXCEPTION, wait
+
+    pending = set(futures)
+    while pending:
+        done, pending = wait(pending, return_when=FIRST_EXCEPTION)
+        if any(not f.cancelled() and isinstance(f.exception(), KeyboardInterrupt) for f in done):
+            for f in pending:
+                f.cancel()
+            _wait_all(futures)
+            return
+
+
+def _wait_all(futures) -> None:
+    from concurrent.futures import wait
+
+    wait([f for f in futures if not f.cancelled()])
+
+
 def _collect(getters: list[Callable[[], Any]]) -> list[Any]:
-    """Wait for every job, then re-raise the first failure (so no job is left running)."""
+    """Wait for every job, then re-raise the first failure (so no job is left running); an
+    interruption comes before other failures, and cancelled jobs are interruptions too."""
+    from concurrent.futures import CancelledError
+
     results, first_error = [], None
     for get in getters:
         try:
             results.append(get())
+        except CancelledError:
+            results.append(None)
+            if not isinstance(first_error, KeyboardInterrupt):
+                first_error = KeyboardInterrupt("cancelled after an interruption")
         except BaseException as exc:  # noqa: BLE001 - re-raised below
             results.append(None)
             first_error = first_error or exc

@@ -16,8 +16,10 @@ import base64
 import csv
 import html
 import json
+import re
 from pathlib import Path
 from typing import Any
+from urllib.parse import quote
 
 import numpy as np
 
@@ -36,10 +38,49 @@ def _plt():
 
 
 def _records(run: Path) -> list[dict[str, Any]]:
+    from sgmp_bench.rundir import RunError
+
     path = run / "episodes.jsonl"
     if not path.exists():
         return []
-    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+    out = []
+    lines = path.read_text().splitlines()
+    for n, line in enumerate(lines, 1):
+        if not line.strip():
+            continue
+        try:
+            out.append(json.loads(line))
+        except json.JSONDecodeError:
+            if n == len(lines):  # torn by an interrupted run: the report shows the rest
+                continue
+            raise RunError(
+                f"{path}:{n}: damaged record; delete the line and report again"
+            ) from None
+    return out
+
+
+# ---- escaping: every string from a run folder reaches HTML or Markdown through these ---------
+def _h(x: Any) -> str:
+    """Text for HTML content and quoted attributes."""
+    return html.escape(str(x), quote=True)
+
+
+_MD_SPECIAL = "\\`*_[]()#|!~"
+
+
+def _m(x: Any) -> str:
+    """Text for Markdown: Markdown's syntax characters backslash-escaped, so that it cannot open
+    a link, an image or a table cell, then HTML-escaped (Markdown passes raw HTML through)."""
+    out = str(x)
+    for ch in _MD_SPECIAL:
+        out = out.replace(ch, "\\" + ch)
+    return html.escape(out, quote=False).replace("\n", " ")
+
+
+def _fence(text: str) -> str:
+    """A Markdown code fence longer than any run of backticks in `text`."""
+    longest = max((len(r) for r in re.findall("`+", text)), default=0)
+    return "`" * max(3, longest + 1)
 
 
 # ---- figures ---------------------------------------------------------------------------------
@@ -349,18 +390,18 @@ def _figure(path: Path, caption: str | None = None) -> str:
     cls = ' class="gif"' if path.suffix == ".gif" else ""
     name = caption or path.stem.removeprefix("rollout_").replace("_", " ")
     return (
-        f'<figure><img{cls} src="{_b64(path)}" alt="{path.name}">'
-        f"<figcaption>{html.escape(name)}</figcaption></figure>\n"
+        f'<figure><img{cls} src="{_b64(path)}" alt="{_h(path.name)}">'
+        f"<figcaption>{_h(name)}</figcaption></figure>\n"
     )
 
 
 def _table(headers: list[str], rows: list[list[Any]]) -> tuple[str, str]:
-    h = "<table><tr>" + "".join(f"<th>{html.escape(x)}</th>" for x in headers) + "</tr>"
+    h = "<table><tr>" + "".join(f"<th>{_h(x)}</th>" for x in headers) + "</tr>"
     for r in rows:
-        h += "<tr>" + "".join(f"<td>{html.escape(str(x))}</td>" for x in r) + "</tr>"
+        h += "<tr>" + "".join(f"<td>{_h(x)}</td>" for x in r) + "</tr>"
     h += "</table>"
-    md = "| " + " | ".join(headers) + " |\n|" + "---|" * len(headers) + "\n"
-    md += "".join("| " + " | ".join(str(x) for x in r) + " |\n" for r in rows)
+    md = "| " + " | ".join(_m(x) for x in headers) + " |\n|" + "---|" * len(headers) + "\n"
+    md += "".join("| " + " | ".join(_m(x) for x in r) + " |\n" for r in rows)
     return h, md
 
 
@@ -375,37 +416,49 @@ def write_report(run: Path, critic_step: int = 0, gifs: bool = True) -> Path:
     out = run / "report"
     out.mkdir(exist_ok=True)
     suite = _suite(run)
-    t = json.loads((run / "transfer.json").read_text()) if (run / "transfer.json").exists() else {}
-    s = json.loads((run / "summary.json").read_text()) if (run / "summary.json").exists() else {}
+    from sgmp_bench.rundir import read_json
+
+    t = (
+        read_json(run / "transfer.json", "transfer summary")
+        if (run / "transfer.json").exists()
+        else {}
+    )
+    s = read_json(run / "summary.json", "run summary") if (run / "summary.json").exists() else {}
     records = _records(run)
     sections: list[tuple[str, str, str, list[Path]]] = []  # title, html text, md text, images
 
     meta = t.get("machine") or s.get("machine") or {}
-    intro = (
-        f"Suite <b>{html.escape(suite.name)}</b>: {html.escape(suite.description)}. Task "
-        f"{html.escape(', '.join(e.name for e in suite.entries))}; evaluated on "
-        f"{', '.join(suite.backends)}; {suite.episodes} episodes per cell. Machine: "
-        f"{html.escape(str(meta.get('platform')))}, {meta.get('cpu_count')} CPUs."
-    )
-    if t.get("budget"):
-        b = t["budget"]
-        intro += (
-            f" Training budget: {b['train_steps']} steps per trial, seeds {b['seeds']}, "
-            f"train backends {b['train_backends']}, variants {b['variants']}."
-        )
-    pkgs = meta.get("packages") or {}
-    if pkgs:
-        intro += " Packages: " + ", ".join(f"{k} {v}" for k, v in pkgs.items()) + "."
-    if meta.get("python"):
-        intro += f" Python {html.escape(str(meta['python']))}."
     resolved = (run / "suite.yaml").read_text()
+
+    def intro(esc, bold) -> str:
+        text = (
+            f"Suite {bold(esc(suite.name))}: {esc(suite.description)}. Task "
+            f"{esc(', '.join(e.name for e in suite.entries))}; evaluated on "
+            f"{esc(', '.join(suite.backends))}; {suite.episodes} episodes per cell. Machine: "
+            f"{esc(meta.get('platform'))}, {esc(meta.get('cpu_count'))} CPUs."
+        )
+        if t.get("budget"):
+            b = t["budget"]
+            text += esc(
+                f" Training budget: {b.get('train_steps')} steps per trial, seeds "
+                f"{b.get('seeds')}, train backends {b.get('train_backends')}, variants "
+                f"{b.get('variants')}."
+            )
+        pkgs = meta.get("packages") or {}
+        if pkgs:
+            text += esc(" Packages: " + ", ".join(f"{k} {v}" for k, v in pkgs.items()) + ".")
+        if meta.get("python"):
+            text += esc(f" Python {meta['python']}.")
+        return text
+
+    fence = _fence(resolved)
     sections.append(
         (
             "Run",
-            intro + f"<details><summary>resolved suite</summary><pre>{html.escape(resolved)}"
-            "</pre></details>",
-            intro.replace("<b>", "**").replace("</b>", "**")
-            + f"\n\nResolved suite:\n\n```yaml\n{resolved}```",
+            intro(_h, lambda x: f"<b>{x}</b>")
+            + f"<details><summary>resolved suite</summary><pre>{_h(resolved)}</pre></details>",
+            intro(_m, lambda x: f"**{x}**")
+            + f"\n\nResolved suite:\n\n{fence}yaml\n{resolved}{fence}",
             [],
         )
     )
@@ -504,16 +557,17 @@ def write_report(run: Path, critic_step: int = 0, gifs: bool = True) -> Path:
 
     if omitted:
         text = "Not in this report: " + "; ".join(omitted) + "."
-        sections.append(("Omitted sections", html.escape(text), text, []))
-    body, md = "", f"# sgmp_bench report: {suite.name}\n\n"
+        sections.append(("Omitted sections", _h(text), _m(text), []))
+    body, md = "", f"# sgmp_bench report: {_m(suite.name)}\n\n"
     for title, text, mdtext, imgs in sections:
         body += (
-            f"<h2>{html.escape(title)}</h2>\n<p>{text}</p>\n"
+            f"<h2>{_h(title)}</h2>\n<p>{text}</p>\n"
             if "<table" not in text
-            else (f"<h2>{html.escape(title)}</h2>\n{text}\n")
+            else (f"<h2>{_h(title)}</h2>\n{text}\n")
         )
         body += "".join(_figure(p, captions.get(p)) for p in imgs if p)
-        md += f"## {title}\n\n{mdtext}\n\n" + "".join(f"![{p.name}]({p.name})\n" for p in imgs if p)
+        md += f"## {_m(title)}\n\n{mdtext}\n\n"
+        md += "".join(f"![{_m(p.name)}](<{quote(p.name)}>)\n" for p in imgs if p)
         md += "\n"
     style = (
         "body{font-family:sans-serif;max-width:1100px;margin:2em auto;color:#222}"
@@ -526,8 +580,8 @@ def write_report(run: Path, critic_step: int = 0, gifs: bool = True) -> Path:
     )
     page = (
         f"<!doctype html><html><head><meta charset='utf-8'><title>sgmp_bench: "
-        f"{html.escape(suite.name)}</title><style>{style}</style></head><body>"
-        f"<h1>sgmp_bench report: {html.escape(suite.name)}</h1>{body}</body></html>"
+        f"{_h(suite.name)}</title><style>{style}</style></head><body>"
+        f"<h1>sgmp_bench report: {_h(suite.name)}</h1>{body}</body></html>"
     )
     (out / "report.html").write_text(page)
     (out / "report.md").write_text(md)

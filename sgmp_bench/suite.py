@@ -8,6 +8,8 @@ allowed. `--set a.b=value` overrides are checked the same way.
 from __future__ import annotations
 
 import dataclasses
+import math
+import re
 import types
 import typing
 from dataclasses import dataclass, field
@@ -116,24 +118,50 @@ class Suite:
         return plain(dataclasses.asdict(self))
 
 
-_POSITIVE = {
-    "episodes",
-    "episode_length",
-    "camera_size",
-    "n_object_points",
-    "n_background_points",
-    "steps",
-    "buffer_size",
-    "eval_every",
-    "eval_episodes",
-    "checkpoint_every",
-    "torch_threads",
-    "batch_size",
+# (lowest, highest) allowed for numeric keys, by key name wherever they appear; None: unbounded
+_BOUNDS: dict[str, tuple[float | None, float | None]] = {
+    "episodes": (1, 100_000),
+    "episode_length": (1, 10_000),
+    "camera_size": (16, 2048),
+    "n_object_points": (1, 100_000),
+    "n_background_points": (1, 100_000),
+    "steps": (1, 100_000_000),
+    "random_steps": (0, 100_000_000),
+    "updates_per_step": (1e-3, 1_000),
+    "buffer_size": (1, 100_000_000),
+    "eval_every": (1, None),
+    "eval_episodes": (1, 100_000),
+    "checkpoint_every": (1, None),
+    "torch_threads": (1, 1024),
+    "workers": (1, 1024),
+    "eval_workers": (1, 1024),
+    "batch_size": (1, 1_000_000),
+    "seed": (0, 2**32 - 1),  # numpy seeds are non-negative
+    "seeds": (0, 2**32 - 1),
+    "eval_seed": (0, 2**32 - 1),
 }
+# lists whose entries must be distinct
+_DISTINCT = {"backends", "policies", "train.seeds", "transfer.train_backends"}
+# names that become folder names in a run folder: plain, so that nothing is written outside it
+PLAIN_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,99}")
+MAX_NODES = 100_000  # YAML nodes after alias expansion (a "billion laughs" file is refused)
+
+
+def _bound_key(path: str) -> str:
+    """The key a path's bounds are looked up by: 'train.seeds[1]' -> 'seeds'."""
+    return re.sub(r"\[\d+\]$", "", path.split(".")[-1])
 
 
 # ---- YAML with line numbers ------------------------------------------------------------------
-def _plain(node: yaml.Node, path: str, lines: dict[str, int]) -> Any:
+def _plain(node: yaml.Node, path: str, lines: dict[str, int], budget: list[int]) -> Any:
+    """The Python value of a composed node, recording each key path's line. Aliases are
+    expanded, within `budget` nodes in all (a one-element list, counted down)."""
+    budget[0] -= 1
+    if budget[0] < 0:
+        raise SuiteError(
+            f"more than {MAX_NODES} YAML nodes once aliases are expanded; a suite needs a few "
+            "hundred: remove the nested aliases (&name / *name)"
+        )
     lines[path] = node.start_mark.line + 1
     if isinstance(node, yaml.MappingNode):
         out: dict[str, Any] = {}
@@ -142,15 +170,15 @@ def _plain(node: yaml.Node, path: str, lines: dict[str, int]) -> Any:
             sub = f"{path}.{key}" if path else key
             if key in out:
                 raise SuiteError(f"line {k.start_mark.line + 1}: duplicate key {sub!r}")
-            out[key] = _plain(v, sub, lines)
+            out[key] = _plain(v, sub, lines, budget)
         return out
     if isinstance(node, yaml.SequenceNode):
-        return [_plain(v, f"{path}[{i}]", lines) for i, v in enumerate(node.value)]
+        return [_plain(v, f"{path}[{i}]", lines, budget) for i, v in enumerate(node.value)]
     return yaml.safe_load(yaml.serialize(node))
 
 
 def _where(source: str, lines: dict[str, int], path: str) -> str:
-    line = lines.get(path)
+    line = lines.get(path, lines.get(re.sub(r"\[\d+\]$", "", path)))
     return f"{source}:{line}" if isinstance(line, int) else f"{source} ({line or 'default'})"
 
 
@@ -184,13 +212,18 @@ def _check(value: Any, tp: Any, path: str, source: str, lines: dict[str, int]) -
     if origin in (typing.Union, types.UnionType):
         raise SuiteError(f"{where}: unions are not supported in the schema ({path})")
     if tp is float and isinstance(value, int) and not isinstance(value, bool):
-        return float(value)
+        value = float(value)
     if tp is int and isinstance(value, bool):
         raise SuiteError(f"{where}: {path!r} must be an integer, got {value!r}")
     if not isinstance(value, tp):
         raise SuiteError(f"{where}: {path!r} must be {tp.__name__}, got {value!r}")
-    if path.split(".")[-1] in _POSITIVE and value < 1:
-        raise SuiteError(f"{where}: {path!r} must be >= 1, got {value}")
+    if tp is float and not math.isfinite(value):
+        raise SuiteError(f"{where}: {path!r} must be a finite number, got {value}")
+    lo, hi = _BOUNDS.get(_bound_key(path), (None, None))
+    if tp in (int, float) and lo is not None and value < lo:
+        raise SuiteError(f"{where}: {path!r} must be >= {lo}, got {value}")
+    if tp in (int, float) and hi is not None and value > hi:
+        raise SuiteError(f"{where}: {path!r} must be <= {hi}, got {value}")
     return value
 
 
@@ -229,7 +262,14 @@ def _apply_override(data: dict[str, Any], lines: dict[str, Any], text: str) -> N
         node = node.setdefault(p, {})
         if not isinstance(node, dict):
             raise SuiteError(f"--set {text!r}: {p!r} is not a mapping")
-    node[parts[-1]] = yaml.safe_load(raw)
+    try:
+        node[parts[-1]] = yaml.safe_load(raw)
+    except yaml.YAMLError as exc:
+        problem = getattr(exc, "problem", None) or "not valid YAML"
+        raise SuiteError(
+            f"--set {text!r}: the value is not valid YAML ({problem}); quote a string, "
+            "e.g. --set 'name=\"my run\"', or write a list as [a, b]"
+        ) from None
     lines[key.strip()] = f"--set {text}"
 
 
@@ -309,6 +349,25 @@ def _check_names(suite: Suite, source: str, lines: dict[str, int]) -> None:
                 )
     if not suite.backends or not suite.policies:
         raise SuiteError(f"{source}: 'backends' and 'policies' must not be empty")
+    for key in sorted(_DISTINCT):
+        obj: Any = suite
+        for part in key.split("."):
+            obj = getattr(obj, part)
+        repeated = sorted({str(v) for v in obj if list(obj).count(v) > 1})
+        if repeated:
+            raise SuiteError(
+                f"{_where(source, lines, key)}: {key!r} lists {', '.join(repeated)} more than "
+                "once; list each once"
+            )
+    named = [("name", suite.name)] + [
+        (f"transfer.variants.{v}", v) for v in suite.transfer.variants
+    ]
+    for key, value in named:
+        if not PLAIN_NAME.fullmatch(value) or value in (".", ".."):
+            raise SuiteError(
+                f"{_where(source, lines, key)}: {key!r} is {value!r}; it names a folder of the "
+                "run, so it must be a plain name (letters, digits, '.', '_', '-'; at most 100)"
+            )
     if suite.tasks and ("task" in lines or "task_options" in lines):
         raise SuiteError(f"{source}: give either 'task' (+ 'task_options') or 'tasks', not both")
     names = [e.name for e in suite.entries]
@@ -358,15 +417,22 @@ def load_suite(path: str | Path, overrides: typing.Sequence[str] = ()) -> Suite:
     path = Path(path)
     source = str(path)
     try:
-        text = path.read_text()
+        text = path.read_text(encoding="utf-8")
     except OSError as exc:
         raise SuiteError(f"cannot read suite file {source}: {exc.strerror}") from exc
+    except UnicodeDecodeError as exc:
+        raise SuiteError(
+            f"{source}: not UTF-8 text (byte {exc.start}); a suite is a YAML text file"
+        ) from None
     try:
         node = yaml.compose(text)
     except yaml.YAMLError as exc:
         raise SuiteError(f"{source}: not valid YAML: {exc}") from exc
     lines: dict[str, Any] = {}
-    data = _plain(node, "", lines) if node is not None else {}
+    try:
+        data = _plain(node, "", lines, [MAX_NODES]) if node is not None else {}
+    except SuiteError as exc:
+        raise SuiteError(f"{source}: {exc}") from None
     if not isinstance(data, dict):
         raise SuiteError(f"{source}: a suite must be a mapping of keys, got {type(data).__name__}")
     for text_override in overrides:

@@ -1,11 +1,17 @@
 """The off-policy training loop shared by the four learning agents (readable top to bottom).
 
-Per run folder: checkpoint.pt (networks, optimisers, counters, RNG states) and buffer.npz (the
-replay buffer) at every `checkpoint_every` steps and on SIGINT/SIGTERM; curve.csv (success versus
-environment steps on held-out seeds) and curve.png; tb/ (TensorBoard: losses, Q, success rate,
-primitive usage); agent.pt and done.json when finished. `train_agent(..., resume=True)`
-continues from the last checkpoint on the same curve. torch is imported here lazily: the core
-stays importable without it.
+Per run folder: trial.json (the trial's resolved configuration and its fingerprint);
+checkpoints/step-<n>/ (state.pt: networks, optimisers, counters, RNG states; buffer.npz: the
+replay buffer) written as one unit at the first episode end after every `checkpoint_every` steps
+and after SIGINT/SIGTERM, with checkpoints/latest naming the newest complete one (the previous one
+is deleted only after that); curve.csv (success versus environment steps on held-out seeds) and
+curve.png; train_episodes.jsonl (one line per training episode); tb/ (TensorBoard: losses, Q,
+success rate, primitive usage); agent.pt and done.json when finished.
+
+`train_agent(..., resume=True)` continues from the last checkpoint: the episode log, the curve and
+TensorBoard are cut back to it, and as checkpoints fall on episode ends and hold every random
+state, an interrupted-then-resumed run gives the weights and curve of an uninterrupted one.
+torch is imported here lazily: the core stays importable without it.
 """
 
 from __future__ import annotations
@@ -26,6 +32,7 @@ import numpy as np
 from sgmp_bench import registry
 from sgmp_bench.primitives import PRIMITIVE_NAMES
 from sgmp_bench.progress import bar as progress_bar
+from sgmp_bench.rundir import RunError, fingerprint, guarded_write, read_jsonl, write_json_atomic
 from sgmp_bench.stats import wilson_interval
 from sgmp_bench.suite import TrainOptions
 
@@ -94,9 +101,89 @@ def evaluate_agent(
 def _save_atomic(obj: Any, path: Path) -> None:
     import torch
 
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    torch.save(obj, tmp)
-    os.replace(tmp, path)
+    guarded_write(path, lambda tmp: torch.save(obj, tmp))
+
+
+def _damaged(path: Path, exc: BaseException, run_dir: Path) -> RunError:
+    return RunError(
+        f"{path} is damaged ({type(exc).__name__}: {exc}); delete {run_dir} to train that "
+        "trial again"
+    )
+
+
+def save_checkpoint(run_dir: Path, step: int, state: dict[str, Any], buffer) -> None:
+    """checkpoints/step-<n>/{state.pt, buffer.npz}, then checkpoints/latest -> it, then the
+    older ones removed: whatever fails (a full disk, a kill), `latest` names a complete one."""
+    import shutil
+
+    root = run_dir / "checkpoints"
+    root.mkdir(exist_ok=True)
+    name = f"step-{step:09d}"
+    final = root / name
+    work = root / f".{name}.tmp"
+    shutil.rmtree(work, ignore_errors=True)
+    work.mkdir()
+    try:
+        _save_atomic(state, work / "state.pt")
+        guarded_write(work / "buffer.npz", buffer.save)
+        if final.exists():
+            shutil.rmtree(final)
+        os.replace(work, final)
+        guarded_write(root / "latest", lambda tmp: tmp.write_text(name + "\n"))
+    except BaseException:
+        shutil.rmtree(work, ignore_errors=True)
+        raise
+    for old in root.iterdir():
+        if old.name != name and old.name.startswith("step-"):
+            shutil.rmtree(old, ignore_errors=True)
+
+
+def load_checkpoint(run_dir: Path, buffer) -> dict[str, Any] | None:
+    """The newest complete checkpoint's state (and `buffer` filled from it); None when there is
+    none. Run folders of earlier versions (checkpoint.pt + buffer.npz at the top) are read too."""
+    import torch
+
+    latest = run_dir / "checkpoints" / "latest"
+    if latest.exists():
+        folder = run_dir / "checkpoints" / latest.read_text().strip()
+        state_path, buf_path = folder / "state.pt", folder / "buffer.npz"
+    elif (run_dir / "checkpoint.pt").exists():
+        state_path, buf_path = run_dir / "checkpoint.pt", run_dir / "buffer.npz"
+    else:
+        return None
+    for path in (state_path, buf_path):
+        if not path.exists():
+            raise _damaged(path, FileNotFoundError("missing"), run_dir)
+    try:
+        state = torch.load(state_path, weights_only=False)
+    except Exception as exc:  # torch raises RuntimeError, EOFError, pickle errors, ...
+        raise _damaged(state_path, exc, run_dir) from None
+    try:
+        buffer.load(buf_path)
+    except Exception as exc:  # numpy raises BadZipFile, ValueError, EOFError, KeyError, ...
+        raise _damaged(buf_path, exc, run_dir) from None
+    return state
+
+
+def check_trial(run_dir: Path, config: dict[str, Any] | None) -> None:
+    """Refuse a run folder trained with another configuration than `config` (trial.json); write
+    trial.json when there is none. None: nothing to check (direct calls without a suite)."""
+    if config is None:
+        return
+    path = run_dir / "trial.json"
+    fp = fingerprint(config)
+    if path.exists():
+        from sgmp_bench.rundir import describe_difference, read_json
+
+        stored = read_json(path, "trial record")
+        if stored.get("fingerprint") != fp:
+            diff = describe_difference(stored.get("config"), json.loads(json.dumps(config)))
+            raise RunError(
+                f"{run_dir} was trained with another configuration ({diff}); use a new run "
+                "folder, or delete this trial to train it again"
+            )
+        return
+    write_json_atomic(path, {"fingerprint": fp, "config": config})
 
 
 def plot_curve(rows: list[dict], path: Path, title: str) -> None:
@@ -120,7 +207,10 @@ def _read_curve(path: Path, upto: int) -> list[dict]:
     if not path.exists():
         return []
     with open(path) as f:
-        rows = [{k: float(v) for k, v in r.items()} for r in csv.DictReader(f)]
+        rows = [
+            {k: int(float(v)) if k in ("step", "episodes") else float(v) for k, v in r.items()}
+            for r in csv.DictReader(f)
+        ]
     return [r for r in rows if r["step"] <= upto]
 
 
@@ -144,35 +234,40 @@ def train_agent(
     device: str = "cpu",
     resume: bool = False,
     progress: bool | str = True,
+    config: dict[str, Any] | None = None,
 ):
     """Train one agent with one seed on the env `make_env` builds; returns the trained agent.
     `cfg` is a suite's `train:` block (its backend, seeds, device, threads and workers are the
     caller's business). `progress`: True (a bar on a terminal, lines elsewhere), False, or a
-    mode of sgmp_bench.progress ("lines" in parallel workers)."""
+    mode of sgmp_bench.progress ("lines" in parallel workers). `config`: the trial's resolved
+    configuration; a run folder trained with another one is refused (RunError)."""
     import torch
     from torch.utils.tensorboard import SummaryWriter
 
     from policies.common import ReplayBuffer, obs_arrays
 
     run_dir.mkdir(parents=True, exist_ok=True)
+    check_trial(run_dir, config)
     env = make_env()
     task_defaults = env.task.agent_defaults() if env.task is not None else {}  # toy env: none
     agent = make_agent(agent_name, env.n_points, hyper or {}, seed, device, task_defaults)
     buffer = ReplayBuffer(min(cfg.buffer_size, max(cfg.steps, 1)), agent.cont_dim)
     rng = np.random.default_rng(seed)
-    step, episodes, wall0 = 0, 0, 0.0
-    ckpt, buf_path, curve_path = (
-        run_dir / "checkpoint.pt",
-        run_dir / "buffer.npz",
-        run_dir / "curve.csv",
-    )
-    if resume and ckpt.exists():
-        state = torch.load(ckpt, weights_only=False)
+    step, episodes, wall0, pending_updates = 0, 0, 0.0, 0.0
+    usage: Counter[str] = Counter()
+    curve_path = run_dir / "curve.csv"
+    state = load_checkpoint(run_dir, buffer) if resume else None
+    if state is not None:
         agent.load_state_dict(state["agent"])
         step, episodes, wall0 = state["step"], state["episodes"], state["wall_s"]
+        pending_updates = state.get("pending_updates", 0.0)
+        usage.update(state.get("usage", {}))
         rng.bit_generator.state = state["rng"]
         torch.set_rng_state(state["torch_rng"])
-        buffer.load(buf_path)
+    elif resume:
+        buffer = ReplayBuffer(buffer.capacity, agent.cont_dim)  # nothing to resume: start over
+    # what was written after the checkpoint is cut: it is done again from there
+    read_jsonl(run_dir / "train_episodes.jsonl", keep=lambda r: r.get("episode", 0) < episodes)
     curve = _read_curve(curve_path, upto=step)
     writer = SummaryWriter(str(run_dir / "tb"), purge_step=step if step else None)
     if not step:  # the resolved configuration, once per run
@@ -194,23 +289,24 @@ def train_agent(
         signal.signal(s, on_signal)
 
     def checkpoint() -> None:
-        buffer.save(buf_path)
-        _save_atomic(
-            {
-                "agent": agent.state_dict(),
-                "step": step,
-                "episodes": episodes,
-                "wall_s": wall0 + time.perf_counter() - t_start,
-                "rng": rng.bit_generator.state,
-                "torch_rng": torch.get_rng_state(),
-                "agent_name": agent_name,
-            },
-            ckpt,
-        )
+        nonlocal saved_at
+        state = {
+            "agent": agent.state_dict(),
+            "step": step,
+            "episodes": episodes,
+            "wall_s": wall0 + time.perf_counter() - t_start,
+            "rng": rng.bit_generator.state,
+            "torch_rng": torch.get_rng_state(),
+            "pending_updates": pending_updates,
+            "usage": dict(usage),
+            "agent_name": agent_name,
+        }
+        save_checkpoint(run_dir, step, state, buffer)
+        saved_at = step
 
     t_start = time.perf_counter()
-    usage: Counter[str] = Counter()
-    pending_updates = 0.0
+    checkpoint_due = False
+    saved_at = step
     mode = {True: "auto", False: "off"}.get(progress, progress)
     bar = progress_bar(cfg.steps, f"train {agent_name} s{seed}", mode, initial=step)
     obs = None
@@ -277,16 +373,20 @@ def train_agent(
                     writer.add_scalar(f"usage/{name}", usage[name] / total, step)
                 usage.clear()
                 bar.set_postfix(held_out_success=f"{row['success_rate']:.2f}")
-            if step % cfg.checkpoint_every == 0:
+            # checkpoints fall on episode ends: a resumed run then starts the episode an
+            # uninterrupted one would (an engine's state mid-episode cannot be saved)
+            checkpoint_due = checkpoint_due or step % cfg.checkpoint_every == 0
+            if obs is None and (checkpoint_due or stop["signal"] is not None):
                 checkpoint()
-            if stop["signal"] is not None:
-                checkpoint()
-                raise TrainingInterrupted(
-                    f"stopped by signal {stop['signal']} at step {step}; resume with --resume"
-                )
-        checkpoint()
+                checkpoint_due = False
+                if stop["signal"] is not None:
+                    raise TrainingInterrupted(
+                        f"stopped by signal {stop['signal']} at step {step}; resume with --resume"
+                    )
+        if saved_at != step:
+            checkpoint()
         _save_atomic(agent.state_dict(), run_dir / "agent.pt")
-        (run_dir / "done.json").write_text(json.dumps({"step": step, "episodes": episodes}))
+        write_json_atomic(run_dir / "done.json", {"step": step, "episodes": episodes})
     finally:
         ep_log.close()
         bar.close()

@@ -36,14 +36,14 @@ import yaml
 
 from sgmp_bench import __version__, registry
 from sgmp_bench.evaluate import (
-    _episode_record,
     _train_trial,
     machine_info,
     make_env,
-    write_json_atomic,
+    run_episode,
     write_learning_curves,
 )
 from sgmp_bench.executor import run_jobs
+from sgmp_bench.rundir import write_json_atomic
 from sgmp_bench.stats import wilson_interval
 from sgmp_bench.suite import Suite, TaskEntry
 
@@ -88,6 +88,22 @@ def run_dir(suite: Suite, out_dir: Path, t: Trial) -> Path:
     return out_dir / "train" / t.agent / t.train_backend / t.variant / f"seed{t.seed}"
 
 
+def all_trial_configs(suite: Suite) -> dict[str, Any]:
+    """Every training trial `run` or `transfer` would train for this suite, by key, with its
+    resolved configuration (what `check_out_dir` compares)."""
+    from sgmp_bench.evaluate import trial_config
+
+    out = {
+        f"{p}/{suite.train.backend}/seed{s}": trial_config(suite, p, s)
+        for p in suite.policies
+        if registry.is_learning(p)
+        for s in suite.train.seeds
+    }
+    for t in trials(suite):
+        out[f"transfer:{t.key}"] = trial_config(trial_suite(suite, t), t.agent, t.seed)
+    return out
+
+
 def _train(suite: Suite, t: Trial, folder: Path) -> None:
     # resume=True continues an interrupted trial from its last checkpoint
     _train_trial(trial_suite(suite, t), t.agent, t.seed, folder, True, False)
@@ -127,7 +143,7 @@ def _evaluate(
     try:
         recs = []
         for ep in range(suite.episodes):
-            rec = _episode_record(env, pol, suite.seed + ep)
+            rec = run_episode(env, pol, suite.seed + ep)
             recs.append(
                 {
                     "policy": policy,

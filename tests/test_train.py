@@ -125,7 +125,8 @@ def test_truncation_option_sets_the_stored_done_flag(tmp_path, one_thread, trunc
         truncation=truncation,
     )
     train_agent("hacman_pp", lambda: TruncatingToy(8, 8), cfg, tmp_path, TOY_HYPER, progress=False)
-    with np.load(tmp_path / "buffer.npz") as buf:
+    latest = (tmp_path / "checkpoints" / "latest").read_text().strip()
+    with np.load(tmp_path / "checkpoints" / latest / "buffer.npz") as buf:
         done = buf["done"][: int(buf["size"])]
     assert len(done) == 12 and np.all(done == expected)
 

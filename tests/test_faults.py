@@ -1,0 +1,476 @@
+"""Faults a run must survive or refuse (issue 13): kills during training and evaluation, a full
+disk, damaged files, foreign and locked run folders, hostile names in reports, bad input.
+
+Each test provokes the fault for real (a SIGKILL from outside, a write that fails with ENOSPC, a
+truncated file) and checks what is left: the data written before it, the message, the exit
+status."""
+
+from __future__ import annotations
+
+import csv
+import errno
+import json
+import os
+import re
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import pytest
+import torch
+
+from sgmp_bench.rundir import RunError
+from sgmp_bench.suite import TrainOptions
+from sgmp_bench.toy import ToyPointEnv
+from sgmp_bench.train import TrainingInterrupted, train_agent
+
+ROOT = Path(__file__).resolve().parents[1]
+HYPER = {"batch_size": 8}
+CFG = TrainOptions(steps=45, random_steps=6, eval_every=15, eval_episodes=3, checkpoint_every=10)
+
+
+class ThreeStepToy(ToyPointEnv):
+    """The toy with three-step episodes (truncated), so that steps fall inside episodes; sends
+    this process SIGINT at its `at`-th step, as Ctrl-C would."""
+
+    def __init__(self, at: int | None = None):
+        super().__init__(8, 8)
+        self.at, self.calls, self.t = at, 0, 0
+
+    def reset(self, *, seed=None, options=None):
+        self.t = 0
+        return super().reset(seed=seed, options=options)
+
+    def step(self, action):
+        self.calls += 1
+        self.t += 1
+        if self.calls == self.at:
+            os.kill(os.getpid(), signal.SIGINT)
+        obs, r, _, _, info = super().step(action)
+        return obs, r, False, self.t >= 3, info
+
+
+def _weights(run: Path) -> dict[str, torch.Tensor]:
+    state = torch.load(run / "agent.pt", weights_only=False)
+    return {f"{net}.{k}": v for net in ("actor", "critic") for k, v in state[net].items()}
+
+
+def _curve(run: Path) -> list[tuple]:
+    rows = csv.DictReader(open(run / "curve.csv"))
+    return [(r["step"], r["episodes"], r["success_rate"], r["mean_return"]) for r in rows]
+
+
+def _episodes(run: Path) -> list[dict]:
+    return [json.loads(line) for line in open(run / "train_episodes.jsonl")]
+
+
+def _assert_same_run(a: Path, b: Path) -> None:
+    wa, wb = _weights(a), _weights(b)
+    assert wa.keys() == wb.keys()
+    for k in wa:
+        assert torch.equal(wa[k], wb[k]), k
+    assert _curve(a) == _curve(b)
+    assert _episodes(a) == _episodes(b)
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory):
+    """The uninterrupted run every interrupted one is compared with."""
+    torch.set_num_threads(1)
+    run = tmp_path_factory.mktemp("ref") / "run"
+    train_agent("pdqn", ThreeStepToy, CFG, run, HYPER, progress=False)
+    return run
+
+
+def test_an_interrupt_mid_episode_resumes_to_the_uninterrupted_run(tmp_path, reference):
+    run = tmp_path / "run"
+    with pytest.raises(TrainingInterrupted, match="at step 18"):  # step 17 is mid-episode
+        train_agent("pdqn", lambda: ThreeStepToy(17), CFG, run, HYPER, progress=False)
+    train_agent("pdqn", ThreeStepToy, CFG, run, HYPER, resume=True, progress=False)
+    _assert_same_run(run, reference)
+
+
+TRAIN_SCRIPT = """
+import sys, torch
+sys.path.insert(0, {root!r})
+from tests.test_faults import CFG, HYPER, ThreeStepToy
+from sgmp_bench.train import train_agent
+import dataclasses
+torch.set_num_threads(1)
+cfg = dataclasses.replace(CFG, steps=100_000)  # runs until killed
+train_agent("pdqn", ThreeStepToy, cfg, __import__("pathlib").Path({run!r}), HYPER, progress=False)
+"""
+
+
+def test_a_sigkill_during_training_resumes_without_duplicates(tmp_path, reference):
+    run = tmp_path / "run"
+    code = TRAIN_SCRIPT.format(root=str(ROOT), run=str(run))
+    proc = subprocess.Popen([sys.executable, "-c", code], cwd=ROOT)
+    latest = run / "checkpoints" / "latest"
+    deadline = time.time() + 120
+    # kill it once a checkpoint is on disk and more episodes were logged after it
+    while time.time() < deadline and proc.poll() is None:
+        if latest.exists() and len(_episodes(run)) >= 9:
+            break
+        time.sleep(0.02)
+    assert proc.poll() is None, "the training process ended by itself"
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    logged = len(_episodes(run))
+    killed_at = json.loads(
+        json.dumps(
+            torch.load(
+                run / "checkpoints" / latest.read_text().strip() / "state.pt", weights_only=False
+            )["step"]
+        )
+    )
+    assert 9 <= logged and killed_at < CFG.steps
+    train_agent("pdqn", ThreeStepToy, CFG, run, HYPER, resume=True, progress=False)
+    ids = [e["episode"] for e in _episodes(run)]
+    assert ids == list(range(15))  # 45 steps of 3-step episodes, none twice
+    # the killed process ran a longer schedule, identical up to its checkpoint (same seeds and
+    # intervals; its larger buffer capacity is never reached): the resumed run is the reference
+    _assert_same_run(run, reference)
+
+
+def test_a_full_disk_keeps_the_last_checkpoint(tmp_path, monkeypatch):
+    import sgmp_bench.train as train_mod
+
+    run = tmp_path / "run"
+    cfg = TrainOptions(steps=30, random_steps=6, eval_every=30, eval_episodes=1, checkpoint_every=9)
+    real_save = torch.save
+    calls = {"n": 0}
+
+    def save(obj, f, *a, **k):  # the disk fills up at the second checkpoint
+        calls["n"] += 1
+        if calls["n"] == 2:
+            raise OSError(errno.ENOSPC, "No space left on device")
+        return real_save(obj, f, *a, **k)
+
+    monkeypatch.setattr(torch, "save", save)
+    with pytest.raises(RunError, match="disk is full"):
+        train_agent("pdqn", ThreeStepToy, cfg, run, HYPER, progress=False)
+    monkeypatch.setattr(torch, "save", real_save)
+    names = sorted(p.name for p in (run / "checkpoints").iterdir())
+    assert names == ["latest", "step-000000009"]  # the first checkpoint, whole; no debris
+    state = train_mod.load_checkpoint(run, _buffer())
+    assert state["step"] == 9
+    train_agent("pdqn", ThreeStepToy, cfg, run, HYPER, resume=True, progress=False)
+    assert json.loads((run / "done.json").read_text())["step"] == 30
+
+
+def _buffer():
+    from policies.common import ReplayBuffer
+    from policies.pdqn import PDQN
+
+    return ReplayBuffer(100, PDQN.cont_dim)
+
+
+@pytest.mark.parametrize("victim", ["state.pt", "buffer.npz"])
+def test_a_damaged_checkpoint_is_named(tmp_path, victim):
+    run = tmp_path / "run"
+    cfg = TrainOptions(steps=12, random_steps=6, eval_every=12, eval_episodes=1, checkpoint_every=6)
+    with pytest.raises(TrainingInterrupted):
+        train_agent("pdqn", lambda: ThreeStepToy(8), cfg, run, HYPER, progress=False)
+    folder = run / "checkpoints" / (run / "checkpoints" / "latest").read_text().strip()
+    data = (folder / victim).read_bytes()
+    (folder / victim).write_bytes(data[: len(data) // 2])
+    with pytest.raises(RunError, match=f"{victim} is damaged.*delete"):
+        train_agent("pdqn", ThreeStepToy, cfg, run, HYPER, resume=True, progress=False)
+
+
+def test_a_trial_trained_with_another_configuration_is_refused(tmp_path):
+    run = tmp_path / "run"
+    cfg = TrainOptions(steps=6, random_steps=6, eval_every=6, eval_episodes=1, checkpoint_every=6)
+    train_agent("pdqn", ThreeStepToy, cfg, run, HYPER, progress=False, config={"steps": 6})
+    with pytest.raises(RunError, match="another configuration .*steps: 6 vs 40"):
+        train_agent("pdqn", ThreeStepToy, cfg, run, HYPER, progress=False, config={"steps": 40})
+
+
+# ---- the run pipeline ------------------------------------------------------------------------
+SUITE = """
+name: faults
+task: LiftCube-v0
+observation: {camera_size: 64, n_object_points: 32, n_background_points: 64}
+backends: [mujoco]
+policies: [scripted]
+episodes: 6
+"""
+
+
+def _suite(tmp_path: Path, extra: str = "", name: str = "suite.yaml") -> Path:
+    path = tmp_path / name
+    path.write_text(SUITE + extra)
+    return path
+
+
+def _cli(*args: str) -> int:
+    from sgmp_bench.cli import main
+
+    return main([*args, "--quiet"] if args[0] == "run" else list(args))
+
+
+def _records(out: Path) -> list[dict]:
+    return [json.loads(line) for line in open(out / "episodes.jsonl")]
+
+
+def test_a_sigkill_during_evaluation_keeps_the_finished_episodes(tmp_path):
+    out = tmp_path / "run"
+    cmd = [sys.executable, "-m", "sgmp_bench", "run", str(_suite(tmp_path)), "--out", str(out)]
+    proc = subprocess.Popen([*cmd, "--quiet"], cwd=ROOT, stderr=subprocess.DEVNULL)
+    log = out / "episodes.jsonl"
+    deadline = time.time() + 180
+    while time.time() < deadline and proc.poll() is None:
+        if log.exists() and log.read_text().count("\n") >= 2:
+            break
+        time.sleep(0.05)
+    assert proc.poll() is None, "the run ended before it could be killed"
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    before = [
+        json.loads(line)
+        for line in log.read_text().splitlines(keepends=True)
+        if line.endswith("\n")
+    ]
+    assert 2 <= len(before) < 6
+    assert _cli("run", "--resume", str(out)) == 0
+    after = _records(out)
+    assert [r["seed"] for r in after] == list(range(6))
+    assert after[: len(before)] == before  # kept as they were (wall times too), not rerun
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["results"][0]["episodes"] == 6
+
+
+def test_a_run_folder_is_locked_while_in_use(tmp_path):
+    from sgmp_bench.rundir import RunLock
+
+    out = tmp_path / "run"
+    out.mkdir()
+    holder = subprocess.Popen(
+        [
+            sys.executable,
+            "-c",
+            textwrap.dedent(f"""
+            import sys, time
+            sys.path.insert(0, {str(ROOT)!r})
+            from sgmp_bench.rundir import RunLock
+            with RunLock({str(out)!r}):
+                print("locked", flush=True)
+                time.sleep(120)
+        """),
+        ],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    assert holder.stdout.readline().strip() == "locked"
+    with pytest.raises(RunError, match=f"in use by process {holder.pid}"):
+        with RunLock(out):
+            pass
+    holder.send_signal(signal.SIGKILL)  # a stale lock: its holder is dead
+    holder.wait()
+    with RunLock(out):
+        assert (out / ".lock").read_text() == f"process {os.getpid()}"
+
+
+def test_another_suites_folder_and_a_changed_trial_are_refused(tmp_path, capsys):
+    from sgmp_bench.rundir import check_out_dir
+    from sgmp_bench.suite import load_suite
+    from sgmp_bench.transfer import all_trial_configs
+
+    out = tmp_path / "run"
+    assert _cli("run", str(_suite(tmp_path)), "--out", str(out), "--set", "episodes=1") == 0
+    other = tmp_path / "other.yaml"
+    other.write_text(SUITE.replace("name: faults", "name: other"))
+    assert _cli("run", str(other), "--out", str(out)) == 2
+    assert "another suite's run ('faults', not 'other')" in capsys.readouterr().err
+    # evaluation settings may change: the episodes are those of the new evaluation only
+    assert _cli("run", "--resume", str(out), "--set", "episodes=2") == 0
+    recs = _records(out)
+    assert [r["seed"] for r in recs] == [0, 1] and len({r["job"] for r in recs}) == 1
+    # a trial's configuration may not: checked before anything runs
+    learning = tmp_path / "learning"
+    learning.mkdir()
+    (learning / "suite.yaml").write_text(
+        SUITE.replace("[scripted]", "[hacman_pp]") + "train: {steps: 40, seeds: [0, 1]}\n"
+    )
+    stored = learning / "suite.yaml"
+    for ok in (["train.workers=2"], ["episodes=3"], ["train.seeds=[0, 1, 2]"]):
+        check_out_dir(learning, load_suite(stored, ok), all_trial_configs)
+    changed = load_suite(stored, ["train.steps=600"])
+    with pytest.raises(RunError, match=r"trial hacman_pp/mujoco/seed0 .*train.steps: 40 vs 600"):
+        check_out_dir(learning, changed, all_trial_configs)
+
+
+def test_unusable_output_folders_and_damaged_files_exit_2(tmp_path, capsys):
+    afile = tmp_path / "afile"
+    afile.write_text("x")
+    assert _cli("run", str(_suite(tmp_path)), "--out", str(afile)) == 2
+    assert "is a file" in capsys.readouterr().err
+    stranger = tmp_path / "stranger"
+    stranger.mkdir()
+    (stranger / "notes.txt").write_text("mine")
+    assert _cli("run", str(_suite(tmp_path)), "--out", str(stranger)) == 2
+    assert "not a run folder" in capsys.readouterr().err
+    rep = tmp_path / "rep"
+    rep.mkdir()
+    (rep / "suite.yaml").write_text(SUITE)
+    (rep / "summary.json").write_text("{bad")
+    assert _cli("report", str(rep), "--no-gifs") == 2
+    err = capsys.readouterr().err
+    assert "summary.json: damaged" in err and "Traceback" not in err
+
+
+def test_a_read_only_folder_exits_2(tmp_path, capsys, monkeypatch):
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    ro.chmod(0o500)
+    if os.geteuid() == 0:  # root writes anyway: every write fails as on a read-only mount
+        real = Path.write_text
+
+        def denied(self, *a, **k):
+            if str(self).startswith(str(ro)):
+                raise OSError(errno.EROFS, "Read-only file system", str(self))
+            return real(self, *a, **k)
+
+        monkeypatch.setattr(Path, "write_text", denied)
+    assert _cli("run", str(_suite(tmp_path)), "--out", str(ro / "run")) == 2
+    err = capsys.readouterr().err
+    assert "not writable" in err and "Traceback" not in err
+
+
+# ---- the report ----------------------------------------------------------------------------
+EVIL = 'v" onload="alert(3)" x="<script>alert(1)</script>|[x](javascript:alert(2))`'
+
+
+def _hostile_run(tmp_path: Path) -> Path:
+    """A run folder whose every free-text field carries EVIL (as hand-edited or older run
+    folders can: the suite loader no longer lets it into names that become folders)."""
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "suite.yaml").write_text(
+        "name: hostile\n"
+        f"description: {json.dumps(EVIL)}\n"
+        f"tasks: [{{task: LiftCube-v0, label: {json.dumps(EVIL)}}}]\n"
+        "backends: [mujoco]\npolicies: [scripted]\nepisodes: 2\n"
+    )
+    row = {
+        "task": EVIL,
+        "backend": "mujoco",
+        "policy": "scripted",
+        "train_backend": EVIL,
+        "episodes": 2,
+        "success_rate": 0.5,
+        "success_ci95": [0.1, 0.9],
+        "mean_return": -1.0,
+    }
+    machine = {"platform": EVIL, "cpu_count": EVIL, "python": EVIL, "packages": {EVIL: EVIL}}
+    (run / "summary.json").write_text(json.dumps({"results": [row], "machine": machine}))
+    recs = [
+        {
+            "task": EVIL,
+            "backend": "mujoco",
+            "policy": "scripted",
+            "train_backend": EVIL,
+            "variant": EVIL,
+            "train_seed": 0,
+            "seed": s,
+            "success": bool(s),
+            "split": EVIL,
+            "category": EVIL,
+            "return": -1.0,
+            "steps": 3,
+        }
+        for s in range(2)
+    ]
+    (run / "episodes.jsonl").write_text("".join(json.dumps(r) + "\n" for r in recs))
+    cell = {"success_rate": 0.5, "success_ci95": [0.1, 0.9]}
+    transfer = {
+        "matrix": {"scripted": {EVIL: {EVIL: {"mujoco": cell, EVIL: cell}}}},
+        "gap": {"scripted": {EVIL: {EVIL: 0.1}}},
+        "ranking": {
+            EVIL: {
+                "mean_kendall_tau": None,
+                "mean_max_rank_violation": None,
+                "order": {EVIL: [EVIL, "scripted"]},
+                "order_text": {EVIL: EVIL},
+            }
+        },
+        "budget": {
+            "train_steps": EVIL,
+            "seeds": [EVIL],
+            "train_backends": [EVIL],
+            "variants": [EVIL],
+        },
+        "cells": [],
+        "machine": machine,
+    }
+    (run / "transfer.json").write_text(json.dumps(transfer))
+    return run
+
+
+def test_hostile_names_reach_the_report_as_text_only(tmp_path):
+    from html.parser import HTMLParser
+
+    from sgmp_bench.report import write_report
+
+    page_path = write_report(_hostile_run(tmp_path), gifs=False)
+    page = page_path.read_text()
+
+    class Tags(HTMLParser):
+        def __init__(self):
+            super().__init__()
+            self.tags, self.attrs = set(), set()
+
+        def handle_starttag(self, tag, attrs):
+            self.tags.add(tag)
+            self.attrs |= {name for name, _ in attrs}
+
+    parser = Tags()
+    parser.feed(page)
+    allowed = {
+        "html",
+        "head",
+        "meta",
+        "title",
+        "style",
+        "body",
+        "h1",
+        "h2",
+        "p",
+        "b",
+        "details",
+        "summary",
+        "pre",
+        "table",
+        "tr",
+        "th",
+        "td",
+        "figure",
+        "img",
+        "figcaption",
+    }
+    assert parser.tags <= allowed, parser.tags - allowed
+    assert parser.attrs <= {"charset", "class", "src", "alt"}, parser.attrs
+    assert "<script" not in page.lower()
+    assert page.count(html_escape(EVIL)) >= 5  # shown, as text, wherever it was
+    md = page_path.with_suffix(".md").read_text()
+    # outside code fences (shown verbatim: the resolved suite), nothing Markdown would render
+    fence = re.search(r"^(`{3,})yaml$", md, re.M).group(1)
+    prose = re.sub(rf"^{fence}yaml$.*?^{fence}$", "", md, flags=re.M | re.S)
+    prose = "\n".join(line for line in prose.splitlines() if not line.startswith("!["))
+    assert "<" not in prose  # no tag can open: every "<" arrives as &lt;
+    assert not re.search(r"(?<!\\)\]\(", prose)  # and no link: "](" arrives escaped
+    assert len(fence) > max(len(r) for r in re.findall("`+", EVIL))  # EVIL cannot close it
+    for line in md.splitlines():  # every table row has as many cells as its header
+        if line.startswith("| ") and EVIL[:1] in line:
+            cells = [c for c in re.split(r"(?<!\\)\|", line)[1:-1]]
+            assert len(cells) in (7, 6, 4, 5), line
+
+
+def html_escape(x: str) -> str:
+    import html
+
+    return html.escape(x, quote=True)
