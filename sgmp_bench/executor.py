@@ -30,14 +30,19 @@ def run_jobs(
         import multiprocessing as mp
         from concurrent.futures import ProcessPoolExecutor
 
-        with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn")) as pool:
-            futures = [pool.submit(fn, *job) for job in jobs]
+        ctx = mp.get_context("spawn")
+        stop = ctx.Event()  # set on an interruption: queued jobs then do not start
+        with ProcessPoolExecutor(
+            workers, mp_context=ctx, initializer=_init_worker, initargs=(stop,)
+        ) as pool:
+            futures = [pool.submit(_call, fn, *job) for job in jobs]
             try:
-                _stop_on_interrupt(futures)
+                _stop_on_interrupt(futures, stop)
             except KeyboardInterrupt:
                 # this process was interrupted (SIGINT, or SIGTERM turned into one by the command
                 # line): no new job starts, and the running ones are asked to stop (a training
                 # trial checkpoints first); then their results are collected as usual
+                stop.set()
                 for f in futures:
                     f.cancel()
                 for proc in list(getattr(pool, "_processes", {}).values()):
@@ -49,15 +54,37 @@ def run_jobs(
     return [fn(*job) for job in jobs]
 
 
-def _stop_on_interrupt(futures) -> None:
+_STOP = None  # in a worker process: the pool's stop event
+
+
+def _interrupt(signum, frame) -> None:
+    raise KeyboardInterrupt(f"signal {signum}")
+
+
+def _init_worker(stop) -> None:
+    """A worker stops on SIGTERM as on Ctrl-C (a training trial checkpoints first: it installs
+    its own handler while it runs) and does not start a job once the run is interrupted."""
+    global _STOP
+    _STOP = stop
+    signal.signal(signal.SIGTERM, _interrupt)
+
+
+def _call(fn: Callable[..., Any], *job: Any) -> Any:
+    if _STOP is not None and _STOP.is_set():
+        raise KeyboardInterrupt("not started: the run was interrupted")
+    return fn(*job)
+
+
+def _stop_on_interrupt(futures, stop) -> None:
     """Wait for the jobs; once one ends by an interruption (a worker's KeyboardInterrupt, e.g. a
-    training trial stopped by SIGINT), cancel those not started yet instead of starting them."""
+    training trial stopped by SIGINT), no other job starts: those not started are cancelled."""
     from concurrent.futures import FIRST_EXCEPTION, wait
 
     pending = set(futures)
     while pending:
         done, pending = wait(pending, return_when=FIRST_EXCEPTION)
         if any(not f.cancelled() and isinstance(f.exception(), KeyboardInterrupt) for f in done):
+            stop.set()
             for f in pending:
                 f.cancel()
             _wait_all(futures)

@@ -474,3 +474,44 @@ def html_escape(x: str) -> str:
     import html
 
     return html.escape(x, quote=True)
+
+
+def test_sigterm_stops_a_parallel_training_run_and_its_workers(tmp_path):
+    suite = _suite(
+        tmp_path,
+        "train: {steps: 100000, random_steps: 100000, checkpoint_every: 4, eval_every: 100000,"
+        " seeds: [0, 1, 2], workers: 2, torch_threads: 1}\n",
+    )
+    suite.write_text(suite.read_text().replace("[scripted]", "[pdqn]"))
+    out = tmp_path / "run"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "sgmp_bench", "run", str(suite), "--out", str(out), "--quiet"],
+        cwd=ROOT,
+        start_new_session=True,  # its own process group: what is left of it can be counted
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    trials = [out / "train" / "pdqn" / f"seed{s}" for s in (0, 1)]
+    deadline = time.time() + 240
+    while time.time() < deadline and proc.poll() is None:
+        if all((t / "checkpoints" / "latest").exists() for t in trials):
+            break
+        time.sleep(0.2)
+    assert proc.poll() is None, proc.stderr.read()
+    os.kill(proc.pid, signal.SIGTERM)  # the main process only, as `kill PID` does
+    rc = proc.wait(timeout=120)
+    err = proc.stderr.read()
+    assert rc == 130, err
+    assert "interrupted; continue with" in err
+    deadline = time.time() + 20
+    while time.time() < deadline:  # the workers stop too (each after its checkpoint)
+        try:
+            os.killpg(proc.pid, 0)
+        except ProcessLookupError:
+            break
+        time.sleep(0.2)
+    else:
+        pytest.fail("worker processes outlived the run")
+    for t in trials:
+        assert (t / "checkpoints" / "latest").exists() and not (t / "done.json").exists()
+    assert not (out / "train" / "pdqn" / "seed2").exists()  # never started
