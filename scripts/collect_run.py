@@ -1,8 +1,9 @@
 """Copy the small artefacts of a finished run folder into results/<name>/ and print a Markdown
 table of the final success per agent and training seed (for README).
 
-Copies suite.yaml, summary.json, episodes.jsonl, learning_curves.csv/.png and each trial's
-curve.csv/.png (as curves/<agent>_seed<k>.*); with --checkpoints AGENT[,AGENT] also those
+Copies suite.yaml, summary.json, episodes.jsonl and learning_curves.csv, plots
+learning_curves.png, and copies each trial's curve.csv with its plot (as curves/<agent>_seed<k>.*;
+the plots are the report's); with --checkpoints AGENT[,AGENT] also those
 agents' agent.pt (as checkpoints/<agent>_seed<k>.pt, ~4 MB each at the `cpu` size). Replay
 buffers and TensorBoard logs stay in the run folder.
 Usage: python scripts/collect_run.py RUN_DIR results/NAME [--checkpoints hacman_pp]
@@ -23,7 +24,6 @@ FILES = (
     "summary.json",
     "episodes.jsonl",
     "learning_curves.csv",
-    "learning_curves.png",
 )
 
 
@@ -40,13 +40,19 @@ def main() -> None:
     for f in FILES:
         if (args.run / f).exists():
             shutil.copy(args.run / f, args.dest / f)
-    for trial in sorted((args.run / "train").glob("*/seed*")):
-        name = f"{trial.parent.name}_{trial.name}"
+    from sgmp_bench.experiments.report import learning_curves, trial_curve
+
+    learning_curves(args.run, args.dest)
+    # train/<agent>/<train backend>/<variant>/seed<k>/ (and train/<agent>/seed<k>/ of earlier
+    # versions); the agent is the first part
+    for trial in sorted((args.run / "train").glob("**/seed*")):
+        agent = trial.relative_to(args.run / "train").parts[0]
+        name = f"{agent}_{trial.name}"
         (args.dest / "curves").mkdir(exist_ok=True)
-        for ext in ("csv", "png"):
-            if (trial / f"curve.{ext}").exists():
-                shutil.copy(trial / f"curve.{ext}", args.dest / "curves" / f"{name}.{ext}")
-        if trial.parent.name in keep and (trial / "agent.pt").exists():
+        if (trial / "curve.csv").exists():
+            shutil.copy(trial / "curve.csv", args.dest / "curves" / f"{name}.csv")
+            trial_curve(trial / "curve.csv", args.dest / "curves" / f"{name}.png", name)
+        if agent in keep and (trial / "agent.pt").exists():
             (args.dest / "checkpoints").mkdir(exist_ok=True)
             shutil.copy(trial / "agent.pt", args.dest / "checkpoints" / f"{name}.pt")
     per: dict[tuple, dict] = defaultdict(lambda: defaultdict(list))

@@ -26,9 +26,9 @@ HYPER = {"norm": "none", "lr": 1e-3, "batch_size": 32, "tau": 0.01, "target_upda
 def trial(agent: str, seed: int, steps: int, out: Path) -> dict:
     import torch
 
-    from sgmp_bench.suite import TrainOptions
+    from sgmp_bench.experiments.suite import TrainOptions
+    from sgmp_bench.experiments.training import evaluate_agent, train_agent
     from sgmp_bench.toy import ToyPointEnv
-    from sgmp_bench.train import evaluate_agent, train_agent
 
     torch.set_num_threads(1)
     cfg = TrainOptions(
@@ -63,7 +63,7 @@ def main() -> None:
     with ProcessPoolExecutor(args.workers, mp_context=mp.get_context("spawn")) as pool:
         futures = [pool.submit(trial, a, s, args.steps, out) for a, s in jobs]
         results = [f.result() for f in futures]
-    from sgmp_bench.stats import bootstrap_ci
+    from sgmp_bench.experiments.stats import bootstrap_ci
 
     summary = {
         "task": "toy (8 object + 8 background points, radius 0.05)",

@@ -19,16 +19,16 @@ def main() -> None:
     args = ap.parse_args()
     import torch
 
-    from sgmp_bench.evaluate import make_env
-    from sgmp_bench.suite import load_suite
-    from sgmp_bench.train import evaluate_agent, load_trained
+    from sgmp_bench.experiments.pipeline import suite_env
+    from sgmp_bench.experiments.suite import load_suite
+    from sgmp_bench.experiments.training import evaluate_agent, load_trained
 
     torch.set_num_threads(1)
     suite = load_suite(args.run / "suite.yaml")
-    env = make_env(suite, suite.backends[0])
+    env = suite_env(suite, suite.backends[0])
     n = suite.observation.n_object_points + suite.observation.n_background_points
     try:
-        for d in sorted((args.run / "train" / args.agent).glob("seed*")):
+        for d in sorted((args.run / "train" / args.agent).glob("**/seed*")):
             if not (d / "done.json").exists():
                 continue
             seed = int(d.name.removeprefix("seed"))

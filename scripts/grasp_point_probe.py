@@ -40,7 +40,7 @@ def main() -> None:
     from policies.common import obs_arrays, to_obs_batch
     from policies.networks import NET_SIZES
     from sgmp_bench.env import SgmpEnv
-    from sgmp_bench.train import make_agent
+    from sgmp_bench.experiments.training import make_agent
 
     torch.set_num_threads(1)
     rng = np.random.default_rng(1)

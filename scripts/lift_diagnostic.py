@@ -41,14 +41,14 @@ def main() -> None:
     args = ap.parse_args()
     import torch
 
-    from sgmp_bench.evaluate import make_env
+    from sgmp_bench.experiments.pipeline import suite_env
+    from sgmp_bench.experiments.suite import load_suite
+    from sgmp_bench.experiments.training import load_trained
     from sgmp_bench.primitives import PRIMITIVE_NAMES, yaw_from_params
-    from sgmp_bench.suite import load_suite
-    from sgmp_bench.train import load_trained
 
     torch.set_num_threads(1)
     suite = load_suite(args.suite)
-    env = make_env(suite, suite.train.backend)
+    env = suite_env(suite, suite.train.backend)
     agent = load_trained(suite.policies[0], Path(args.trial), env.n_points, {}, 0)
     rows = []
     for j in range(args.episodes):

@@ -21,9 +21,9 @@ import numpy as np
 
 from policies.scripted import FlowScriptedPolicy
 from sgmp_bench.env import SgmpEnv
-from sgmp_bench.evaluate import machine_info, run_episode
+from sgmp_bench.experiments.evaluation import machine_info, run_episode
+from sgmp_bench.experiments.stats import wilson_interval
 from sgmp_bench.objects import SPLITS, split_objects
-from sgmp_bench.stats import wilson_interval
 
 KW = dict(n_object_points=100, n_background_points=300)
 

@@ -28,7 +28,7 @@ SMALL = dict(camera_size=96, n_object_points=64, n_background_points=192)
 def sweep(task: str, backend: str, episodes: int, seed0: int, small: bool) -> dict:
     from policies.scripted import ScriptedPolicy
     from sgmp_bench.env import SgmpEnv
-    from sgmp_bench.evaluate import run_episode
+    from sgmp_bench.experiments.evaluation import run_episode
 
     t0 = time.perf_counter()
     env = SgmpEnv(task=task, backend=backend, **(SMALL if small else {}))

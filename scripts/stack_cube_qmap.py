@@ -21,10 +21,10 @@ import torch
 
 from policies.common import single
 from policies.oracles import GRASP, MOVE_TO, _action
-from sgmp_bench.evaluate import make_env
-from sgmp_bench.suite import load_suite
+from sgmp_bench.experiments.pipeline import suite_env
+from sgmp_bench.experiments.suite import load_suite
+from sgmp_bench.experiments.training import make_agent
 from sgmp_bench.tasks.base import object_pose
-from sgmp_bench.train import make_agent
 
 
 def main() -> None:
@@ -36,7 +36,7 @@ def main() -> None:
     suite = load_suite(args.trial.parents[2] / "suite.yaml")
     if suite.task != "StackCube-v0":
         raise SystemExit(f"{args.trial}: trained on {suite.task}, not StackCube-v0")
-    env = u = make_env(suite, suite.train.backend)
+    env = u = suite_env(suite, suite.train.backend)
     state = torch.load(args.trial / "checkpoint.pt", weights_only=False)
     agent = make_agent("hacman_pp", u.n_points, suite.agent_options.get("hacman_pp", {}), 0)
     agent.load_state_dict(state["agent"])

@@ -17,18 +17,21 @@ import time
 from pathlib import Path
 
 from sgmp_bench import registry
-from sgmp_bench.rundir import RunError, RunLock, check_out_dir
-from sgmp_bench.suite import SuiteError, load_suite
-from sgmp_bench.transfer import all_trial_configs
+from sgmp_bench.experiments.pipeline import all_trial_configs
+from sgmp_bench.experiments.rundir import RunError, RunLock, check_out_dir
+from sgmp_bench.experiments.suite import SuiteError, load_suite
 
 
-def _cmd_run(args) -> int:
-    from sgmp_bench.evaluate import default_out_dir, run_suite
+def _resolve(args, command: str):
+    """The suite (from a file, or the run folder's on --resume) and its checked output folder."""
+    from sgmp_bench.experiments.pipeline import default_out_dir
 
     if args.resume:
         out = Path(args.resume)
         if not (out / "suite.yaml").exists():
-            raise SuiteError(f"--resume {out}: no suite.yaml there; give a run folder of `run`")
+            raise SuiteError(
+                f"--resume {out}: no suite.yaml there; give a run folder of `{command}`"
+            )
         suite = load_suite(out / "suite.yaml", args.set)
     elif args.suite is None:
         raise SuiteError("give a suite file, or --resume RUN_DIR")
@@ -36,26 +39,41 @@ def _cmd_run(args) -> int:
         suite = load_suite(args.suite, args.set)
         out = Path(args.out) if args.out else default_out_dir(suite)
     check_out_dir(out, suite, all_trial_configs)
-    print(f"sgmp_bench: running suite {suite.name!r} -> {out}", file=sys.stderr)
+    return suite, out
+
+
+def _experiment(suite, out: Path, args, transfer: bool) -> tuple[dict, float]:
+    """The pipeline in the locked output folder; returns the summary and the wall time."""
+    from sgmp_bench.experiments.pipeline import run_experiment
+
+    command = "transfer" if transfer else "run"
+    print(f"sgmp_bench: {command} suite {suite.name!r} -> {out}", file=sys.stderr)
     t0 = time.perf_counter()
+    out.mkdir(parents=True, exist_ok=True)
+    with RunLock(out):
+        summary = run_experiment(suite, out, transfer=transfer, progress=not args.quiet)
+    return summary, time.perf_counter() - t0
+
+
+def _interrupted(command: str, out) -> int:
+    print(
+        f"interrupted; checkpoints and finished episodes are kept: continue with "
+        f"sgmp-bench {command} --resume {out}",
+        file=sys.stderr,
+    )
+    return 130
+
+
+def _cmd_run(args) -> int:
+    from sgmp_bench.experiments.pipeline import print_summary
+
+    suite, out = _resolve(args, "run")
     try:
-        out.mkdir(parents=True, exist_ok=True)
-        with RunLock(out):
-            summary = run_suite(suite, out, progress=not args.quiet, resume=bool(args.resume))
+        summary, wall = _experiment(suite, out, args, transfer=False)
     except KeyboardInterrupt:
-        print(
-            f"interrupted; continue with: python -m sgmp_bench run --resume {out}", file=sys.stderr
-        )
-        return 130
-    for row in summary["results"]:
-        lo, hi = row["success_ci95"]
-        print(
-            f"{row['task']:14s} {row['backend']:9s} {row['policy']:10s} "
-            f"success {row['success_rate']:.3f} [{lo:.3f}, {hi:.3f}] over {row['episodes']} "
-            f"episodes, mean return {row['mean_return']:.2f}, "
-            f"{row['primitive_steps_per_s']:.1f} primitive steps/s"
-        )
-    print(f"wrote {out / 'summary.json'} (total wall time {time.perf_counter() - t0:.0f} s)")
+        return _interrupted("run", out)
+    print_summary(summary)
+    print(f"wrote {out / 'summary.json'} (total wall time {wall:.0f} s)")
     print(f"next: sgmp-bench report {out}")
     if (out / "train").exists():
         print(f"      tensorboard --logdir {out / 'train'}")
@@ -63,24 +81,12 @@ def _cmd_run(args) -> int:
 
 
 def _cmd_transfer(args) -> int:
-    from sgmp_bench.evaluate import default_out_dir
-    from sgmp_bench.transfer import run_transfer
-
-    suite = load_suite(args.suite, args.set)
-    out = Path(args.out) if args.out else default_out_dir(suite)
-    check_out_dir(out, suite, all_trial_configs)
-    print(f"sgmp_bench: transfer suite {suite.name!r} -> {out}", file=sys.stderr)
+    suite, out = _resolve(args, "transfer")
     try:
-        out.mkdir(parents=True, exist_ok=True)
-        with RunLock(out):
-            summary = run_transfer(suite, out, progress=not args.quiet)
+        summary, _ = _experiment(suite, out, args, transfer=True)
     except KeyboardInterrupt:
-        print(
-            f"interrupted; finished training trials are kept: rerun with --out {out}",
-            file=sys.stderr,
-        )
-        return 130
-    for pol, by_v in summary["matrix"].items():
+        return _interrupted("transfer", out)
+    for pol, by_v in summary["transfer"]["matrix"].items():
         for v, by_tb in by_v.items():
             for tb, row in by_tb.items():
                 cells = "  ".join(
@@ -90,11 +96,12 @@ def _cmd_transfer(args) -> int:
                 )
                 print(f"{pol:13s} {v:10s} train {tb:9s} -> {cells}")
     print(f"wrote {out / 'transfer.json'}")
+    print(f"next: sgmp-bench report {out}")
     return 0
 
 
 def _cmd_report(args) -> int:
-    from sgmp_bench.report import write_report
+    from sgmp_bench.experiments.report import write_report
 
     path = write_report(Path(args.run_dir), critic_step=args.critic_step, gifs=not args.no_gifs)
     print(f"wrote {path} and {path.with_suffix('.md')}")
@@ -108,8 +115,8 @@ def _cmd_validate(args) -> int:
 
 
 def _cmd_parity(args) -> int:
-    from sgmp_bench.evaluate import machine_info
-    from sgmp_bench.parity import measure, write_report
+    from sgmp_bench.experiments.evaluation import machine_info
+    from sgmp_bench.experiments.parity import measure, write_report
 
     for b in args.backends:
         registry.resolve("backend", b)  # fail early, naming the package, before measuring
@@ -161,11 +168,12 @@ def build_parser() -> argparse.ArgumentParser:
     tra = sub.add_parser(
         "transfer", help="train on each training backend, evaluate on every backend"
     )
-    tra.add_argument("suite", help="a suite YAML file with a transfer block")
+    tra.add_argument("suite", nargs="?", help="a suite YAML file with a transfer block")
+    tra.add_argument("--resume", metavar="RUN_DIR", help="continue an interrupted transfer run")
     tra.add_argument(
         "--out",
         help="output folder (default results/<suite>/<timestamp>/); "
-        "rerunning into it skips finished training trials",
+        "rerunning into it keeps finished training trials and episodes",
     )
     _add_set(tra)
     tra.add_argument("--quiet", action="store_true", help="no progress bars")

@@ -362,3 +362,29 @@ class SgmpEnv(gym.Env):
 
     def close(self) -> None:
         self.backend.close()
+
+
+def make_env(
+    task: str,
+    backend: str,
+    task_options: dict[str, Any] | None = None,
+    observation: Any = None,
+    randomize: RandomizeOptions | None = None,
+) -> SgmpEnv:
+    """The env of `task` on `backend` as an experiment describes it: `observation` any object
+    with camera_size, n_object_points, n_background_points and goal_flow (a suite's
+    `observation:` block; the env's defaults without one), `randomize` the randomisation to
+    apply (None: none)."""
+    obs = {}
+    if observation is not None:
+        obs = {
+            k: getattr(observation, k)
+            for k in ("camera_size", "n_object_points", "n_background_points", "goal_flow")
+        }
+    return SgmpEnv(
+        task=task,
+        backend=backend,
+        task_options=dict(task_options or {}),
+        randomize=randomize,
+        **obs,
+    )

@@ -5,9 +5,9 @@ import pytest
 import torch
 
 from policies.common import K, ReplayBuffer, pair_mask_np
+from sgmp_bench.experiments.training import make_agent
 from sgmp_bench.primitives import PARAM_DIM, PRIMITIVES
 from sgmp_bench.toy import ToyPointEnv
-from sgmp_bench.train import make_agent
 from tests.conftest import filled_buffer
 
 AGENTS = ["hacman_pp", "pdqn", "raps", "hacman_logit"]
@@ -360,7 +360,7 @@ def test_batchnorm_statistics_reach_the_targets_and_acting_uses_eval_mode(agent_
 
 
 def test_a_trained_agent_is_loaded_with_the_options_it_was_trained_with(tmp_path):
-    from sgmp_bench.train import load_trained
+    from sgmp_bench.experiments.training import load_trained
 
     agent = make_agent("hacman_pp", 48, {"temperature": 0.7, "td_min": -2.0}, seed=0)
     torch.save(agent.state_dict(), tmp_path / "agent.pt")

@@ -5,7 +5,7 @@ import pytest
 
 from policies.scripted import ScriptedPolicy
 from sgmp_bench.env import SgmpEnv
-from sgmp_bench.evaluate import run_episode
+from sgmp_bench.experiments.evaluation import run_episode
 from sgmp_bench.spec import SEG_OBJECT, quat_to_matrix
 from tests.conftest import BACKENDS
 

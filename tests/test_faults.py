@@ -22,10 +22,10 @@ from pathlib import Path
 import pytest
 import torch
 
-from sgmp_bench.rundir import RunError
-from sgmp_bench.suite import TrainOptions
+from sgmp_bench.experiments.rundir import RunError
+from sgmp_bench.experiments.suite import TrainOptions
+from sgmp_bench.experiments.training import TrainingInterrupted, train_agent
 from sgmp_bench.toy import ToyPointEnv
-from sgmp_bench.train import TrainingInterrupted, train_agent
 
 ROOT = Path(__file__).resolve().parents[1]
 HYPER = {"batch_size": 8}
@@ -97,7 +97,7 @@ TRAIN_SCRIPT = """
 import sys, torch
 sys.path.insert(0, {root!r})
 from tests.test_faults import CFG, HYPER, ThreeStepToy
-from sgmp_bench.train import train_agent
+from sgmp_bench.experiments.training import train_agent
 import dataclasses
 torch.set_num_threads(1)
 cfg = dataclasses.replace(CFG, steps=100_000)  # runs until killed
@@ -137,7 +137,7 @@ def test_a_sigkill_during_training_resumes_without_duplicates(tmp_path, referenc
 
 
 def test_a_full_disk_keeps_the_last_checkpoint(tmp_path, monkeypatch):
-    import sgmp_bench.train as train_mod
+    import sgmp_bench.experiments.training as train_mod
 
     run = tmp_path / "run"
     cfg = TrainOptions(steps=30, random_steps=6, eval_every=30, eval_episodes=1, checkpoint_every=9)
@@ -245,7 +245,7 @@ def test_a_sigkill_during_evaluation_keeps_the_finished_episodes(tmp_path):
 
 
 def test_a_run_folder_is_locked_while_in_use(tmp_path):
-    from sgmp_bench.rundir import RunLock
+    from sgmp_bench.experiments.rundir import RunLock
 
     out = tmp_path / "run"
     out.mkdir()
@@ -256,7 +256,7 @@ def test_a_run_folder_is_locked_while_in_use(tmp_path):
             textwrap.dedent(f"""
             import sys, time
             sys.path.insert(0, {str(ROOT)!r})
-            from sgmp_bench.rundir import RunLock
+            from sgmp_bench.experiments.rundir import RunLock
             with RunLock({str(out)!r}):
                 print("locked", flush=True)
                 time.sleep(120)
@@ -276,9 +276,9 @@ def test_a_run_folder_is_locked_while_in_use(tmp_path):
 
 
 def test_another_suites_folder_and_a_changed_trial_are_refused(tmp_path, capsys):
-    from sgmp_bench.rundir import check_out_dir
-    from sgmp_bench.suite import load_suite
-    from sgmp_bench.transfer import all_trial_configs
+    from sgmp_bench.experiments.pipeline import all_trial_configs
+    from sgmp_bench.experiments.rundir import check_out_dir
+    from sgmp_bench.experiments.suite import load_suite
 
     out = tmp_path / "run"
     assert _cli("run", str(_suite(tmp_path)), "--out", str(out), "--set", "episodes=1") == 0
@@ -414,7 +414,7 @@ def _hostile_run(tmp_path: Path) -> Path:
 def test_hostile_names_reach_the_report_as_text_only(tmp_path):
     from html.parser import HTMLParser
 
-    from sgmp_bench.report import write_report
+    from sgmp_bench.experiments.report import write_report
 
     page_path = write_report(_hostile_run(tmp_path), gifs=False)
     page = page_path.read_text()

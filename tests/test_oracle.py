@@ -6,7 +6,7 @@ import pytest
 from policies.random import RandomPolicy
 from policies.scripted import ScriptedPolicy
 from sgmp_bench.env import SgmpEnv
-from sgmp_bench.evaluate import run_episode
+from sgmp_bench.experiments.evaluation import run_episode
 
 
 @pytest.fixture(scope="module")

@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
+from sgmp_bench.experiments.parity import grasp_success, place_flat_cube, top_grasp
 from sgmp_bench.grasp import is_grasped
-from sgmp_bench.parity import grasp_success, place_flat_cube, top_grasp
 from sgmp_bench.primitives import PRIMITIVE_NAMES, valid_primitives, yaw_from_params
 from sgmp_bench.tasks.base import settle
 

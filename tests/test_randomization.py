@@ -7,9 +7,9 @@ import pytest
 
 from sgmp_bench.camera import depth_to_world
 from sgmp_bench.env import SgmpEnv
+from sgmp_bench.experiments.suite import SuiteError, load_suite
 from sgmp_bench.randomization import RandomizeOptions, Randomizer
 from sgmp_bench.spec import SEG_OBJECT, SEG_TABLE, SceneSpec, default_rig
-from sgmp_bench.suite import SuiteError, load_suite
 from tests.conftest import BACKENDS
 
 SMALL = dict(camera_size=64, n_object_points=32, n_background_points=64)

@@ -7,7 +7,7 @@ from scipy.spatial.transform import Rotation
 from policies.scripted import FlowScriptedPolicy
 from sgmp_bench import registration as reg
 from sgmp_bench.env import SgmpEnv
-from sgmp_bench.evaluate import run_episode
+from sgmp_bench.experiments.evaluation import run_episode
 from sgmp_bench.objects import surface_points
 from sgmp_bench.spec import BoxSpec, ObjectSpec
 from sgmp_bench.tasks.base import Pose

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from sgmp_bench.stats import bootstrap_ci, iqm, stratified_bootstrap_ci, wilson_interval
+from sgmp_bench.experiments.stats import bootstrap_ci, iqm, stratified_bootstrap_ci, wilson_interval
 
 
 def test_wilson_interval_known_values():
@@ -32,7 +32,7 @@ def test_stratified_bootstrap_resamples_within_each_task():
 
 
 def test_report_aggregates_runs_per_policy_and_engine():
-    from sgmp_bench.report import aggregate_rows
+    from sgmp_bench.experiments.report import aggregate_rows
 
     recs = []
     for seed, rate in ((0, 1.0), (1, 0.5), (2, 0.0)):
@@ -56,7 +56,7 @@ def test_report_aggregates_runs_per_policy_and_engine():
 
 
 def test_rankings_show_ties_as_ties():
-    from sgmp_bench.transfer import ranked_text
+    from sgmp_bench.experiments.aggregate import ranked_text
 
     assert ranked_text({"a": 0.5, "b": 0.2, "c": 0.5}) == "a = c > b"
     assert ranked_text({"x": 0.0, "y": 0.0}) == "x = y"

@@ -7,7 +7,7 @@ import pytest
 
 from sgmp_bench import registry
 from sgmp_bench.cli import main
-from sgmp_bench.suite import SuiteError, load_suite
+from sgmp_bench.experiments.suite import SuiteError, load_suite
 
 SUITES = Path(__file__).resolve().parents[1] / "suites"
 

@@ -14,7 +14,7 @@ from policies.base import points_for
 from policies.scripted import ScriptedPolicy
 from sgmp_bench import registry
 from sgmp_bench.env import SgmpEnv
-from sgmp_bench.evaluate import run_episode
+from sgmp_bench.experiments.evaluation import run_episode
 from sgmp_bench.primitives import PARAM_DIM, PRIMITIVE_NAMES, PRIMITIVES
 from sgmp_bench.tasks.base import Outcome, object_pose
 from tests.conftest import BACKENDS

@@ -8,9 +8,9 @@ import signal
 import pytest
 import torch
 
-from sgmp_bench.suite import TrainOptions
+from sgmp_bench.experiments.suite import TrainOptions
+from sgmp_bench.experiments.training import TrainingInterrupted, evaluate_agent, train_agent
 from sgmp_bench.toy import ToyPointEnv
-from sgmp_bench.train import TrainingInterrupted, evaluate_agent, train_agent
 
 # norm "none": with the default BatchNorm HACMan++ needs ~3600 steps on this 16-point toy (0.89
 # held-out success, measured), too long for a unit test; BatchNorm is exercised by the agents'

@@ -7,9 +7,9 @@ from pathlib import Path
 import pytest
 
 from sgmp_bench.cli import main
-from sgmp_bench.executor import run_jobs
-from sgmp_bench.suite import SuiteError, load_suite
-from sgmp_bench.transfer import max_rank_violation
+from sgmp_bench.experiments.aggregate import max_rank_violation
+from sgmp_bench.experiments.executor import run_jobs
+from sgmp_bench.experiments.suite import SuiteError, load_suite
 
 SUITE = Path(__file__).resolve().parents[1] / "suites" / "transfer-smoke.yaml"
 
@@ -105,7 +105,7 @@ def test_checkpoints_must_be_finished_runs(tmp_path):
 
 def test_summary_per_split_and_length_from_records():
     """transfer.json from synthetic records: splits stay apart, success within L steps."""
-    from sgmp_bench.transfer import summarise
+    from sgmp_bench.experiments.aggregate import transfer_summary as summarise
 
     suite = load_suite(
         SUITE,

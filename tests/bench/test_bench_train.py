@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 import torch
 
+from sgmp_bench.experiments.training import make_agent
 from sgmp_bench.toy import ToyPointEnv
-from sgmp_bench.train import make_agent
 from tests.conftest import filled_buffer
 
 CASES = [

@@ -25,7 +25,7 @@ import numpy as np
 
 from sgmp_bench import registry
 from sgmp_bench.camera import shaded_frame
-from sgmp_bench.stats import bootstrap_ci, iqm, stratified_bootstrap_ci, wilson_interval
+from sgmp_bench.experiments.stats import bootstrap_ci, iqm, stratified_bootstrap_ci, wilson_interval
 
 
 def _plt():
@@ -38,7 +38,7 @@ def _plt():
 
 
 def _records(run: Path) -> list[dict[str, Any]]:
-    from sgmp_bench.rundir import RunError
+    from sgmp_bench.experiments.rundir import RunError
 
     path = run / "episodes.jsonl"
     if not path.exists():
@@ -108,6 +108,23 @@ def learning_curves(run: Path, out: Path) -> Path | None:
     axes[0].legend(fontsize=7)
     fig.tight_layout()
     dst = out / "learning_curves.png"
+    fig.savefig(dst, dpi=110)
+    plt.close(fig)
+    return dst
+
+
+def trial_curve(curve_csv: Path, dst: Path, title: str) -> Path:
+    """One training trial's held-out success (curve.csv) with its Wilson 95% band."""
+    with open(curve_csv) as f:
+        rows = [{k: float(v) for k, v in r.items()} for r in csv.DictReader(f)]
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(5, 3.2))
+    x = [r["step"] for r in rows]
+    ax.plot(x, [r["success_rate"] for r in rows], marker="o")
+    ax.fill_between(x, [r["ci_lo"] for r in rows], [r["ci_hi"] for r in rows], alpha=0.25)
+    ax.set(xlabel="environment steps", ylabel="success rate", ylim=(-0.02, 1.02), title=title)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
     fig.savefig(dst, dpi=110)
     plt.close(fig)
     return dst
@@ -230,13 +247,13 @@ def _trained_runs(run: Path) -> list[tuple[str, Path, int]]:
 
 
 def _suite(run: Path):
-    from sgmp_bench.suite import load_suite
+    from sgmp_bench.experiments.suite import load_suite
 
     return load_suite(run / "suite.yaml")
 
 
 def _agent_for(suite, label: str, folder: Path, seed: int):
-    from sgmp_bench.train import load_trained
+    from sgmp_bench.experiments.training import load_trained
 
     name = label.split("/")[0]
     n = suite.observation.n_object_points + suite.observation.n_background_points
@@ -247,7 +264,7 @@ def critic_maps(run: Path, out: Path, step: int = 0) -> list[Path]:
     """For each trained HACMan++ (first seed per label): Q of every admissible primitive on the
     points of the observation `step` steps into an episode, seen from above."""
     from policies.common import pair_mask
-    from sgmp_bench.evaluate import make_env
+    from sgmp_bench.experiments.pipeline import suite_env
     from sgmp_bench.primitives import PRIMITIVE_NAMES, PRIMITIVES
 
     GROUNDING = [p.grounding for p in PRIMITIVES]  # noqa: N806
@@ -261,7 +278,7 @@ def critic_maps(run: Path, out: Path, step: int = 0) -> list[Path]:
         seen.add(label)
         agent = _agent_for(suite, label, folder, seed)
         backend = label.split("/")[1] if "/" in label else suite.train.backend
-        env = make_env(suite, backend)
+        env = suite_env(suite, backend)
         try:
             obs, _ = env.reset(seed=suite.seed)
             for _ in range(step):
@@ -302,8 +319,8 @@ def rollout_gifs(run: Path, out: Path, every: int = 6, max_frames: int = 80) -> 
     camera, on the suite's first backend: {GIF: caption (policy, engine, seed, outcome)}."""
     from PIL import Image
 
-    from sgmp_bench.evaluate import make_env
-    from sgmp_bench.train import AgentPolicy
+    from sgmp_bench.experiments.pipeline import suite_env
+    from sgmp_bench.experiments.training import AgentPolicy
 
     suite = _suite(run)
     policies: list[tuple[str, Any]] = []
@@ -318,7 +335,7 @@ def rollout_gifs(run: Path, out: Path, every: int = 6, max_frames: int = 80) -> 
     gifs: dict[Path, str] = {}
     backend = suite.backends[0]
     for label, pol in policies:
-        env = make_env(suite, backend)
+        env = suite_env(suite, backend)
         frames: list[np.ndarray] = []
 
         def film(env=env, frames=frames, tick=[0]) -> None:  # noqa: B006 - a per-rollout counter
@@ -416,7 +433,7 @@ def write_report(run: Path, critic_step: int = 0, gifs: bool = True) -> Path:
     out = run / "report"
     out.mkdir(exist_ok=True)
     suite = _suite(run)
-    from sgmp_bench.rundir import read_json
+    from sgmp_bench.experiments.rundir import read_json
 
     t = (
         read_json(run / "transfer.json", "transfer summary")

@@ -193,7 +193,7 @@ def check_out_dir(out: Path, suite, trial_configs: Callable[[Any], dict[str, Any
     configured otherwise (`trial_configs(suite)` -> {trial key: configuration}; a trial both
     suites have must have the same configuration). What evaluation changes is allowed: the
     trained trials are reused and episodes of other evaluation jobs are not (see run_suite)."""
-    from sgmp_bench.suite import SuiteError, load_suite
+    from sgmp_bench.experiments.suite import SuiteError, load_suite
 
     out = Path(out)
     if out.exists() and not out.is_dir():

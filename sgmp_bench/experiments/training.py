@@ -4,9 +4,9 @@ Per run folder: trial.json (the trial's resolved configuration and its fingerpri
 checkpoints/step-<n>/ (state.pt: networks, optimisers, counters, RNG states; buffer.npz: the
 replay buffer) written as one unit at the first episode end after every `checkpoint_every` steps
 and after SIGINT/SIGTERM, with checkpoints/latest naming the newest complete one (the previous one
-is deleted only after that); curve.csv (success versus environment steps on held-out seeds) and
-curve.png; train_episodes.jsonl (one line per training episode); tb/ (TensorBoard: losses, Q,
-success rate, primitive usage); agent.pt and done.json when finished.
+is deleted only after that); curve.csv (success versus environment steps on held-out seeds;
+`sgmp-bench report` plots it); train_episodes.jsonl (one line per training episode); tb/
+(TensorBoard: losses, Q, success rate, primitive usage); agent.pt and done.json when finished.
 
 `train_agent(..., resume=True)` continues from the last checkpoint: the episode log, the curve and
 TensorBoard are cut back to it, and as checkpoints fall on episode ends and hold every random
@@ -30,11 +30,17 @@ from typing import Any
 import numpy as np
 
 from sgmp_bench import registry
+from sgmp_bench.experiments.progress import bar as progress_bar
+from sgmp_bench.experiments.rundir import (
+    RunError,
+    fingerprint,
+    guarded_write,
+    read_jsonl,
+    write_json_atomic,
+)
+from sgmp_bench.experiments.stats import wilson_interval
+from sgmp_bench.experiments.suite import TrainOptions
 from sgmp_bench.primitives import PRIMITIVE_NAMES
-from sgmp_bench.progress import bar as progress_bar
-from sgmp_bench.rundir import RunError, fingerprint, guarded_write, read_jsonl, write_json_atomic
-from sgmp_bench.stats import wilson_interval
-from sgmp_bench.suite import TrainOptions
 
 CURVE_FIELDS = ("step", "episodes", "success_rate", "ci_lo", "ci_hi", "mean_return", "wall_s")
 
@@ -78,8 +84,8 @@ def evaluate_agent(
     agent, env, episodes: int, seed0: int, desc: str = "evaluate", progress: str = "off"
 ) -> dict[str, float]:
     """Success (with its Wilson interval) and mean return over held-out seeds seed0, seed0+1, ...;
-    `progress` a mode of sgmp_bench.progress, the bar labelled `desc`."""
-    from sgmp_bench.evaluate import run_episode
+    `progress` a mode of sgmp_bench.experiments.progress, the bar labelled `desc`."""
+    from sgmp_bench.experiments.evaluation import run_episode
 
     pol = AgentPolicy(agent)
     bar = progress_bar(episodes, desc, progress, parts=1)  # as lines: one when done
@@ -173,7 +179,7 @@ def check_trial(run_dir: Path, config: dict[str, Any] | None) -> None:
     path = run_dir / "trial.json"
     fp = fingerprint(config)
     if path.exists():
-        from sgmp_bench.rundir import describe_difference, read_json
+        from sgmp_bench.experiments.rundir import describe_difference, read_json
 
         stored = read_json(path, "trial record")
         if stored.get("fingerprint") != fp:
@@ -184,23 +190,6 @@ def check_trial(run_dir: Path, config: dict[str, Any] | None) -> None:
             )
         return
     write_json_atomic(path, {"fingerprint": fp, "config": config})
-
-
-def plot_curve(rows: list[dict], path: Path, title: str) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(5, 3.2))
-    x = [r["step"] for r in rows]
-    ax.plot(x, [r["success_rate"] for r in rows], marker="o")
-    ax.fill_between(x, [r["ci_lo"] for r in rows], [r["ci_hi"] for r in rows], alpha=0.25)
-    ax.set(xlabel="environment steps", ylabel="success rate", ylim=(-0.02, 1.02), title=title)
-    ax.grid(alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
 
 
 def _read_curve(path: Path, upto: int) -> list[dict]:
@@ -239,8 +228,8 @@ def train_agent(
     """Train one agent with one seed on the env `make_env` builds; returns the trained agent.
     `cfg` is a suite's `train:` block (its backend, seeds, device, threads and workers are the
     caller's business). `progress`: True (a bar on a terminal, lines elsewhere), False, or a
-    mode of sgmp_bench.progress ("lines" in parallel workers). `config`: the trial's resolved
-    configuration; a run folder trained with another one is refused (RunError)."""
+    mode of sgmp_bench.experiments.progress ("lines" in parallel workers). `config`: the trial's
+    resolved configuration; a run folder trained with another one is refused (RunError)."""
     import torch
     from torch.utils.tensorboard import SummaryWriter
 
@@ -365,7 +354,6 @@ def train_agent(
                 )
                 curve.append(row)
                 _write_curve(curve_path, curve)
-                plot_curve(curve, run_dir / "curve.png", f"{agent_name} seed {seed}")
                 writer.add_scalar("eval/success_rate", row["success_rate"], step)
                 writer.add_scalar("eval/mean_return", row["mean_return"], step)
                 total = sum(usage.values()) or 1
