@@ -30,7 +30,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import torch
-import torch.nn.functional as F
 from torch import nn
 
 
@@ -81,29 +80,6 @@ class PointBatchNorm(nn.BatchNorm1d):
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return super().forward(x.reshape(-1, x.shape[-1])).reshape(x.shape)
 
-    def batch_forward(self, x: torch.Tensor, skipped_bias: torch.Tensor | None) -> torch.Tensor:
-        """Train-mode forward of BN(x + skipped_bias) from x: the bias cancels in the batch
-        mean; it is added to the running mean, which then tracks the mean of x + skipped_bias.
-        """
-        # a fresh running mean for the op (autograd keeps its inputs and checks that they were
-        # not modified), then the buffer set to it plus the skipped bias's share
-        mean = self.running_mean.clone() if skipped_bias is not None else self.running_mean
-        y = F.batch_norm(
-            x.reshape(-1, x.shape[-1]),
-            mean,
-            self.running_var,
-            self.weight,
-            self.bias,
-            True,
-            self.momentum,
-            self.eps,
-        ).reshape(x.shape)
-        with torch.no_grad():
-            self.num_batches_tracked.add_(1)
-            if skipped_bias is not None:
-                self.running_mean.copy_(mean + self.momentum * skipped_bias)
-        return y
-
 
 class CloudNorm(nn.Module):
     """Each channel normalised over the points (and neighbours) of its own cloud, then a learned
@@ -123,55 +99,9 @@ class CloudNorm(nn.Module):
         return torch.addcmul(self.bias - mean * inv, x, inv)
 
 
-class MLP(nn.Sequential):
-    """Linear layers with ReLU between them (`mlp`), over the last dimension of (..., C).
-
-    The same function as running the layers in order, with less work: a Linear followed by
-    BatchNorm in train mode skips its bias (the batch mean removes it; the running mean gets it
-    added back, so the buffers match the plain computation; its gradient there is zero anyway).
-    `forward_split` evaluates the first Linear on a concatenation [spread(coarse), fine]
-    without building it: W [spread(c), f] + b = spread(W_c c) + W_f f + b when `spread` is
-    linear and preserves constants (3-NN interpolation, whose weights sum to 1; broadcasting a
-    global feature), so the wide half of the product runs at the coarse level's few rows.
-    (ReLUs stay out of place: in place on BatchNorm's reshaped output, a view, autograd adds a
-    copy of the whole gradient per layer, measured slower.)"""
-
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return self._rest(x, 0)
-
-    def forward_split(self, coarse: torch.Tensor, fine: torch.Tensor, spread) -> torch.Tensor:
-        lin = self[0]
-        c = coarse.shape[-1]
-        skip_bias = self._bn_after(0) is not None
-        y = spread(F.linear(coarse, lin.weight[:, :c]))
-        y = y + F.linear(fine, lin.weight[:, c:], None if skip_bias else lin.bias)
-        return self._rest(y, 1, bias_skipped=skip_bias)
-
-    def _bn_after(self, i: int) -> PointBatchNorm | None:
-        """The BatchNorm right after layer i when it normalises with batch statistics."""
-        nxt = self[i + 1] if i + 1 < len(self) else None
-        if isinstance(nxt, PointBatchNorm) and nxt.training and nxt.momentum is not None:
-            return nxt
-        return None
-
-    def _rest(self, x: torch.Tensor, start: int, bias_skipped: bool = False) -> torch.Tensor:
-        i = start
-        if bias_skipped:  # x = layer start-1's output without its bias; layer `start` is its BN
-            x = self[start].batch_forward(x, self[start - 1].bias)
-            i += 1
-        while i < len(self):
-            m = self[i]
-            bn = self._bn_after(i) if isinstance(m, nn.Linear) else None
-            if bn is not None:
-                x = bn.batch_forward(F.linear(x, m.weight), m.bias)
-                i += 2
-            else:
-                x = m(x)
-                i += 1
-        return x
-
-
-def mlp(sizes: tuple[int, ...] | list[int], last_act: bool = True, norm: str = "none") -> MLP:
+def mlp(
+    sizes: tuple[int, ...] | list[int], last_act: bool = True, norm: str = "none"
+) -> nn.Sequential:
     """Linear layers with ReLU between them (after the last too when `last_act`); with
     norm="batch" (or "cloud") a BatchNorm (a CloudNorm) before every ReLU."""
     if norm not in NORMS:
@@ -185,7 +115,7 @@ def mlp(sizes: tuple[int, ...] | list[int], last_act: bool = True, norm: str = "
             elif norm == "cloud":
                 layers.append(CloudNorm(sizes[i + 1]))
             layers.append(nn.ReLU())
-    return MLP(*layers)
+    return nn.Sequential(*layers)
 
 
 class Squash(nn.Module):
@@ -410,18 +340,17 @@ class PointNet2(nn.Module):
         c1 = _gather(pos, geom["fps1"])  # (B, S1, 3)
         g1 = _gather(torch.cat([pos, feats], -1), geom["group1"])  # (B, S1, k, 3 + F)
         g1 = torch.cat([g1[..., :3] - c1[:, :, None], g1[..., 3:]], -1)
-        f1 = self.sa1(g1).max(dim=2).values  # (B, S1, C1); max's backward is a scatter
+        f1 = self.sa1(g1).amax(dim=2)  # (B, S1, C1)
         c2 = _gather(c1, geom["fps2"])
         g2 = _gather(torch.cat([c1, f1], -1), geom["group2"])
         g2 = torch.cat([g2[..., :3] - c2[:, :, None], g2[..., 3:]], -1)
-        f2 = self.sa2(g2).max(dim=2).values  # (B, S2, C2)
-        glob = self.glob(torch.cat([c2, f2], -1)).max(dim=1).values  # (B, G)
+        f2 = self.sa2(g2).amax(dim=2)  # (B, S2, C2)
+        glob = self.glob(torch.cat([c2, f2], -1)).amax(dim=1)  # (B, G)
         if not self.per_point:
             return None, glob
-        # each level's first Linear on [coarse features spread to the finer points, the finer
-        # points' own features], without materialising the concatenation (MLP.forward_split)
-        up3 = self.fp3.forward_split(glob[:, None], f2, lambda y: y)  # broadcast over S2
-        up2 = self.fp2.forward_split(up3, f1, lambda y: _interpolate(y, geom["nn21"], geom["w21"]))
-        spread1 = lambda y: _interpolate(y, geom["nn10"], geom["w10"])  # noqa: E731
-        per_point = self.fp1.forward_split(up2, feats, spread1)
+        up3 = self.fp3(torch.cat([glob[:, None].expand(-1, f2.shape[1], -1), f2], -1))
+        interp2 = _interpolate(up3, geom["nn21"], geom["w21"])
+        up2 = self.fp2(torch.cat([interp2, f1], -1))
+        interp1 = _interpolate(up2, geom["nn10"], geom["w10"])
+        per_point = self.fp1(torch.cat([interp1, feats], -1))
         return per_point, glob
