@@ -4,8 +4,8 @@
 # suites/learning-lift.yaml (the `cpu` net, 64 + 192 points, batch 32, lr 3e-4, 1000 random
 # steps, 7000 steps per trial) with DoubleBin's task defaults (the authors' values: temperature
 # 0.1, TD target clamped to [-20, 0]); the same for every agent.
-# NOT YET RUN: LiftCube, the easier task, does not reach its target yet
-# (results/learning-lift-probes/NOTES.md); run this one after it does.
+# Run 2026-12-16 and stopped after HACMan++ seeds 0 and 1: 0.00 and 0.05 held-out success at
+# 7000 steps (26 min per trial), return rising; results/learning-doublebin/NOTES.md.
 name: learning-doublebin
 description: HACMan++ vs P-DQN, RAPS and HACMan-logit on DoubleBin (cube, se2; MuJoCo), 3 seeds, CPU budget
 task: DoubleBin-v0

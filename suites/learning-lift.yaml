@@ -5,8 +5,9 @@
 # task defaults (temperature 1.5, TD target clamped to [-6.75, 0]); the same for every agent.
 # Budget on the 2-core VM, from the measured step costs (HACMan++ ~0.18 s per step at batch 32
 # with two trials running, the baselines less, HACMan-logit more): about 130 minutes.
-# First run 2026-12-16, not finished within its session: HACMan++ 0.78 / 0.84 / 0.44 on 50
-# held-out episodes per seed (mean 0.69, target 0.8); results/learning-lift/NOTES.md.
+# Run 2026-12-16 (finished on --resume): HACMan++ 0.78 / 0.84 / 0.44 on 50 held-out episodes per
+# seed (mean 0.69, target 0.8), HACMan-logit 0.71, RAPS 0.53, P-DQN 0.47;
+# results/learning-lift/NOTES.md.
 name: learning-lift
 description: HACMan++ vs P-DQN, RAPS and HACMan-logit on LiftCube (MuJoCo), 3 seeds, CPU budget
 task: LiftCube-v0

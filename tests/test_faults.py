@@ -221,20 +221,21 @@ def test_a_sigkill_during_evaluation_keeps_the_finished_episodes(tmp_path):
     out = tmp_path / "run"
     cmd = [sys.executable, "-m", "sgmp_bench", "run", str(_suite(tmp_path)), "--out", str(out)]
     proc = subprocess.Popen([*cmd, "--quiet"], cwd=ROOT, stderr=subprocess.DEVNULL)
-    log = out / "episodes.jsonl"
     deadline = time.time() + 180
+
+    def job_log() -> Path | None:  # eval/<job fingerprint>.jsonl: the job's episodes so far
+        logs = list((out / "eval").glob("*.jsonl")) if (out / "eval").exists() else []
+        return logs[0] if logs else None
+
     while time.time() < deadline and proc.poll() is None:
-        if log.exists() and log.read_text().count("\n") >= 2:
+        if job_log() and job_log().read_text().count("\n") >= 2:
             break
         time.sleep(0.05)
     assert proc.poll() is None, "the run ended before it could be killed"
     proc.send_signal(signal.SIGKILL)
     proc.wait()
-    before = [
-        json.loads(line)
-        for line in log.read_text().splitlines(keepends=True)
-        if line.endswith("\n")
-    ]
+    text = job_log().read_text()
+    before = [json.loads(line) for line in text.splitlines(keepends=True) if line.endswith("\n")]
     assert 2 <= len(before) < 6
     assert _cli("run", "--resume", str(out)) == 0
     after = _records(out)
@@ -300,7 +301,9 @@ def test_another_suites_folder_and_a_changed_trial_are_refused(tmp_path, capsys)
     for ok in (["train.workers=2"], ["episodes=3"], ["train.seeds=[0, 1, 2]"]):
         check_out_dir(learning, load_suite(stored, ok), all_trial_configs)
     changed = load_suite(stored, ["train.steps=600"])
-    with pytest.raises(RunError, match=r"trial hacman_pp/mujoco/seed0 .*train.steps: 40 vs 600"):
+    with pytest.raises(
+        RunError, match=r"trial hacman_pp/mujoco/\w+/seed0 .*train.steps: 40 vs 600"
+    ):
         check_out_dir(learning, changed, all_trial_configs)
 
 
@@ -491,18 +494,19 @@ def test_sigterm_stops_a_parallel_training_run_and_its_workers(tmp_path):
         stderr=subprocess.PIPE,
         text=True,
     )
-    trials = [out / "train" / "pdqn" / f"seed{s}" for s in (0, 1)]
+    trials = [out / "train" / "pdqn" / "mujoco" / "suite" / f"seed{s}" for s in (0, 1)]
     deadline = time.time() + 240
     while time.time() < deadline and proc.poll() is None:
         if all((t / "checkpoints" / "latest").exists() for t in trials):
             break
         time.sleep(0.2)
     assert proc.poll() is None, proc.stderr.read()
+    assert time.time() < deadline, "the two trials did not checkpoint"
     os.kill(proc.pid, signal.SIGTERM)  # the main process only, as `kill PID` does
     rc = proc.wait(timeout=120)
     err = proc.stderr.read()
     assert rc == 130, err
-    assert "interrupted; continue with" in err
+    assert f"continue with sgmp-bench run --resume {out}" in err
     deadline = time.time() + 20
     while time.time() < deadline:  # the workers stop too (each after its checkpoint)
         try:
@@ -514,4 +518,86 @@ def test_sigterm_stops_a_parallel_training_run_and_its_workers(tmp_path):
         pytest.fail("worker processes outlived the run")
     for t in trials:
         assert (t / "checkpoints" / "latest").exists() and not (t / "done.json").exists()
-    assert not (out / "train" / "pdqn" / "seed2").exists()  # never started
+    assert not (out / "train" / "pdqn" / "mujoco" / "suite" / "seed2").exists()  # not started
+
+
+# ---- bad input: exit 2 and a message, before anything is simulated ----------------------------
+BOMB = "name: bomb\na: &a [x, x, x, x, x, x, x, x, x]\n" + "".join(
+    f"{b}: &{b} [{', '.join([f'*{a}'] * 9)}]\n" for a, b in zip("abcdefgh", "bcdefghi", strict=True)
+)
+
+
+@pytest.mark.parametrize(
+    ("text", "sets", "message"),
+    [
+        (BOMB, [], "more than 100000 YAML nodes once aliases are expanded"),
+        (b"\xe2\x28\xa1 not text", [], "not UTF-8 text"),
+        (SUITE, ["episodes=[1,"], "the value is not valid YAML"),
+        (SUITE + "episodes: 3\n", [], r"suite.yaml: line \d+: duplicate key 'episodes'"),
+        (SUITE, ["seed=-1"], "'seed' must be >= 0"),
+        (SUITE, ["train.seeds=[0, -3]"], r"'train.seeds\[1\]' must be >= 0"),
+        (SUITE, ["episodes=1000000000"], "'episodes' must be <= 100000"),
+        (SUITE, ["randomize.object_friction=[.nan, 1.0]"], "must be a finite number, got nan"),
+        (SUITE, ["train.updates_per_step=0"], "'train.updates_per_step' must be >= 0.001"),
+        (SUITE, ["train.random_steps=-5"], "'train.random_steps' must be >= 0"),
+        (SUITE, ["train.workers=0"], "'train.workers' must be >= 1"),
+        (SUITE, ["train.workers=100000"], "'train.workers' must be <= 1024"),
+        (SUITE, ["backends=[mujoco, mujoco]"], "'backends' lists mujoco more than once"),
+        (SUITE, ["name=../.."], "'name' is '../..'; it names a folder of the run"),
+        (SUITE, ["observation.camera_size=100000"], "'observation.camera_size' must be <= 2048"),
+    ],
+    ids=lambda v: None,
+)
+def test_bad_input_exits_2_before_any_simulation(tmp_path, capsys, text, sets, message):
+    path = tmp_path / "suite.yaml"
+    path.write_bytes(text if isinstance(text, bytes) else text.encode())
+    args = [x for s in sets for x in ("--set", s)]
+    t0 = time.perf_counter()
+    assert _cli("run", str(path), "--out", str(tmp_path / "run"), *args) == 2
+    assert time.perf_counter() - t0 < 30  # the alias bomb is refused, not expanded
+    err = capsys.readouterr().err
+    assert re.search(message, err), err
+    assert "Traceback" not in err and not (tmp_path / "run").exists()
+
+
+def test_a_policy_that_raises_ends_the_run_with_exit_2_keeping_its_episodes(
+    tmp_path, capsys, monkeypatch
+):
+    from policies.scripted import ScriptedPolicy
+
+    real_reset, real_act = ScriptedPolicy.reset, ScriptedPolicy.act
+
+    def reset(self, seed=None):
+        self.seed_now = seed
+        real_reset(self, seed)
+
+    def act(self, obs, env=None):  # the episode of seed 2 raises at its first action
+        if self.seed_now == 2:
+            raise ValueError("a bug in the policy")
+        return real_act(self, obs, env)
+
+    monkeypatch.setattr(ScriptedPolicy, "reset", reset)
+    monkeypatch.setattr(ScriptedPolicy, "act", act)
+    out = tmp_path / "run"
+    assert _cli("run", str(_suite(tmp_path)), "--out", str(out)) == 2
+    err = capsys.readouterr().err
+    assert "policy 'scripted' failed to act (episode seed 2, step 0): ValueError" in err
+    assert "the episodes finished so far are kept" in err and "Traceback" not in err
+    (log,) = (out / "eval").glob("*.jsonl")
+    assert [json.loads(line)["seed"] for line in log.read_text().splitlines()] == [0, 1]
+    monkeypatch.setattr(ScriptedPolicy, "act", real_act)
+    assert _cli("run", "--resume", str(out)) == 0  # fixed: only the rest is run
+    assert [r["seed"] for r in _records(out)] == list(range(6))
+
+
+def test_an_env_that_cannot_be_built_ends_the_run_with_exit_2(tmp_path, capsys, monkeypatch):
+    from sgmp_bench import env as env_mod
+
+    def cannot(*a, **k):
+        raise MemoryError("cannot allocate a 2048 x 2048 framebuffer")
+
+    monkeypatch.setattr(env_mod, "SgmpEnv", cannot)
+    assert _cli("run", str(_suite(tmp_path)), "--out", str(tmp_path / "run")) == 2
+    err = capsys.readouterr().err
+    assert "cannot build LiftCube-v0 on mujoco: MemoryError" in err
+    assert "every episode would fail" in err and "Traceback" not in err

@@ -119,7 +119,7 @@ def test_cli_trains_learning_agents_and_tags_their_rows(tmp_path, capfd):
         assert f"train {agent} seed 0 on mujoco (24 steps)" in cap.err
         assert f"train {agent} s0: 24/24" in cap.err
         assert f"evaluate {agent} s0 at step 12: 2/2" in cap.err
-        assert f"evaluate {agent} on DoubleBin-v0/mujoco" in cap.err
+        assert f"evaluate {agent}/s0 on DoubleBin-v0/mujoco" in cap.err
     stages = sorted(int(x.split("/")[0][1:]) for x in cap.err.split() if x.endswith("/8]"))
     assert stages == list(range(1, 9))  # 4 trials, then 4 evaluation cells
     assert "mean return" in cap.out and "total wall time" in cap.out
@@ -131,9 +131,9 @@ def test_cli_trains_learning_agents_and_tags_their_rows(tmp_path, capfd):
         assert r["train_backend"] == "mujoco" and r["train_seeds"] == [0]
         assert r["episodes"] == 2
     for agent in rows:
-        run = out / "train" / agent / "seed0"
+        run = out / "train" / agent / "mujoco" / "suite" / "seed0"
         assert (run / "done.json").exists() and (run / "agent.pt").exists()
-    assert (out / "learning_curves.png").exists()
+    assert (out / "learning_curves.csv").exists()  # plotted by the report
     # a finished run resumes by loading the trained agents instead of training again
     assert main(["run", "--resume", str(out), "--quiet"]) == 0
 

@@ -56,7 +56,7 @@ def test_hacman_pp_solves_the_toy_task(tmp_path, one_thread):
     assert result["success_rate"] >= 0.85, result  # measured 0.935; random actions ~0.1
     rows = list(csv.DictReader(open(tmp_path / "curve.csv")))
     assert [int(float(r["step"])) for r in rows] == [600, 1200]
-    assert (tmp_path / "curve.png").stat().st_size > 0
+    assert not (tmp_path / "curve.png").exists()  # plots are the report's
     assert any(p.name.startswith("events") for p in (tmp_path / "tb").iterdir())
 
 

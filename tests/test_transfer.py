@@ -72,7 +72,7 @@ def test_transfer_cli_matrix_ranking_and_reuse(tmp_path):
     assert "object_friction" in first["randomization"]
     plain_log = log.parents[2] / "plain" / "seed0" / "train_episodes.jsonl"
     assert "randomization" not in json.loads(plain_log.read_text().splitlines()[0])
-    assert (out / "learning_curves.png").exists()
+    assert (out / "learning_curves.csv").exists()  # the report plots it
     # the report: one self-contained page with every figure embedded, and its Markdown twin
     assert main(["report", str(out)]) == 0
     page = (out / "report" / "report.html").read_text()

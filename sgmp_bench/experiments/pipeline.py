@@ -30,7 +30,6 @@ from __future__ import annotations
 import csv
 import dataclasses
 import json
-import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -365,7 +364,7 @@ def run_experiment(
     write_text_atomic(out / "suite.yaml", yaml.safe_dump(suite.to_dict(), sort_keys=False))
     folders = {t: trial_folder(out, suite, t) for t in p.trials}
     todo = [t for t in p.trials if not (folders[t] / "done.json").exists()]
-    pending = [j for j in p.jobs if not _finished(suite, j, out)]
+    pending = [i for i, j in enumerate(p.jobs) if not _finished(suite, j, out)]
     n_stages = len(todo) + len(pending)
     t = suite.train
     parallel = suite.executor == "ray" or t.workers > 1
@@ -383,8 +382,8 @@ def run_experiment(
         check_trained(suite, tr, folders[tr], transfer)
     eval_workers = suite.transfer.eval_workers if transfer else 1
     eval_mode = ("lines" if eval_workers > 1 else "auto") if progress else "off"
-    stages = {j: (len(todo) + i + 1, n_stages) for i, j in enumerate(pending)} if progress else {}
-    jobs = [(suite, j, out, transfer, eval_mode, stages.get(j)) for j in p.jobs]
+    stages = {k: (len(todo) + n + 1, n_stages) for n, k in enumerate(pending)} if progress else {}
+    jobs = [(suite, j, out, transfer, eval_mode, stages.get(k)) for k, j in enumerate(p.jobs)]
     results = run_jobs(evaluate_job, jobs, suite.executor, eval_workers)
     records = [r for recs in results for r in recs]
     write_text_atomic(out / "episodes.jsonl", "".join(json.dumps(r) + "\n" for r in records))
@@ -450,7 +449,7 @@ def default_out_dir(suite: Suite) -> Path:
     return Path("results") / suite.name / time.strftime("%Y%m%d-%H%M%S")
 
 
-def print_summary(summary: dict[str, Any], file=sys.stdout) -> None:
+def print_summary(summary: dict[str, Any], file=None) -> None:
     for row in summary["results"]:
         lo, hi = row["success_ci95"]
         print(
