@@ -35,6 +35,7 @@ from sgmp_bench.camera import (
     PointCloudConfig,
     fuse_rig,
     make_point_cloud,
+    project,
     shaded_frame,
 )
 from sgmp_bench.grasp import is_grasped
@@ -47,7 +48,7 @@ from sgmp_bench.primitives import (
     valid_primitives,
 )
 from sgmp_bench.randomization import RandomizeOptions, Randomizer
-from sgmp_bench.spec import default_rig
+from sgmp_bench.spec import default_rig, viewer_camera
 from sgmp_bench.tasks.base import goal_flow, object_pose
 
 
@@ -107,6 +108,9 @@ class SgmpEnv(gym.Env):
         self.task = registry.resolve("task", task)(**(task_options or {}))
         self._horizon_option = (task_options or {}).get("episode_length")
         self.cameras = default_rig(camera_size, camera_size)
+        # render() films through a camera of its own, built into the scene only when asked for
+        self.viewer = viewer_camera() if render_mode is not None else None
+        self._marker_model: np.ndarray | None = None
         self.backend_name = backend
         self._backend_cls = registry.resolve("backend", backend)
         crop = getattr(self.task, "workspace", None)
@@ -129,7 +133,7 @@ class SgmpEnv(gym.Env):
         self.randomizer = Randomizer(randomize) if randomize and randomize.enabled else None
         self.episode_randomization: dict[str, Any] | None = None  # this episode's draw
         self.backend = None
-        self._build(self.task.scene(self.cameras))
+        self._build(self.task.scene(self._scene_cameras()))
         self._cloud: PointCloud | None = None
         self._steps = 0
         self.grasped = False
@@ -146,6 +150,7 @@ class SgmpEnv(gym.Env):
         self.scene = scene
         self.executor = PrimitiveExecutor(self.backend, scene, self.motion)
         self.object = self.task.object
+        self._marker_model = None  # the goal marker's points, of this object
         if self.goal_flow_mode == "registration":  # the goal "scan": the model at the goal pose
             from sgmp_bench.objects import surface_points
 
@@ -153,12 +158,16 @@ class SgmpEnv(gym.Env):
         self.executor.reset()
         self._initial_state = self.backend.save_state()
 
+    def _scene_cameras(self):
+        return self.cameras + ((self.viewer,) if self.viewer is not None else ())
+
     # ---- observation -------------------------------------------------------------------------
     def _observe(self) -> dict[str, np.ndarray]:
         # render with the scene's cameras (jittered under randomisation), back-project with the
         # nominal rig: a camera that moved is a calibration error, as on a real robot
         frames = []
-        for nominal, cam in zip(self.cameras, self.scene.cameras, strict=True):
+        rig = self.scene.cameras[: len(self.cameras)]  # the viewer, when built, comes last
+        for nominal, cam in zip(self.cameras, rig, strict=True):
             depth, seg = self.backend.render(cam)
             if self.randomizer is not None and self.randomizer.perturbs_images:
                 depth, seg = self.randomizer.corrupt(depth, seg, self.np_random)
@@ -209,7 +218,7 @@ class SgmpEnv(gym.Env):
             draw = self.randomizer.sample(self.np_random, self.cameras)
             self.task.set_object_scale(draw.values.get("object_scale", 1.0))
         self.task.sample(self.np_random)
-        scene = self.task.scene(self.cameras)
+        scene = self.task.scene(self._scene_cameras())
         if draw is not None:
             scene = self.randomizer.apply(scene, draw)
         self.episode_randomization = None if draw is None else draw.record
@@ -325,17 +334,41 @@ class SgmpEnv(gym.Env):
         return obs, float(reward), bool(success), bool(truncated), info
 
     def render(self):
-        """The current frame of the rig's first camera: (H, W, 3) uint8 for "rgb_array", (H, W)
-        float32 metres for "depth_array"; None (with gymnasium's warning) without a mode."""
+        """The current frame of the viewer camera (`spec.viewer_camera`: the same view on every
+        engine, never randomised): (H, W, 3) uint8 for "rgb_array", segmentation colours shaded
+        by depth with the goal marked (the object's surface at its goal pose, as magenta dots);
+        (H, W) float32 metres for "depth_array"; None (with gymnasium's warning) without a mode."""
         if self.render_mode is None:
             gym.logger.warn(
                 "render() without a render_mode: make the env with render_mode='rgb_array'"
             )
             return None
-        depth, seg = self.backend.render(self.scene.cameras[0])
+        depth, seg = self.backend.render(self.viewer)
         if self.render_mode == "depth_array":
             return depth.astype(np.float32)
-        return shaded_frame(depth, seg)
+        return self._mark_goal(shaded_frame(depth, seg), depth)
+
+    def _mark_goal(self, rgb: np.ndarray, depth: np.ndarray) -> np.ndarray:
+        """Dots where the object's surface would be at the goal pose (behind the table or the
+        object itself they are hidden, as the goal is)."""
+        try:
+            goal = self.task.goal_pose(self.backend)
+        except (NotImplementedError, AttributeError):
+            return rgb  # a task without a goal pose (Door: a joint angle)
+        if self._marker_model is None or len(self._marker_model) == 0:
+            from sgmp_bench.objects import surface_points
+
+            self._marker_model = surface_points(self.object, 300, np.random.default_rng(0))
+        uv, z = project(goal.apply(self._marker_model), self.viewer)
+        h, w = depth.shape
+        px = np.round(uv).astype(int)
+        ok = (z > 0) & (px[:, 0] >= 0) & (px[:, 0] < w) & (px[:, 1] >= 0) & (px[:, 1] < h)
+        px, z = px[ok], z[ok]
+        seen = depth[px[:, 1], px[:, 0]]
+        front = (seen <= 0) | (z <= seen + 0.01)
+        out = rgb.copy()
+        out[px[front, 1], px[front, 0]] = (255, 0, 255)  # a colour no label has
+        return out
 
     def _under_time_limit(self) -> bool:
         """Made by gymnasium.make, whose TimeLimit wrapper then truncates (at max_episode_steps:
@@ -370,6 +403,7 @@ def make_env(
     task_options: dict[str, Any] | None = None,
     observation: Any = None,
     randomize: RandomizeOptions | None = None,
+    render_mode: str | None = None,
 ) -> SgmpEnv:
     """The env of `task` on `backend` as an experiment describes it: `observation` any object
     with camera_size, n_object_points, n_background_points and goal_flow (a suite's
@@ -386,5 +420,6 @@ def make_env(
         backend=backend,
         task_options=dict(task_options or {}),
         randomize=randomize,
+        render_mode=render_mode,
         **obs,
     )

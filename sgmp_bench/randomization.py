@@ -191,12 +191,14 @@ class Randomizer:
             physics = dataclasses.replace(physics, timestep=v["timestep"])
         cameras = scene.cameras
         if "cameras" in v:
-            cameras = tuple(
+            cameras = tuple(  # the rig's cameras; others (the viewer) stay where they are
                 dataclasses.replace(
                     c,
                     position=tuple(v["cameras"][c.name]["position"]),
                     look_at=tuple(v["cameras"][c.name]["look_at"]),
                 )
+                if c.name in v["cameras"]
+                else c
                 for c in cameras
             )
         return dataclasses.replace(

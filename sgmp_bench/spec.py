@@ -293,6 +293,18 @@ def default_rig(width: int = 128, height: int = 128) -> tuple[CameraSpec, ...]:
     )
 
 
+VIEWER = "viewer"  # the name of the camera behind env.render()
+
+
+def viewer_camera(size: int = 192) -> CameraSpec:
+    """The camera behind `env.render()`: in front of and above the table, looking at the
+    workspace, the same on every engine and never moved by camera randomisation (it is not part
+    of the observation's rig)."""
+    return CameraSpec(
+        VIEWER, (0.95, 0.0, 0.85), (0.0, 0.0, 0.02), width=size, height=size, fovy_deg=45.0
+    )
+
+
 # ---------------------------------------------------------------------------------------------
 # Small rotation helpers (wxyz quaternions) shared by the core and the backends.
 

@@ -1,4 +1,6 @@
-# The default `make run` suite (11.7 minutes measured on the 2-core CPU machine): HACMan++ and
+# The default `make run` suite (7.8 minutes measured on the 2-core CPU machine: the two trials in
+# parallel, one torch thread each; 13.3 min with one worker, 9.7 min with one worker and two
+# threads, which contention makes far slower on a shared machine): HACMan++ and
 # the P-DQN baseline train on MuJoCo for a short budget, then they and the scripted oracle and the
 # random policy are scored on DoubleBin (5 cm cube, se2 goals). The budget shows the pipeline end
 # to end; it is far too small for the agents to learn the task (see suites/learning-doublebin.yaml).
@@ -20,4 +22,5 @@ train:
   eval_episodes: 10
   checkpoint_every: 500
   seeds: [0]
-  torch_threads: 2
+  torch_threads: 1
+  workers: 2

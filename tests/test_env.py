@@ -8,6 +8,7 @@ import sgmp_bench  # noqa: F401  (registers the gymnasium ids)
 from policies.random import RandomPolicy
 from sgmp_bench.env import SgmpEnv
 from sgmp_bench.primitives import PRIMITIVE_NAMES
+from sgmp_bench.spec import viewer_camera
 from sgmp_bench.tasks.base import object_pose
 from tests.conftest import BACKENDS
 
@@ -208,8 +209,9 @@ def test_record_video_writes_a_playable_video_on_every_engine(backend, tmp_path)
     try:
         env.reset(seed=0)
         frame = env.render()
-        assert frame.shape == (96, 96, 3) and frame.dtype == np.uint8
-        obj = (frame[..., 0] > 100) & (frame[..., 1] < 80)  # the object's red
+        size = viewer_camera().width  # the viewer's, not the rig's (96 here)
+        assert frame.shape == (size, size, 3) and frame.dtype == np.uint8
+        obj = (frame[..., 0] > 100) & (frame[..., 1] < 80) & (frame[..., 2] < 100)  # its red
         assert 5 < obj.sum() < frame.shape[0] * frame.shape[1] // 4
         done, n = False, 1
         while not done:  # open_gripper is inadmissible until a grasp: quick steps
@@ -222,12 +224,45 @@ def test_record_video_writes_a_playable_video_on_every_engine(backend, tmp_path)
     assert frames.shape[0] == n and frames.shape[-1] == 3
 
 
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_the_viewer_stays_put_and_marks_the_goal_on_every_engine(backend):
+    """render() films through its own camera: camera randomisation moves the rig, not it; the
+    goal (the object's surface at its goal pose, in the other bin) is drawn in magenta where the
+    viewer sees it."""
+    from sgmp_bench.camera import project
+    from sgmp_bench.randomization import RandomizeOptions
+
+    jitter = RandomizeOptions(camera_position=0.05, camera_rotation=5.0)
+    env = SgmpEnv(
+        "DoubleBin-v0",
+        backend=backend,
+        task_options={"object": "cube5", "goal_mode": "se2"},
+        render_mode="rgb_array",
+        randomize=jitter,
+        **SMALL,
+    )
+    try:
+        for seed in (0, 1):
+            env.reset(seed=seed)
+            viewer = next(c for c in env.scene.cameras if c.name == "viewer")
+            assert viewer == viewer_camera() and env.scene.cameras[0] != env.cameras[0]
+            frame = env.render()
+            mark = np.argwhere(np.all(frame == (255, 0, 255), axis=-1))  # (row, col)
+            assert len(mark) > 20, len(mark)
+            uv, _ = project(env.task.goal_pose(env.backend).pos[None], viewer)
+            centre = mark.mean(0)[::-1]  # (u, v) of the marked pixels
+            assert np.linalg.norm(centre - uv[0]) < 8, (centre, uv[0])
+    finally:
+        env.close()
+
+
 def test_depth_render_and_render_mode_checks():
     env = SgmpEnv("LiftCube-v0", backend="mujoco", render_mode="depth_array", **SMALL)
     try:
         env.reset(seed=0)
         depth = env.render()
-        assert depth.shape == (96, 96) and depth.dtype == np.float32 and depth.max() > 0.1
+        size = viewer_camera().width
+        assert depth.shape == (size, size) and depth.dtype == np.float32 and depth.max() > 0.1
     finally:
         env.close()
     with pytest.raises(ValueError, match="render_mode must be one of"):

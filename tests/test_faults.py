@@ -601,3 +601,13 @@ def test_an_env_that_cannot_be_built_ends_the_run_with_exit_2(tmp_path, capsys, 
     err = capsys.readouterr().err
     assert "cannot build LiftCube-v0 on mujoco: MemoryError" in err
     assert "every episode would fail" in err and "Traceback" not in err
+
+
+def test_a_run_folder_of_the_old_layout_is_not_silently_retrained(tmp_path, capsys):
+    out = tmp_path / "run"
+    (out / "train" / "hacman_pp" / "seed0").mkdir(parents=True)
+    (out / "suite.yaml").write_text(SUITE.replace("[scripted]", "[hacman_pp]"))
+    assert _cli("run", "--resume", str(out)) == 2
+    err = capsys.readouterr().err
+    assert "written by an earlier version (train/hacman_pp/seed0)" in err
+    assert "train/<agent>/mujoco/suite/seed<k>/" in err

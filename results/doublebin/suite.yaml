@@ -33,9 +33,10 @@ train:
   seeds:
   - 0
   device: auto
-  torch_threads: 2
-  workers: 1
+  torch_threads: 1
+  workers: 2
   eval_seed: 1000000
+  truncation: bootstrap
 agent_options: {}
 randomize:
   object_friction: []

@@ -203,16 +203,24 @@ def _device(choice: str) -> str:
     return "cuda" if torch.cuda.is_available() else "cpu"
 
 
-def suite_env(suite: Suite, backend: str, entry: TaskEntry | None = None, training=False):
+def suite_env(
+    suite: Suite,
+    backend: str,
+    entry: TaskEntry | None = None,
+    training=False,
+    render_mode: str | None = None,
+):
     """The env of one of the suite's tasks (its only task by default) on `backend`: the
     suite's `randomize` applies to training envs, and to evaluation only if it says so."""
     randomize = suite.randomize if training or suite.randomize.evaluate else None
-    return _env(suite, backend, entry or suite.entries[0], randomize)
+    return _env(suite, backend, entry or suite.entries[0], randomize, render_mode)
 
 
-def _env(suite: Suite, backend: str, entry: TaskEntry, randomize):
+def _env(suite: Suite, backend: str, entry: TaskEntry, randomize, render_mode=None):
     try:
-        return make_env(entry.task, backend, entry.task_options, suite.observation, randomize)
+        return make_env(
+            entry.task, backend, entry.task_options, suite.observation, randomize, render_mode
+        )
     except Exception as exc:
         raise RunError(
             f"cannot build {entry.name} on {backend}: {type(exc).__name__}: {exc}; every "
@@ -360,6 +368,13 @@ def run_experiment(
     """Train what is not trained, evaluate what is not evaluated, write the summaries; return
     summary.json's content (and, for `transfer`, transfer.json's under "transfer")."""
     p = plan(suite, transfer)
+    old = sorted((out / "train").glob("*/seed*"))
+    if old:  # train/<agent>/seed<k>/: run folders of versions before the one layout
+        raise RunError(
+            f"{out} was written by an earlier version ({old[0].relative_to(out)}); move each "
+            f"trial to train/<agent>/{suite.train.backend}/{RUN_VARIANT}/seed<k>/ to reuse it, "
+            "or start a new run"
+        )
     out.mkdir(parents=True, exist_ok=True)
     write_text_atomic(out / "suite.yaml", yaml.safe_dump(suite.to_dict(), sort_keys=False))
     folders = {t: trial_folder(out, suite, t) for t in p.trials}

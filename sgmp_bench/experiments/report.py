@@ -24,7 +24,6 @@ from urllib.parse import quote
 import numpy as np
 
 from sgmp_bench import registry
-from sgmp_bench.camera import shaded_frame
 from sgmp_bench.experiments.stats import bootstrap_ci, iqm, stratified_bootstrap_ci, wilson_interval
 
 
@@ -315,8 +314,9 @@ def critic_maps(run: Path, out: Path, step: int = 0) -> list[Path]:
 
 
 def rollout_gifs(run: Path, out: Path, every: int = 6, max_frames: int = 80) -> dict[Path, str]:
-    """One episode per policy (trained agents: first seed per label) filmed from the front
-    camera, on the suite's first backend: {GIF: caption (policy, engine, seed, outcome)}."""
+    """One episode per policy (trained agents: first seed per label) filmed through
+    `env.render()` (the viewer camera, goal marked), on the suite's first backend:
+    {GIF: caption (policy, engine, seed, outcome)}."""
     from PIL import Image
 
     from sgmp_bench.experiments.pipeline import suite_env
@@ -335,25 +335,25 @@ def rollout_gifs(run: Path, out: Path, every: int = 6, max_frames: int = 80) -> 
     gifs: dict[Path, str] = {}
     backend = suite.backends[0]
     for label, pol in policies:
-        env = suite_env(suite, backend)
+        env = suite_env(suite, backend, render_mode="rgb_array")
         frames: list[np.ndarray] = []
 
         def film(env=env, frames=frames, tick=[0]) -> None:  # noqa: B006 - a per-rollout counter
             tick[0] += 1
             if tick[0] % every == 0 and len(frames) < max_frames:
-                frames.append(shaded_frame(*env.backend.render(env.scene.cameras[0])))
+                frames.append(env.render())
 
         ret, info = 0.0, {"success": False}
         try:
             obs, _ = env.reset(seed=suite.seed)
             pol.reset(suite.seed)
-            frames.append(shaded_frame(*env.backend.render(env.scene.cameras[0])))
+            frames.append(env.render())
             done = False
             while not done:
                 env.executor.frame_hook = film
                 obs, reward, term, trunc, info = env.step(pol.act(obs, env))
                 ret += float(reward)
-                frames.append(shaded_frame(*env.backend.render(env.scene.cameras[0])))
+                frames.append(env.render())
                 done = term or trunc
         finally:
             env.close()
@@ -407,7 +407,7 @@ def _figure(path: Path, caption: str | None = None) -> str:
     cls = ' class="gif"' if path.suffix == ".gif" else ""
     name = caption or path.stem.removeprefix("rollout_").replace("_", " ")
     return (
-        f'<figure><img{cls} src="{_b64(path)}" alt="{_h(path.name)}">'
+        f'<figure{cls}><img{cls} src="{_b64(path)}" alt="{_h(path.name)}">'
         f"<figcaption>{_h(name)}</figcaption></figure>\n"
     )
 
@@ -593,7 +593,7 @@ def write_report(run: Path, critic_step: int = 0, gifs: bool = True) -> Path:
         "img{max-width:100%;display:block;margin:0.5em 0}"
         "figure{margin:0.5em 0;display:inline-block;vertical-align:top}"
         "figcaption{font-size:12px;color:#555}"
-        "img.gif{width:256px;image-rendering:pixelated}"
+        "img.gif{width:256px;image-rendering:pixelated}figure.gif{width:256px;margin-right:1em}"
     )
     page = (
         f"<!doctype html><html><head><meta charset='utf-8'><title>sgmp_bench: "

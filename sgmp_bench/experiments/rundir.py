@@ -192,7 +192,8 @@ def check_out_dir(out: Path, suite, trial_configs: Callable[[Any], dict[str, Any
     suite.yaml; another suite's run (another name); or a run whose training trials were
     configured otherwise (`trial_configs(suite)` -> {trial key: configuration}; a trial both
     suites have must have the same configuration). What evaluation changes is allowed: the
-    trained trials are reused and episodes of other evaluation jobs are not (see pipeline.run_experiment)."""
+    trained trials are reused and episodes of other evaluation jobs are not
+    (pipeline.run_experiment)."""
     from sgmp_bench.experiments.suite import SuiteError, load_suite
 
     out = Path(out)
