@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from sgmp_bench import parity
 from sgmp_bench.camera import fuse_rig
+from sgmp_bench.experiments import parity
 from sgmp_bench.spec import SEG_HAND, CameraSpec, SceneSpec, default_rig, quat_mul, yaw_quat
 from tests.conftest import BACKENDS, make_backend
 
