@@ -48,6 +48,7 @@ from sgmp_bench.experiments.rundir import (
     append_jsonl,
     describe_difference,
     fingerprint,
+    guarded_write,
     read_json,
     read_jsonl,
     without_execution_keys,
@@ -454,8 +455,6 @@ def write_learning_curves(
             w = csv.DictWriter(f, fieldnames=fields)
             w.writeheader()
             w.writerows(rows)
-
-    from sgmp_bench.experiments.rundir import guarded_write
 
     guarded_write(out / "learning_curves.csv", write)
 
