@@ -20,7 +20,8 @@ import numpy as np
 import torch
 
 from policies.common import single
-from policies.oracles import GRASP, MOVE_TO, _action
+from policies.planning import GRASP, MOVE_TO
+from policies.planning import action as _action
 from sgmp_bench.experiments.pipeline import suite_env
 from sgmp_bench.experiments.suite import load_suite
 from sgmp_bench.experiments.training import make_agent

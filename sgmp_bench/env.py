@@ -22,6 +22,7 @@ reverse) -- are a documented no-op: nothing moves, the step counts, and the rewa
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any
 
 import gymnasium as gym
@@ -49,7 +50,7 @@ from sgmp_bench.primitives import (
 )
 from sgmp_bench.randomization import RandomizeOptions, Randomizer
 from sgmp_bench.spec import default_rig, viewer_camera
-from sgmp_bench.tasks.base import goal_flow, object_pose
+from sgmp_bench.tasks.base import Episode, PrivilegedView, goal_flow, object_pose
 
 
 def observation_space(n: int) -> spaces.Dict:
@@ -105,7 +106,7 @@ class SgmpEnv(gym.Env):
                 f"got {render_mode!r}"
             )
         self.render_mode = render_mode
-        self.task = registry.resolve("task", task)(**(task_options or {}))
+        self.task = registry.make_task(task, task_options or {})
         self._horizon_option = (task_options or {}).get("episode_length")
         self.cameras = default_rig(camera_size, camera_size)
         # render() films through a camera of its own, built into the scene only when asked for
@@ -113,12 +114,7 @@ class SgmpEnv(gym.Env):
         self._marker_model: np.ndarray | None = None
         self.backend_name = backend
         self._backend_cls = registry.resolve("backend", backend)
-        crop = getattr(self.task, "workspace", None)
-        self.pc_cfg = PointCloudConfig(
-            n_object=n_object_points,
-            n_background=n_background_points,
-            **({"workspace_lo": crop[0], "workspace_hi": crop[1]} if crop else {}),
-        )
+        self._n_points = (n_object_points, n_background_points)
         self.motion = motion
         self.invalid_penalty = float(invalid_penalty)
         self.n_points = n_object_points + n_background_points
@@ -133,7 +129,10 @@ class SgmpEnv(gym.Env):
         self.randomizer = Randomizer(randomize) if randomize and randomize.enabled else None
         self.episode_randomization: dict[str, Any] | None = None  # this episode's draw
         self.backend = None
-        self._build(self.task.scene(self._scene_cameras()))
+        # the episode (the task's draw, its goal once reset); before the first reset, the nominal
+        # one, whose scene the engine is first built with
+        self.episode: Episode = self.task.sample(None, self._scene_cameras())
+        self._build(self.episode.scene)
         self._cloud: PointCloud | None = None
         self._steps = 0
         self.grasped = False
@@ -149,7 +148,12 @@ class SgmpEnv(gym.Env):
             self.backend = self._backend_cls(scene)
         self.scene = scene
         self.executor = PrimitiveExecutor(self.backend, scene, self.motion)
-        self.object = self.task.object
+        crop = self.episode.workspace
+        self.pc_cfg = PointCloudConfig(
+            n_object=self._n_points[0],
+            n_background=self._n_points[1],
+            **({"workspace_lo": crop[0], "workspace_hi": crop[1]} if crop else {}),
+        )
         self._marker_model = None  # the goal marker's points, of this object
         if self.goal_flow_mode == "registration":  # the goal "scan": the model at the goal pose
             from sgmp_bench.objects import surface_points
@@ -157,6 +161,11 @@ class SgmpEnv(gym.Env):
             self._goal_model = surface_points(self.object, 2048, np.random.default_rng(7))
         self.executor.reset()
         self._initial_state = self.backend.save_state()
+
+    @property
+    def object(self):
+        """The manipulated object of the current episode."""
+        return self.episode.object
 
     def _scene_cameras(self):
         return self.cameras + ((self.viewer,) if self.viewer is not None else ())
@@ -181,7 +190,7 @@ class SgmpEnv(gym.Env):
         self.last_registration = None
         if cloud.n_object_observed:
             pose = object_pose(self.backend, self.object.name)
-            goal = self.task.goal_pose(self.backend)
+            goal = self.task.goal_pose(self.backend, self.episode) or pose
             pts_obj = cloud.points[obj].astype(np.float64)
             if self.goal_flow_mode == "registration":
                 flow[obj] = self._registered_flow(pts[labels == label], pts_obj, pose, goal)
@@ -216,26 +225,27 @@ class SgmpEnv(gym.Env):
         draw = None
         if self.randomizer is not None:
             draw = self.randomizer.sample(self.np_random, self.cameras)
-            self.task.set_object_scale(draw.values.get("object_scale", 1.0))
-        self.task.sample(self.np_random)
-        scene = self.task.scene(self._scene_cameras())
+        scale = 1.0 if draw is None else draw.values.get("object_scale", 1.0)
+        episode = self.task.sample(self.np_random, self._scene_cameras(), object_scale=scale)
         if draw is not None:
-            scene = self.randomizer.apply(scene, draw)
+            episode = dataclasses.replace(episode, scene=self.randomizer.apply(episode.scene, draw))
         self.episode_randomization = None if draw is None else draw.record
-        if scene != self.scene:
-            self._build(scene)
+        self.episode = episode
+        if episode.scene != self.scene:
+            self._build(episode.scene)
         else:
             self.backend.restore_state(self._initial_state)
             self.executor.reset()
-        self.task.reset(self.backend, self.scene, self.np_random)
+        placed = self.task.reset(self.backend, episode, self.np_random)
+        self.episode = episode.with_placement(placed)
         self._steps = 0
         self.grasped = is_grasped(self.backend, self.object)
         obs = self._observe()
-        out = self.task.evaluate(self.backend, self.grasped)
+        out = self.task.evaluate(self.backend, self.episode, self.grasped)
         info = {
             "distance": out.distance,
             "success": out.success,
-            "object": getattr(self.task, "object_key", self.object.name),
+            "object": self.episode.object_key,
             "category": self.object.category,
         }
         if self.last_registration is not None:
@@ -302,7 +312,7 @@ class SgmpEnv(gym.Env):
                 self.grasped = res.grasped
             object_pose(self.backend, self.object.name)  # raises if the engine blew up
             obs = self._observe()
-            out = self.task.evaluate(self.backend, self.grasped)
+            out = self.task.evaluate(self.backend, self.episode, self.grasped)
         except SimulationError as exc:
             info.update(
                 sim_error=str(exc),
@@ -351,10 +361,9 @@ class SgmpEnv(gym.Env):
     def _mark_goal(self, rgb: np.ndarray, depth: np.ndarray) -> np.ndarray:
         """Dots where the object's surface would be at the goal pose (behind the table or the
         object itself they are hidden, as the goal is)."""
-        try:
-            goal = self.task.goal_pose(self.backend)
-        except (NotImplementedError, AttributeError):
-            return rgb  # a task without a goal pose (Door: a joint angle)
+        goal = self.task.goal_pose(self.backend, self.episode)
+        if goal is None:
+            return rgb  # a task without a goal pose (LiftCube, PegInsertion, Door)
         if self._marker_model is None or len(self._marker_model) == 0:
             from sgmp_bench.objects import surface_points
 
@@ -392,6 +401,24 @@ class SgmpEnv(gym.Env):
     @property
     def cloud(self) -> PointCloud | None:
         return self._cloud
+
+    def privileged(self) -> PrivilegedView:
+        """What a scripted oracle may read: the episode, the goal now, every free object's true
+        pose, the hand's commanded and measured poses, the grasped state (never the engine)."""
+        poses = {o.name: object_pose(self.backend, o.name) for o in self.scene.objects}
+        pose = poses.get(self.object.name) or object_pose(self.backend, self.object.name)
+        tcp, width = self.backend.hand_state()
+        return PrivilegedView(
+            task=self.task,
+            episode=self.episode,
+            goal=self.task.goal_pose(self.backend, self.episode),
+            object_pose=pose,
+            poses=poses,
+            hand_command=self.executor.commanded_pose,
+            hand_measured=np.asarray(tcp, float),
+            width=float(width),
+            grasped=self.grasped,
+        )
 
     def close(self) -> None:
         self.backend.close()

@@ -120,6 +120,12 @@ class PrimitiveExecutor:
         self._settle_steps = max(1, round(self.cfg.settle_time / dt))
         self._gripper_steps = max(1, round(self.cfg.gripper_time / dt))
 
+    @property
+    def commanded_pose(self) -> np.ndarray:
+        """The TCP's servo target (x, y, z, yaw) (4,): where the hand was last commanded to be.
+        The measured pose lags it at the end of a move, and move_delta moves relative to it."""
+        return self._target.copy()
+
     # ---- low-level motion --------------------------------------------------------------------
     def reset(self) -> None:
         """Teleport the hand home, fingers open."""

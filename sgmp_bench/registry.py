@@ -1,11 +1,13 @@
 """Registries of backends, tasks and policies: plain dicts of lazy "module:attr" strings.
 
 Nothing is imported until it is asked for, so listing names never touches a simulator or torch.
+Registering a task also registers its gymnasium id (`sgmp/<name>`): the task list is the id list.
 """
 
 from __future__ import annotations
 
 import importlib
+import os
 from dataclasses import dataclass
 from typing import Any
 
@@ -20,6 +22,7 @@ class Entry:
     requires: tuple[str, ...] = ()  # pip distributions the entry needs, named in errors
     tags: tuple[str, ...] = ()
     horizon: int | None = None  # tasks: the default episode length (gymnasium's time limit)
+    oracle: str | None = None  # tasks: their scripted solution, "module:Class"
 
 
 BACKENDS: dict[str, Entry] = {}
@@ -36,14 +39,35 @@ def register(
     requires: tuple[str, ...] = (),
     tags=(),
     horizon: int | None = None,
+    oracle: str | None = None,
 ) -> None:
     """Add `name` -> `target` to the registry of `kind` ('backend', 'task' or 'policy'); a task
     names its default episode length (`horizon`, checked against the task by the tests) so that
-    the gymnasium id carries it without importing the task."""
+    the gymnasium id carries it without importing the task, and its scripted oracle (`oracle`,
+    "module:Class", what the `scripted` policy runs on it)."""
     table = _KINDS[kind]
     if name in table and table[name].target != target:
         raise RegistryError(f"{kind} {name!r} is already registered as {table[name].target}")
-    table[name] = Entry(target, tuple(requires), tuple(tags), horizon)
+    table[name] = Entry(target, tuple(requires), tuple(tags), horizon, oracle)
+    if kind == "task":
+        _register_gym_id(name, horizon)
+
+
+def _register_gym_id(task: str, horizon: int | None) -> None:
+    """gymnasium id sgmp/<task>, e.g. gymnasium.make("sgmp/Door-v0", backend="sapien"), with
+    the task's horizon as its time limit: a task registered here is a gymnasium env too."""
+    import gymnasium
+
+    gym_id = f"sgmp/{task}"
+    if gym_id in gymnasium.registry:
+        del gymnasium.registry[gym_id]  # re-registered (e.g. another horizon)
+    gymnasium.register(
+        id=gym_id,
+        entry_point="sgmp_bench.env:SgmpEnv",
+        kwargs={"task": task},
+        max_episode_steps=horizon,
+        disable_env_checker=False,
+    )
 
 
 def names(kind: str) -> list[str]:
@@ -56,7 +80,26 @@ def resolve(kind: str, name: str) -> Any:
     if name not in table:
         raise RegistryError(f"unknown {kind} {name!r}; registered: {', '.join(sorted(table))}")
     entry = table[name]
-    module_name, _, attr = entry.target.partition(":")
+    return _load(kind, name, entry.target, entry)
+
+
+def make_task(name: str, options: dict[str, Any] | None = None) -> Any:
+    """The task registered as `name`, built from its options (a ValueError names a bad one)."""
+    return resolve("task", name).from_options(**(options or {}))
+
+
+def resolve_oracle(task: str) -> Any:
+    """The scripted oracle class registered with task `task`."""
+    entry = TASKS.get(task)
+    if entry is None:
+        raise RegistryError(f"unknown task {task!r}; registered: {', '.join(sorted(TASKS))}")
+    if entry.oracle is None:
+        raise RegistryError(f"task {task!r} has no scripted oracle registered")
+    return _load("oracle", task, entry.oracle, entry)
+
+
+def _load(kind: str, name: str, target: str, entry: Entry) -> Any:
+    module_name, _, attr = target.partition(":")
     try:
         module = importlib.import_module(module_name)
     except ImportError as exc:
@@ -76,16 +119,26 @@ def resolve(kind: str, name: str) -> Any:
 register("backend", "mujoco", "backends.mujoco:MujocoBackend", requires=("mujoco==3.3.7",))
 register("backend", "pybullet", "backends.pybullet:PybulletBackend", requires=("pybullet==3.2.7",))
 register("backend", "sapien", "backends.sapien:SapienBackend", requires=("sapien==3.0.3",))
-# tasks: name, target, tags, horizon (the default episode length, gymnasium's time limit)
-for _name, _target, _tags, _horizon in (
-    ("DoubleBin-v0", "sgmp_bench.tasks.doublebin:DoubleBinTask", ("goal_pose",), 10),
-    ("LiftCube-v0", "sgmp_bench.tasks.lift_cube:LiftCubeTask", (), 3),
-    ("StackCube-v0", "sgmp_bench.tasks.stack_cube:StackCubeTask", ("goal_pose",), 8),
-    ("PegInsertion-v0", "sgmp_bench.tasks.peg_insertion:PegInsertionTask", (), 6),
-    ("PickPlace-v0", "sgmp_bench.tasks.pick_place:PickPlaceTask", ("goal_pose",), 10),
-    ("Door-v0", "sgmp_bench.tasks.door:DoorTask", (), 5),
+# The tasks: one list, which is also gymnasium's ids (sgmp/<name>) and names each task's
+# scripted oracle. Name, task class, tags, horizon (the default episode length, gymnasium's time
+# limit), oracle.
+for _name, _module, _tags, _horizon in (
+    ("DoubleBin-v0", "doublebin:DoubleBin", ("goal_pose",), 10),
+    ("LiftCube-v0", "lift_cube:LiftCube", (), 3),
+    ("StackCube-v0", "stack_cube:StackCube", ("goal_pose",), 8),
+    ("PegInsertion-v0", "peg_insertion:PegInsertion", (), 6),
+    ("PickPlace-v0", "pick_place:PickPlace", ("goal_pose",), 10),
+    ("Door-v0", "door:Door", (), 5),
 ):
-    register("task", _name, _target, tags=_tags, horizon=_horizon)
+    _mod, _, _cls = _module.partition(":")
+    register(
+        "task",
+        _name,
+        f"sgmp_bench.tasks.{_mod}:{_cls}Task",
+        tags=_tags,
+        horizon=_horizon,
+        oracle=f"policies.oracles:{_cls}Oracle",
+    )
 register("policy", "random", "policies.random:RandomPolicy")
 register("policy", "scripted", "policies.scripted:ScriptedPolicy")
 register("policy", "scripted_flow", "policies.scripted:FlowScriptedPolicy")
@@ -96,6 +149,23 @@ for _name, _target in (
     ("hacman_logit", "policies.hacman_logit:HacmanLogit"),
 ):
     register("policy", _name, _target, requires=("torch==2.13.0",), tags=("learning",))
+
+
+PLUGINS_ENV = "SGMP_BENCH_PLUGINS"
+
+
+def load_plugins() -> None:
+    """Import the modules named (comma-separated) in $SGMP_BENCH_PLUGINS: each registers its own
+    backends, tasks or policies with `register` when imported. Run when sgmp_bench is imported,
+    so the names exist in every process of a run (command line, workers) alike."""
+    for module in filter(None, (m.strip() for m in os.environ.get(PLUGINS_ENV, "").split(","))):
+        try:
+            importlib.import_module(module)
+        except ImportError as exc:
+            raise RegistryError(
+                f"{PLUGINS_ENV} names {module!r}, which cannot be imported ({exc}); fix the "
+                f"module path or unset {PLUGINS_ENV}"
+            ) from exc
 
 
 def is_learning(policy: str) -> bool:

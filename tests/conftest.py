@@ -2,10 +2,14 @@ import os
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
+# the kinematic test engine (tests/fake_backend.py), backend "fake", in this process and in every
+# process a test starts (command lines, worker pools)
+os.environ["SGMP_BENCH_PLUGINS"] = "tests.fake_backend"
 
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
+import tests.fake_backend  # noqa: E402,F401  (registers "fake" where sgmp_bench came first)
 from sgmp_bench.primitives import PrimitiveExecutor  # noqa: E402
 from sgmp_bench.spec import SceneSpec, default_rig  # noqa: E402
 

@@ -321,7 +321,7 @@ def test_every_task_gives_valid_agent_defaults():
     from sgmp_bench.hyper import Hyper
 
     for name in registry.names("task"):
-        defaults = registry.resolve("task", name)().agent_defaults()
+        defaults = registry.make_task(name).agent_defaults()
         Hyper.from_dict(defaults)  # known options, consistent values
         if "td_min" in defaults:
             assert defaults["td_min"] < 0 <= defaults.get("td_max", 0), name

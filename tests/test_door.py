@@ -67,7 +67,7 @@ def test_scripted_opens_the_door_and_doing_nothing_does_not(env):
     # doing nothing: the door stays shut however long the world runs
     env.reset(seed=7)
     env.backend.step(round(1.0 / env.backend.timestep))
-    out = env.task.evaluate(env.backend, grasped=False)
+    out = env.task.evaluate(env.backend, env.episode, grasped=False)
     assert not out.success and out.reward < -0.8
 
 

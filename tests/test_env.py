@@ -48,7 +48,7 @@ def test_observation_matches_its_space(env):
 
 def test_goal_flow_points_to_the_goal_pose(env):
     obs, _ = env.reset(seed=1)
-    pose, goal = object_pose(env.backend, "object"), env.task.goal
+    pose, goal = object_pose(env.backend, "object"), env.episode.goal
     moved = obs["points"][:64] + obs["goal_flow"][:64]
     # flowed points are the observed points carried rigidly to the goal pose
     assert np.allclose(goal.inverse_apply(moved), pose.inverse_apply(obs["points"][:64]), atol=1e-5)
@@ -126,7 +126,7 @@ def test_every_task_id_carries_its_horizon_and_time_limit_truncates():
 
     for name in registry.names("task"):
         spec = gymnasium.spec(f"sgmp/{name}")
-        assert spec.max_episode_steps == registry.resolve("task", name)().episode_length, name
+        assert spec.max_episode_steps == registry.make_task(name).episode_length, name
     open_gripper = PRIMITIVE_NAMES.index("open_gripper")  # inadmissible at reset: no physics
     for limit in (None, 2, 5):  # LiftCube's own horizon is 3
         kw = {} if limit is None else {"max_episode_steps": limit}
@@ -179,19 +179,20 @@ def test_se3_goal_is_a_resting_pose_in_the_other_bin(name):
         for seed in (0, 1):
             env.reset(seed=seed)
             start = object_pose(env.backend, "object")
-            goal = env.task.goal
-            other = env.scene.bins[1 - env.task.start_bin]
+            goal = env.episode.goal
+            start_bin = int(start.pos[1] > 0)  # bin0 lies at -y, bin1 at +y
+            other = env.scene.bins[1 - start_bin]
             lo, hi = other.inner_bounds()
             assert np.all(goal.pos[:2] > lo) and np.all(goal.pos[:2] < hi)
             # a 5 cm cube at rest on a face: its centre is half an edge above the floor
             assert goal.pos[2] == pytest.approx(other.floor_z + 0.025, abs=0.003)
             # sampling the goal (a drop in the other bin, then a state restore) left the cube
             # resting in its start bin
-            own = env.scene.bins[env.task.start_bin]
+            own = env.scene.bins[start_bin]
             lo, hi = own.inner_bounds()
             assert np.all(start.pos[:2] > lo) and np.all(start.pos[:2] < hi)
             assert start.pos[2] == pytest.approx(own.floor_z + 0.025, abs=0.003)
-            assert env.task.distance(start) > 0.1
+            assert env.task.distance(env.episode, start) > 0.1
     finally:
         env.close()
 
@@ -249,7 +250,7 @@ def test_the_viewer_stays_put_and_marks_the_goal_on_every_engine(backend):
             frame = env.render()
             mark = np.argwhere(np.all(frame == (255, 0, 255), axis=-1))  # (row, col)
             assert len(mark) > 20, len(mark)
-            uv, _ = project(env.task.goal_pose(env.backend).pos[None], viewer)
+            uv, _ = project(env.episode.goal.pos[None], viewer)
             centre = mark.mean(0)[::-1]  # (u, v) of the marked pixels
             assert np.linalg.norm(centre - uv[0]) < 8, (centre, uv[0])
     finally:

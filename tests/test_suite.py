@@ -190,8 +190,12 @@ def test_multi_task_suite_is_validated_per_task(tmp_path):
         SuiteError, match=r"unknown key 'tasks\[0\].task_options.goal_mode' for Door"
     ):
         load_suite(_write(tmp_path, head + "  - {task: Door-v0, task_options: {goal_mode: se2}}\n"))
-    with pytest.raises(SuiteError, match=r"Door-v0: open_angle must be in"):
+    with pytest.raises(SuiteError, match=r":4: 'tasks\[0\].task_options.open_angle' must be <= "):
         load_suite(_write(tmp_path, head + "  - {task: Door-v0, task_options: {open_angle: 9}}\n"))
+    # a relation between options, checked by the task's Config
+    bad = "  - {task: Door-v0, task_options: {open_angle: 0.1, start_angle_max: 0.2}}\n"
+    with pytest.raises(SuiteError, match=r"Door-v0: start_angle_max must be under open_angle"):
+        load_suite(_write(tmp_path, head + bad))
     with pytest.raises(SuiteError, match="labels must be unique"):
         load_suite(_write(tmp_path, head + "  - {task: Door-v0}\n  - {task: Door-v0}\n"))
     with pytest.raises(SuiteError, match="either 'task'"):

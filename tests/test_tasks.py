@@ -44,12 +44,12 @@ def _start(env, seed):
 def test_contract_reset_and_random_valid_steps(env):
     task = env.task
     assert isinstance(task.id, str) and task.episode_length >= 1
-    assert env.scene.object_label(task.object.name) >= 4
+    assert env.scene.object_label(env.object.name) >= 4
     obs, info = env.reset(seed=3)
     assert env.observation_space.contains(obs)
     assert obs["mask"][:64].all() and not obs["mask"][64:].any()
     assert isinstance(info["success"], bool) and not info["success"]
-    out = task.evaluate(env.backend, env.grasped)
+    out = task.evaluate(env.backend, env.episode, env.grasped)
     assert isinstance(out, Outcome) and math.isfinite(out.reward) and out.reward <= 0
     rng = np.random.default_rng(0)
     for _ in range(3):
@@ -70,7 +70,7 @@ def test_contract_reset_and_random_valid_steps(env):
 
 def test_inadmissible_action_is_penalised_and_not_a_success(env):
     env.reset(seed=4)
-    before = env.task.evaluate(env.backend, env.grasped)
+    before = env.task.evaluate(env.backend, env.episode, env.grasped)
     _, r, term, _, info = env.step({"primitive": MOVE_TO, "point": 100, "params": np.zeros(5)})
     assert info["invalid"] and not info["success"] and not term
     assert r == pytest.approx(before.reward - env.invalid_penalty, abs=1e-6)
@@ -117,7 +117,7 @@ def test_stack_cube_goal_is_on_the_green_cube():
             red = object_pose(env.backend, "object")
             green = object_pose(env.backend, StackCubeTask.BASE_NAME)
             assert np.linalg.norm(red.pos[:2] - green.pos[:2]) >= 0.08
-            goal = env.task.goal_pose(env.backend)
+            goal = env.task.goal_pose(env.backend, env.episode)
             np.testing.assert_allclose(goal.pos, green.pos + [0, 0, 0.04])
             np.testing.assert_allclose(goal.quat, red.quat)
     finally:
@@ -132,7 +132,7 @@ def test_stack_cube_tolerances_and_crop():
     task = StackCubeTask()
     assert task.cfg.xy_tolerance == pytest.approx(0.02 * np.sqrt(2) + 0.005)
     assert task.cfg.z_tolerance == 0.005
-    wide = StackCubeTask(cube_size=0.06, min_separation=0.09)
+    wide = StackCubeTask.from_options(cube_size=0.06, min_separation=0.09)
     assert wide.cfg.xy_tolerance == pytest.approx(0.03 * 2**0.5 + 0.005)
     env = SgmpEnv(task="StackCube-v0", backend="mujoco", **SMALL)
     try:
@@ -202,24 +202,24 @@ def test_pick_place_objects_containers_and_visibility(backend):
     try:
         for seed in range(40, 80):
             obs, _ = env.reset(seed=seed)
-            task = env.task
-            if task.object_name in seen:
+            task, ep = env.task, env.episode
+            if ep.object_key in seen:
                 continue
-            seen.add(task.object_name)
-            i = OBJECT_NAMES.index(task.object_name)
-            assert task.target == i and env.scene.objects == (task.object,)
+            seen.add(ep.object_key)
+            i = OBJECT_NAMES.index(ep.object_key)
+            assert task.container(ep) == task.containers[i] and env.scene.objects == (ep.object,)
             start = object_pose(env.backend, "object")
             lo, hi = task.big_bin.inner_bounds()
             assert np.all(start.pos[:2] > lo) and np.all(start.pos[:2] < hi)
-            low = start.pos[2] - task.lowest_offset(start)
+            low = start.pos[2] - task.lowest_offset(ep.object, start)
             assert low == pytest.approx(task.big_bin.floor_z, abs=0.003)
             rec = run_episode(env, pol, seed)
-            assert rec["success"], (task.object_name, rec["primitives"])
+            assert rec["success"], (ep.object_key, rec["primitives"])
             pose = object_pose(env.backend, "object")
             lo, hi = task.containers[i].inner_bounds()
             assert np.all(pose.pos[:2] > lo) and np.all(pose.pos[:2] < hi)
-            assert env.cloud.n_object_observed > 0, f"{task.object_name} not visible"
-            goal = task.goal_pose(env.backend)
+            assert env.cloud.n_object_observed > 0, f"{ep.object_key} not visible"
+            goal = task.goal_pose(env.backend, env.episode)
             np.testing.assert_allclose(goal.pos[:2], task.containers[i].center_xy)
             np.testing.assert_allclose(goal.quat, pose.quat)
             if len(seen) == len(OBJECT_NAMES):
@@ -236,13 +236,13 @@ def test_pick_place_draws_the_object_per_episode():
     rng = np.random.default_rng(0)
     drawn = set()
     for _ in range(40):
-        task.sample(rng)
-        drawn.add(task.object_name)
-        assert task.object.category == task.object_name
+        ep = task.sample(rng, ())
+        drawn.add(ep.object_key)
+        assert ep.object.category == ep.object_key and ep.scene.objects == (ep.object,)
     assert drawn == set(OBJECT_NAMES)
-    fixed = PickPlaceTask(object="can")
-    fixed.sample(rng)
-    assert fixed.object_name == "can" and fixed.target == 2
+    fixed = PickPlaceTask.from_options(object="can")
+    ep = fixed.sample(rng, ())
+    assert ep.object_key == "can" and fixed.container(ep) == fixed.containers[2]
 
 
 @pytest.mark.parametrize(
@@ -252,18 +252,41 @@ def test_pick_place_draws_the_object_per_episode():
         ("LiftCube-v0", {"goal_height": -1.0}, "goal_height"),
         ("LiftCube-v0", {"cube_size": 0.2}, "cube_size"),
         ("StackCube-v0", {"min_separation": 0.01}, "min_separation"),
-        ("StackCube-v0", {"xy_tolerance": 0.0}, "xy_tolerance"),
+        ("StackCube-v0", {"xy_tolerance": -0.01}, "xy_tolerance"),
         ("StackCube-v0", {"spawn_half": 1.0}, "spawn_half"),
         ("PegInsertion-v0", {"clearance": -0.01}, "clearance"),
         ("PegInsertion-v0", {"insert_depth": 0.5}, "insert_depth"),
         ("PegInsertion-v0", {"episode_length": 1.5}, "episode_length"),
         ("PickPlace-v0", {"object": "cube5"}, "object must be one of"),
         ("PickPlace-v0", {"bin_margin": 0.2}, "bin_margin"),
+        ("PickPlace-v0", {"container_xs": [0.0, 0.1]}, "container_xs"),
+        ("PickPlace-v0", {"bin_inner": [0.3, 0.2]}, "bin_inner"),
+        ("DoubleBin-v0", {"n_model_points": 2}, "n_model_points"),
+        ("DoubleBin-v0", {"goal_mode": "se4"}, "goal_mode"),
+        ("Door-v0", {"open_angle": 2.0}, "open_angle"),
+        ("Door-v0", {"start_angle_max": 0.5}, "start_angle_max"),
+        ("Door-v0", {"colour": "red"}, "unknown option"),
     ],
 )
 def test_bad_task_options_raise(task, kwargs, message):
     with pytest.raises(ValueError, match=message):
-        registry.resolve("task", task)(**kwargs)
+        registry.make_task(task, kwargs)
+
+
+def test_every_option_of_a_task_can_be_set():
+    """Each task's options are its Config's fields, all settable: a task built with every
+    option given (at its default) equals the default one, and a changed option reaches it."""
+    import dataclasses
+
+    for name in registry.names("task"):
+        cls = registry.resolve("task", name)
+        default = registry.make_task(name)
+        given = registry.make_task(name, default.cfg.options())
+        assert given.cfg == default.cfg, name
+        assert [f.name for f in dataclasses.fields(cls.Config)] == list(default.cfg.options())
+    assert registry.make_task("PegInsertion-v0", {"peg_length": 0.1}).object.boxes[0].size[0] == 0.1
+    bins = registry.make_task("DoubleBin-v0", {"bin_margin": 0.02})
+    assert bins.cfg.bin_margin == 0.02
 
 
 def test_every_task_has_a_gymnasium_id():

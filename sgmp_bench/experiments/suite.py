@@ -28,8 +28,8 @@ class SuiteError(ValueError):
 
 @dataclass(frozen=True)
 class TaskEntry:
-    """One task of a multi-task suite. `task_options` are the task class's constructor
-    arguments, checked against its signature and types."""
+    """One task of a multi-task suite. `task_options` are the task's options (the fields of its
+    `Config`), checked against their types and ranges."""
 
     task: str
     task_options: dict[str, Any] = field(default_factory=dict)
@@ -274,23 +274,30 @@ def _apply_override(data: dict[str, Any], lines: dict[str, Any], text: str) -> N
 
 
 def _check_task_options(entry: TaskEntry, prefix: str, source: str, lines: dict) -> None:
-    """Options against the task class's constructor: names, types, then its own checks."""
-    import inspect
+    """Options against the task's options dataclass (`Task.Config`): names, types and ranges
+    from its fields, then its own checks of their relations."""
+    from sgmp_bench.tasks.base import option_range
 
     cls = registry.resolve("task", entry.task)
-    hints = typing.get_type_hints(cls.__init__)
-    params = [p for p in inspect.signature(cls.__init__).parameters if p != "self"]
+    hints = typing.get_type_hints(cls.Config)
+    fields = {f.name: f for f in dataclasses.fields(cls.Config)}
     for key, value in entry.task_options.items():
         path = f"{prefix}task_options.{key}"
-        if key not in params:
+        where = _where(source, lines, path)
+        if key not in fields:
             raise SuiteError(
-                f"{_where(source, lines, path)}: unknown key {path!r} for {entry.task}; "
-                f"allowed: {', '.join(params)}"
+                f"{where}: unknown key {path!r} for {entry.task}; allowed: {', '.join(fields)}"
             )
-        if key in hints:
-            entry.task_options[key] = _check(value, hints[key], path, source, lines)
+        value = _check(value, hints[key], path, source, lines)
+        lo, hi = option_range(fields[key])
+        for v in value if isinstance(value, tuple) else (value,):
+            if isinstance(v, int | float) and lo is not None and v < lo:
+                raise SuiteError(f"{where}: {path!r} must be >= {lo}, got {v}")
+            if isinstance(v, int | float) and hi is not None and v > hi:
+                raise SuiteError(f"{where}: {path!r} must be <= {hi}, got {v}")
+        entry.task_options[key] = value
     try:
-        cls(**entry.task_options)
+        cls.Config(**entry.task_options)
     except (ValueError, KeyError) as exc:
         where = _where(source, lines, f"{prefix}task_options")
         msg = exc.args[0] if exc.args else exc
@@ -400,7 +407,7 @@ def _check_names(suite: Suite, source: str, lines: dict[str, int]) -> None:
     if suite.randomize.object_scale:
         for entry in suite.entries:
             cls = registry.resolve("task", entry.task)
-            if "set_object_scale" not in vars(cls):
+            if not cls.scalable:
                 raise SuiteError(
                     f"{_where(source, lines, 'randomize.object_scale')}: {entry.task} does not "
                     "support object_scale randomisation; remove it"

@@ -12,7 +12,7 @@ import numpy as np
 
 from sgmp_bench.backend import Backend
 from sgmp_bench.spec import BoxSpec, ObjectSpec, quat_to_matrix, yaw_quat
-from sgmp_bench.tasks.base import Pose, object_pose, settle
+from sgmp_bench.tasks.base import Pose, object_pose, option, settle
 
 DROP_GAP = 0.002  # objects are placed this far above their support and settle onto it
 
@@ -24,11 +24,14 @@ def cube(name: str, size: float, mass: float = 0.1, friction: float = 1.0) -> Ob
     )
 
 
-def check_positive(**values: float) -> None:
-    """ValueError naming the first argument that is not a positive finite number."""
-    for k, v in values.items():
-        if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
-            raise ValueError(f"{k} must be a positive number, got {v!r}")
+def EPISODE_LENGTH(default: int):  # noqa: N802 (reads as a constant in a Config)
+    """The `episode_length` option: primitives per episode (gymnasium's time limit)."""
+    return option(default, 1, 10_000, "primitives per episode")
+
+
+def positive(default: float, hi: float | None = None, doc: str = ""):
+    """An option that must be a positive number (at most `hi`)."""
+    return option(default, 1e-9, hi, doc)
 
 
 # the authors' TD-target clamp for their robosuite tasks (PickPlace, Door): [-50, 0]
@@ -39,11 +42,6 @@ def return_range_clamp(reward_max: float, episode_length: int) -> dict[str, floa
     """The TD-target clamp at a return's exact range, [-reward_max x episode_length, 0], for a
     task whose reward per step lies in [-reward_max, 0]."""
     return {"td_min": -reward_max * episode_length, "td_max": 0.0}
-
-
-def check_episode_length(n: int) -> None:
-    if not isinstance(n, int) or isinstance(n, bool) or n < 1:
-        raise ValueError(f"episode_length must be an integer >= 1, got {n!r}")
 
 
 def half_height(obj: ObjectSpec) -> float:

@@ -28,33 +28,47 @@ from sgmp_bench.spec import (
     ObjectSpec,
     SceneSpec,
 )
-from sgmp_bench.tasks.base import Outcome, Pose, TaskBase, object_pose
-from sgmp_bench.tasks.common import ROBOSUITE_TD_CLAMP, check_episode_length
+from sgmp_bench.tasks.base import (
+    Episode,
+    Outcome,
+    Placement,
+    TaskBase,
+    TaskConfig,
+    object_pose,
+    option,
+)
+from sgmp_bench.tasks.common import EPISODE_LENGTH, ROBOSUITE_TD_CLAMP, positive
 
 
 @dataclass(frozen=True)
-class DoorConfig:
-    episode_length: int = 5
-    open_angle: float = 0.3  # radians
-    start_angle_max: float = 0.05
-    width: float = 0.19  # panel, along y
-    height: float = 0.075
-    thickness: float = 0.015
-    hinge_xy: tuple[float, float] = (0.0, -0.10)
-    mass: float = 0.4
-    damping: float = 0.05
+class DoorConfig(TaskConfig):
+    """The options of Door-v0 (metres, radians, kg)."""
+
+    episode_length: int = EPISODE_LENGTH(5)
+    open_angle: float = positive(0.3, 1.49, "success: door angle at least this")
+    start_angle_max: float = option(0.05, 0.0, 1.0, "start angle uniform in [0, this]")
+    width: float = option(0.19, 0.08, 0.3, "panel, along y")
+    height: float = option(0.075, 0.04, 0.09, "panel (the palm passes over the door)")
+    thickness: float = option(0.015, 0.005, 0.04)
+    hinge_xy: tuple[float, float] = option((0.0, -0.10), -0.3, 0.3)
+    mass: float = positive(0.4, 5.0)
+    damping: float = option(0.05, 0.0, 5.0, "of the hinge")
+
+    def check(self) -> None:
+        if self.start_angle_max >= self.open_angle:
+            raise ValueError(
+                f"start_angle_max must be under open_angle ({self.open_angle}), got "
+                f"{self.start_angle_max}"
+            )
 
 
 class DoorTask(TaskBase):
     """Reset distribution, reward and success of Door-v0."""
 
     id = "Door-v0"
+    Config = DoorConfig
 
-    def __init__(self, episode_length: int = 5, open_angle: float = 0.3):
-        check_episode_length(episode_length)
-        if not 0.0 < open_angle < 1.5:
-            raise ValueError(f"open_angle must be in (0, 1.5) radians, got {open_angle}")
-        self.cfg = DoorConfig(episode_length=episode_length, open_angle=open_angle)
+    def setup(self) -> None:
         self.articulation = self._articulation()
         door = self.articulation.links[0]
         # the manipulated "object": the door's geometry; the env's object name means the whole
@@ -62,10 +76,6 @@ class DoorTask(TaskBase):
         self.object = ObjectSpec(
             "door", boxes=door.boxes + self.articulation.links[1].boxes, category="door"
         )
-
-    @property
-    def episode_length(self) -> int:
-        return self.cfg.episode_length
 
     def agent_defaults(self) -> dict[str, float]:
         """The authors' robosuite TD-target clamp, [-50, 0]."""
@@ -103,7 +113,7 @@ class DoorTask(TaskBase):
         x, y = c.hinge_xy
         return ArticulationSpec("door", (x, y, 0.006 + c.height / 2), (door, handle))
 
-    def scene(self, cameras: tuple[CameraSpec, ...]) -> SceneSpec:
+    def scene(self, obj: ObjectSpec, cameras: tuple[CameraSpec, ...]) -> SceneSpec:
         c = self.cfg
         x, y = c.hinge_xy
         post = (0.02, 0.02, c.height + 0.03)
@@ -120,17 +130,17 @@ class DoorTask(TaskBase):
             cameras=cameras,
         )
 
-    def reset(self, backend: Backend, scene: SceneSpec, rng: np.random.Generator) -> Pose:
+    def reset(self, backend: Backend, episode: Episode, rng: np.random.Generator) -> Placement:
         lo, hi = self.articulation.link("door_handle").limits
         backend.set_joint_position("door", float(rng.uniform(0.0, self.cfg.start_angle_max)))
         backend.set_joint_position("door_handle", float(rng.uniform(lo, hi)))
         backend.step(max(1, round(0.1 / backend.timestep)))
-        return object_pose(backend, "door")
+        return Placement(object_pose(backend, "door"))
 
     def angle(self, backend: Backend) -> float:
         return backend.joint_position("door")
 
-    def evaluate(self, backend: Backend, grasped: bool) -> Outcome:
+    def evaluate(self, backend: Backend, episode: Episode, grasped: bool) -> Outcome:
         object_pose(backend, "door")  # a blown-up articulation raises here
         remaining = max(0.0, self.cfg.open_angle - self.angle(backend))
         return Outcome(-remaining / self.cfg.open_angle, remaining == 0.0, remaining)

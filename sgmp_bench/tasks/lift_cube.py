@@ -24,12 +24,20 @@ import numpy as np
 
 from sgmp_bench.backend import Backend
 from sgmp_bench.spec import CameraSpec, ObjectSpec, SceneSpec
-from sgmp_bench.tasks.base import Outcome, Pose, TaskBase, object_pose
+from sgmp_bench.tasks.base import (
+    Episode,
+    Outcome,
+    Placement,
+    TaskBase,
+    TaskConfig,
+    object_pose,
+    option,
+)
 from sgmp_bench.tasks.common import (
-    check_episode_length,
-    check_positive,
+    EPISODE_LENGTH,
     cube,
     place_resting,
+    positive,
     return_range_clamp,
     tanh_reward,
     tcp_distance,
@@ -37,48 +45,30 @@ from sgmp_bench.tasks.common import (
 
 
 @dataclass(frozen=True)
-class LiftCubeConfig:
-    """Defaults of LiftCube-v0."""
+class LiftCubeConfig(TaskConfig):
+    """The options of LiftCube-v0 (metres)."""
 
-    cube_size: float = 0.04  # edge length, metres
-    goal_height: float = 0.2  # height of the cube's centre above the table for success
-    spawn_half: float = 0.1  # start xy uniform in [-spawn_half, spawn_half]^2
-    episode_length: int = 3
+    cube_size: float = option(0.04, 0.02, 0.07, "edge length (the hand opens 8 cm)")
+    goal_height: float = positive(0.2, 0.45, "cube centre above the table for success")
+    spawn_half: float = positive(0.1, 0.3, "start xy uniform in [-spawn_half, spawn_half]^2")
+    episode_length: int = EPISODE_LENGTH(3)
+
+    def check(self) -> None:
+        if self.goal_height <= self.cube_size:
+            raise ValueError(
+                f"goal_height must exceed cube_size, got {self.goal_height} <= {self.cube_size}"
+            )
 
 
 class LiftCubeTask(TaskBase):
     """Reset distribution, reward and success of LiftCube-v0."""
 
     id = "LiftCube-v0"
+    Config = LiftCubeConfig
     REWARD_MAX = 2.25  # reach 1 + grasp 0.25 + lift 1
 
-    def __init__(
-        self,
-        episode_length: int = LiftCubeConfig.episode_length,
-        goal_height: float = LiftCubeConfig.goal_height,
-        cube_size: float = LiftCubeConfig.cube_size,
-        spawn_half: float = LiftCubeConfig.spawn_half,
-    ):
-        check_episode_length(episode_length)
-        check_positive(goal_height=goal_height, cube_size=cube_size, spawn_half=spawn_half)
-        if not 0.02 <= cube_size <= 0.07:
-            raise ValueError(
-                f"cube_size must be in [0.02, 0.07] m (the hand opens 8 cm), got {cube_size}"
-            )
-        if goal_height <= cube_size:
-            raise ValueError(f"goal_height must exceed cube_size, got {goal_height} <= {cube_size}")
-        if goal_height > 0.45:
-            raise ValueError(
-                f"goal_height must be at most 0.45 m (the cameras' crop), got {goal_height}"
-            )
-        if spawn_half > 0.3:
-            raise ValueError(f"spawn_half must be at most 0.3 m (the workspace), got {spawn_half}")
-        self.cfg = LiftCubeConfig(cube_size, goal_height, spawn_half, episode_length)
-        self.object: ObjectSpec = cube("object", cube_size)
-
-    @property
-    def episode_length(self) -> int:
-        return self.cfg.episode_length
+    def setup(self) -> None:
+        self.object: ObjectSpec = cube("object", self.cfg.cube_size)
 
     def agent_defaults(self) -> dict[str, float]:
         """Temperature 1.5 and the TD target clamped to the return's exact range, [-2.25 x
@@ -89,17 +79,17 @@ class LiftCubeTask(TaskBase):
         rewards of up to 3 per step after its 0.2 scale) for LiftCube's 2.25 per step."""
         return {"temperature": 1.5, **return_range_clamp(self.REWARD_MAX, self.episode_length)}
 
-    def scene(self, cameras: tuple[CameraSpec, ...]) -> SceneSpec:
-        return SceneSpec(bins=(), objects=(self.object,), cameras=cameras)
+    def scene(self, obj: ObjectSpec, cameras: tuple[CameraSpec, ...]) -> SceneSpec:
+        return SceneSpec(bins=(), objects=(obj,), cameras=cameras)
 
-    def reset(self, backend: Backend, scene: SceneSpec, rng: np.random.Generator) -> Pose:
+    def reset(self, backend: Backend, episode: Episode, rng: np.random.Generator) -> Placement:
         h = self.cfg.spawn_half
         xy = rng.uniform(-h, h, 2)
         yaw = float(rng.uniform(0.0, 2 * np.pi))
-        return place_resting(backend, self.object, xy, yaw)
+        return Placement(place_resting(backend, episode.object, xy, yaw))
 
-    def evaluate(self, backend: Backend, grasped: bool) -> Outcome:
-        pose = object_pose(backend, self.object.name)
+    def evaluate(self, backend: Backend, episode: Episode, grasped: bool) -> Outcome:
+        pose = object_pose(backend, episode.object.name)
         z = float(pose.pos[2])
         if z >= self.cfg.goal_height:
             return Outcome(0.0, True, 0.0)

@@ -32,11 +32,20 @@ import numpy as np
 
 from sgmp_bench.backend import Backend
 from sgmp_bench.spec import BoxSpec, CameraSpec, ObjectSpec, SceneSpec, quat_to_matrix
-from sgmp_bench.tasks.base import Outcome, Pose, TaskBase, object_pose
+from sgmp_bench.tasks.base import (
+    Episode,
+    Outcome,
+    Placement,
+    Pose,
+    TaskBase,
+    TaskConfig,
+    object_pose,
+    option,
+)
 from sgmp_bench.tasks.common import (
-    check_episode_length,
-    check_positive,
+    EPISODE_LENGTH,
     place_resting,
+    positive,
     return_range_clamp,
     tanh_reward,
     tcp_distance,
@@ -44,54 +53,53 @@ from sgmp_bench.tasks.common import (
 
 
 @dataclass(frozen=True)
-class PegInsertionConfig:
-    """Defaults of PegInsertion-v0 (metres)."""
+class PegInsertionConfig(TaskConfig):
+    """The options of PegInsertion-v0 (metres)."""
 
-    peg_length: float = 0.12
-    peg_side: float = 0.025  # square cross-section
-    clearance: float = 0.01  # hole side = peg_side + clearance
-    hole_height: float = 0.05  # of the hole's axis above the table
-    hole_y: float = 0.0
-    box_x: float = 0.06  # the hole's entrance face
-    box_depth: float = 0.08  # along the hole
-    wall: float = 0.025  # of the box around the hole (sides and top)
-    peg_x: float = -0.16  # the peg's start centre
-    grasp_offset: float = 0.03  # the reward's grasp point: this far behind the centre
-    insert_depth: float = 0.025  # success: head this far past the entrance
-    max_tilt_deg: float = 15.0
-    episode_length: int = 6
+    peg_length: float = option(0.12, 0.04, 0.2)
+    peg_side: float = option(0.025, 0.01, 0.06, "square cross-section (the hand opens 8 cm)")
+    clearance: float = positive(0.01, 0.03, "hole side = peg_side + clearance")
+    hole_height: float = positive(0.05, 0.3, "of the hole's axis above the table")
+    hole_y: float = option(0.0, -0.2, 0.2)
+    box_x: float = option(0.06, -0.1, 0.25, "the hole's entrance face")
+    box_depth: float = positive(0.08, 0.2, "along the hole")
+    wall: float = positive(0.025, 0.1, "of the box around the hole (sides and top)")
+    peg_x: float = option(-0.16, -0.3, 0.2, "the peg's start centre")
+    grasp_offset: float = option(0.03, 0.0, doc="the reward's grasp point behind the centre")
+    insert_depth: float = positive(0.025, doc="success: head this far past the entrance")
+    max_tilt_deg: float = option(15.0, 0.0, 89.9, "success: peg axis within this of the hole's")
+    episode_length: int = EPISODE_LENGTH(6)
+
+    def check(self) -> None:
+        if self.insert_depth > self.box_depth:
+            raise ValueError(
+                f"insert_depth must be at most the box depth {self.box_depth} m, got "
+                f"{self.insert_depth}"
+            )
+        if self.hole_height < (self.peg_side + self.clearance) / 2:
+            raise ValueError(
+                f"hole_height must be at least half the hole's side, got {self.hole_height}"
+            )
+        if self.grasp_offset > self.peg_length / 2:
+            raise ValueError(
+                f"grasp_offset must lie on the peg (at most {self.peg_length / 2}), got "
+                f"{self.grasp_offset}"
+            )
+        if self.peg_x + self.peg_length / 2 >= self.box_x:
+            raise ValueError(
+                f"the peg must start in front of the box: peg_x + peg_length / 2 < box_x, got "
+                f"{self.peg_x} + {self.peg_length / 2} >= {self.box_x}"
+            )
 
 
 class PegInsertionTask(TaskBase):
     """Fixed start, reward and success of PegInsertion-v0."""
 
     id = "PegInsertion-v0"
+    Config = PegInsertionConfig
     REWARD_MAX = 11.0  # reach 1 + grasp 2 + pre-insertion 3 + aligned 3 + insertion 2
 
-    def __init__(
-        self,
-        episode_length: int = PegInsertionConfig.episode_length,
-        clearance: float = PegInsertionConfig.clearance,
-        insert_depth: float = PegInsertionConfig.insert_depth,
-        max_tilt_deg: float = PegInsertionConfig.max_tilt_deg,
-    ):
-        check_episode_length(episode_length)
-        check_positive(clearance=clearance, insert_depth=insert_depth, max_tilt_deg=max_tilt_deg)
-        base = PegInsertionConfig()
-        if clearance > 0.03:
-            raise ValueError(f"clearance must be at most 0.03 m, got {clearance}")
-        if insert_depth > base.box_depth:
-            raise ValueError(
-                f"insert_depth must be at most the box depth {base.box_depth} m, got {insert_depth}"
-            )
-        if max_tilt_deg >= 90:
-            raise ValueError(f"max_tilt_deg must be under 90, got {max_tilt_deg}")
-        self.cfg = PegInsertionConfig(
-            clearance=clearance,
-            insert_depth=insert_depth,
-            max_tilt_deg=max_tilt_deg,
-            episode_length=episode_length,
-        )
+    def setup(self) -> None:
         c = self.cfg
         self.object: ObjectSpec = ObjectSpec(
             "object",
@@ -102,10 +110,6 @@ class PegInsertionTask(TaskBase):
         self.hole_side = c.peg_side + c.clearance
         self.entrance = np.array([c.box_x, c.hole_y, c.hole_height])
         self.axis = np.array([1.0, 0.0, 0.0])
-
-    @property
-    def episode_length(self) -> int:
-        return self.cfg.episode_length
 
     def agent_defaults(self) -> dict[str, float]:
         """The authors' peg-insertion temperature (10); the TD target clamped to the return's
@@ -137,12 +141,13 @@ class PegInsertionTask(TaskBase):
             ),
         )
 
-    def scene(self, cameras: tuple[CameraSpec, ...]) -> SceneSpec:
-        return SceneSpec(bins=(), objects=(self.object,), fixtures=self.fixtures(), cameras=cameras)
+    def scene(self, obj: ObjectSpec, cameras: tuple[CameraSpec, ...]) -> SceneSpec:
+        return SceneSpec(bins=(), objects=(obj,), fixtures=self.fixtures(), cameras=cameras)
 
-    def reset(self, backend: Backend, scene: SceneSpec, rng: np.random.Generator) -> Pose:
+    def reset(self, backend: Backend, episode: Episode, rng: np.random.Generator) -> Placement:
         """The fixed start: the peg resting on the table in line with the hole (rng unused)."""
-        return place_resting(backend, self.object, np.array([self.cfg.peg_x, self.cfg.hole_y]), 0.0)
+        xy = np.array([self.cfg.peg_x, self.cfg.hole_y])
+        return Placement(place_resting(backend, episode.object, xy, 0.0))
 
     # ---- geometry ----------------------------------------------------------------------------
     def head(self, pose: Pose) -> np.ndarray:
@@ -170,9 +175,9 @@ class PegInsertionTask(TaskBase):
         )
 
     # ---- reward and success ------------------------------------------------------------------
-    def evaluate(self, backend: Backend, grasped: bool) -> Outcome:
+    def evaluate(self, backend: Backend, episode: Episode, grasped: bool) -> Outcome:
         c = self.cfg
-        pose = object_pose(backend, self.object.name)
+        pose = object_pose(backend, episode.object.name)
         head = self.head(pose)
         dh, dc = self.axis_offset(head), self.axis_offset(pose.pos)
         dist = max(c.insert_depth - self.depth(pose), 0.0) + dh

@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 
@@ -42,12 +43,21 @@ from sgmp_bench.spec import (
     SceneSpec,
     quat_to_matrix,
 )
-from sgmp_bench.tasks.base import Outcome, Pose, TaskBase, object_pose
+from sgmp_bench.tasks.base import (
+    Episode,
+    Outcome,
+    Placement,
+    Pose,
+    TaskBase,
+    TaskConfig,
+    object_pose,
+    option,
+)
 from sgmp_bench.tasks.common import (
+    EPISODE_LENGTH,
     ROBOSUITE_TD_CLAMP,
-    check_episode_length,
-    check_positive,
     place_resting,
+    positive,
     tanh_reward,
     tcp_distance,
 )
@@ -76,114 +86,112 @@ OBJECT_NAMES = tuple(OBJECTS)  # container i is the goal of OBJECT_NAMES[i]
 
 
 @dataclass(frozen=True)
-class PickPlaceConfig:
-    """Defaults of PickPlace-v0 (metres)."""
+class PickPlaceConfig(TaskConfig):
+    """The options of PickPlace-v0 (metres)."""
 
-    object: str = "random"  # drawn per episode; or one of OBJECT_NAMES
-    bin_center: tuple[float, float] = (0.0, -0.12)
-    bin_inner: tuple[float, float, float] = (0.36, 0.20, 0.06)
-    container_y: float = 0.17
-    container_xs: tuple[float, ...] = (-0.18, -0.06, 0.06, 0.18)
-    container_inner: tuple[float, float, float] = (0.10, 0.10, 0.05)
-    bin_margin: float = 0.06  # start positions this far from the large bin's walls
-    lift_clearance: float = 0.1  # the lift stage's target: this far above the rims
-    episode_length: int = 10
+    object: Literal["random", "cube", "box", "can", "milk"] = option(
+        "random", doc="drawn per episode, or one of the four"
+    )
+    bin_center: tuple[float, float] = option((0.0, -0.12), -0.3, 0.3)
+    bin_inner: tuple[float, float, float] = positive((0.36, 0.20, 0.06), 0.6)
+    container_y: float = option(0.17, -0.3, 0.3)
+    # container i is the goal of the i-th object (cube, box, can, milk)
+    container_xs: tuple[float, ...] = option((-0.18, -0.06, 0.06, 0.18), -0.3, 0.3)
+    container_inner: tuple[float, float, float] = positive((0.10, 0.10, 0.05), 0.3)
+    bin_margin: float = positive(0.06, doc="start positions this far from the large bin's walls")
+    lift_clearance: float = positive(0.1, doc="the lift stage's target above the rims")
+    episode_length: int = EPISODE_LENGTH(10)
+
+    def check(self) -> None:
+        if len(self.container_xs) != len(OBJECT_NAMES):
+            raise ValueError(
+                f"container_xs must give {len(OBJECT_NAMES)} positions (one per object: "
+                f"{', '.join(OBJECT_NAMES)}), got {self.container_xs}"
+            )
+        if 2 * self.bin_margin >= min(self.bin_inner[:2]):
+            raise ValueError(
+                f"bin_margin must leave room in the bin (under {min(self.bin_inner[:2]) / 2} m), "
+                f"got {self.bin_margin}"
+            )
 
 
 class PickPlaceTask(TaskBase):
     """Object draw, reset distribution, goal, reward and success of PickPlace-v0."""
 
     id = "PickPlace-v0"
+    Config = PickPlaceConfig
     REWARD_MAX = 1.0
 
-    def __init__(
-        self,
-        object: str = "random",
-        episode_length: int = PickPlaceConfig.episode_length,
-        bin_margin: float = PickPlaceConfig.bin_margin,
-    ):
-        if object != "random" and object not in OBJECTS:
-            raise ValueError(
-                f"object must be one of {', '.join(OBJECT_NAMES)} or 'random' (drawn per "
-                f"episode), got {object!r}"
-            )
-        check_episode_length(episode_length)
-        check_positive(bin_margin=bin_margin)
-        c = PickPlaceConfig(object=object, episode_length=episode_length, bin_margin=bin_margin)
-        if 2 * bin_margin >= min(c.bin_inner[:2]):
-            raise ValueError(
-                f"bin_margin must leave room in the bin (under {min(c.bin_inner[:2]) / 2} m), "
-                f"got {bin_margin}"
-            )
-        self.cfg = c
+    def setup(self) -> None:
+        c = self.cfg
         self.big_bin = BinSpec("bin", c.bin_center, c.bin_inner)
         self.containers = tuple(
             BinSpec(f"container{i}", (x, c.container_y), c.container_inner)
             for i, x in enumerate(c.container_xs)
         )
-        self.object_name = OBJECT_NAMES[0] if object == "random" else object
-        self.object: ObjectSpec = OBJECTS[self.object_name]
-
-    @property
-    def episode_length(self) -> int:
-        return self.cfg.episode_length
 
     def agent_defaults(self) -> dict[str, float]:
         """The authors' robosuite TD-target clamp, [-50, 0]."""
         return dict(ROBOSUITE_TD_CLAMP)
 
-    @property
-    def target(self) -> int:
-        """Index of the current object's container."""
-        return OBJECT_NAMES.index(self.object_name)
+    def container(self, episode: Episode) -> BinSpec:
+        """The episode's object's container."""
+        return self.containers[OBJECT_NAMES.index(episode.object_key)]
 
-    @property
-    def container(self) -> BinSpec:
-        return self.containers[self.target]
+    def sample(
+        self,
+        rng: np.random.Generator | None,
+        cameras: tuple[CameraSpec, ...],
+        object_scale: float = 1.0,
+    ) -> Episode:
+        """Draw the episode's object (unless fixed by the `object` option; without an `rng`,
+        the first)."""
+        self._check_scale(object_scale)
+        name = self.cfg.object
+        if name == "random":
+            i = 0 if rng is None else int(rng.integers(len(OBJECT_NAMES)))
+            name = OBJECT_NAMES[i]
+        obj = OBJECTS[name]
+        return Episode(obj, self.scene(obj, cameras), name, self.workspace)
 
-    def sample(self, rng: np.random.Generator) -> None:
-        """Draw the episode's object (unless fixed by the `object` option)."""
-        if self.cfg.object == "random":
-            self.object_name = OBJECT_NAMES[int(rng.integers(len(OBJECT_NAMES)))]
-            self.object = OBJECTS[self.object_name]
+    def scene(self, obj: ObjectSpec, cameras: tuple[CameraSpec, ...]) -> SceneSpec:
+        return SceneSpec(bins=(self.big_bin, *self.containers), objects=(obj,), cameras=cameras)
 
-    def scene(self, cameras: tuple[CameraSpec, ...]) -> SceneSpec:
-        return SceneSpec(
-            bins=(self.big_bin, *self.containers), objects=(self.object,), cameras=cameras
-        )
-
-    def reset(self, backend: Backend, scene: SceneSpec, rng: np.random.Generator) -> Pose:
+    def reset(self, backend: Backend, episode: Episode, rng: np.random.Generator) -> Placement:
         lo, hi = self.big_bin.inner_bounds(self.cfg.bin_margin)
         xy = rng.uniform(lo, hi)
         yaw = float(rng.uniform(0.0, 2 * np.pi))
-        return place_resting(backend, self.object, xy, yaw, support_z=self.big_bin.floor_z)
+        return Placement(
+            place_resting(backend, episode.object, xy, yaw, support_z=self.big_bin.floor_z)
+        )
 
     # ---- goal, reward and success ------------------------------------------------------------
-    def lowest_offset(self, pose: Pose) -> float:
+    @staticmethod
+    def lowest_offset(obj: ObjectSpec, pose: Pose) -> float:
         """Height of the object's centre above its lowest point, in its current orientation."""
-        z = self.object.local_vertices() @ quat_to_matrix(pose.quat)[2]
+        z = obj.local_vertices() @ quat_to_matrix(pose.quat)[2]
         return float(-z.min())
 
-    def goal_pose(self, backend: Backend) -> Pose:
+    def goal_pose(self, backend: Backend, episode: Episode) -> Pose:
         """The container's centre, the object resting on its floor in its current orientation."""
-        pose = object_pose(backend, self.object.name)
-        c = self.container
-        z = c.floor_z + self.lowest_offset(pose)
+        pose = object_pose(backend, episode.object.name)
+        c = self.container(episode)
+        z = c.floor_z + self.lowest_offset(episode.object, pose)
         return Pose(np.array([*c.center_xy, z]), pose.quat)
 
-    def inside(self, pose: Pose) -> bool:
+    def inside(self, episode: Episode, pose: Pose) -> bool:
         """Centre within the container's inner bounds and lowest point below its rim."""
-        c = self.container
+        c = self.container(episode)
         lo, hi = c.inner_bounds()
         rim = c.inner_size[2]
-        low = pose.pos[2] - self.lowest_offset(pose)
+        low = pose.pos[2] - self.lowest_offset(episode.object, pose)
         return bool(np.all(pose.pos[:2] > lo) and np.all(pose.pos[:2] < hi) and low < rim)
 
-    def evaluate(self, backend: Backend, grasped: bool) -> Outcome:
-        pose = object_pose(backend, self.object.name)
-        c = self.container
+    def evaluate(self, backend: Backend, episode: Episode, grasped: bool) -> Outcome:
+        pose = object_pose(backend, episode.object.name)
+        c = self.container(episode)
         d = float(np.linalg.norm(pose.pos[:2] - np.asarray(c.center_xy)))
-        if self.inside(pose) and not grasped:
+        if self.inside(episode, pose) and not grasped:
             return Outcome(0.0, True, 0.0)
         reach = 0.1 * tanh_reward(tcp_distance(backend, pose.pos), 10.0)
         grasp = 0.35 if grasped else 0.0

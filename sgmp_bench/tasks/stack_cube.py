@@ -29,12 +29,22 @@ import numpy as np
 from sgmp_bench.backend import Backend
 from sgmp_bench.camera import PointCloudConfig
 from sgmp_bench.spec import CameraSpec, ObjectSpec, SceneSpec
-from sgmp_bench.tasks.base import Outcome, Pose, TaskBase, object_pose, settle
+from sgmp_bench.tasks.base import (
+    Episode,
+    Outcome,
+    Placement,
+    Pose,
+    TaskBase,
+    TaskConfig,
+    object_pose,
+    option,
+    settle,
+)
 from sgmp_bench.tasks.common import (
-    check_episode_length,
-    check_positive,
+    EPISODE_LENGTH,
     cube,
     place_resting,
+    positive,
     tanh_reward,
     tcp_distance,
 )
@@ -49,82 +59,61 @@ def maniskill_xy_tolerance(cube_size: float) -> float:
 
 
 @dataclass(frozen=True)
-class StackCubeConfig:
-    """Defaults of StackCube-v0."""
+class StackCubeConfig(TaskConfig):
+    """The options of StackCube-v0 (metres)."""
 
-    cube_size: float = 0.04  # edge of both cubes, metres
-    spawn_half: float = 0.1  # start xy of both cubes uniform in [-spawn_half, spawn_half]^2
-    min_separation: float = 0.08  # between the two start centres
-    xy_tolerance: float = maniskill_xy_tolerance(0.04)  # success: red's offset from green
-    z_tolerance: float = 0.005  # success: |height difference - cube_size|
-    episode_length: int = 8
+    cube_size: float = option(0.04, 0.02, 0.07, "edge of both cubes (the hand opens 8 cm)")
+    spawn_half: float = positive(0.1, 0.3, "start xy of both cubes in [-spawn_half, spawn_half]^2")
+    min_separation: float = positive(0.08, doc="between the two start centres")
+    # 0: ManiSkill2's tolerance for the cube size (half the face diagonal + 5 mm)
+    xy_tolerance: float = option(0.0, 0.0, doc="success: red's horizontal offset from green")
+    z_tolerance: float = positive(0.005, doc="success: |height difference - cube_size|")
+    episode_length: int = EPISODE_LENGTH(8)
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.xy_tolerance == 0.0:
+            object.__setattr__(self, "xy_tolerance", maniskill_xy_tolerance(self.cube_size))
+
+    def check(self) -> None:
+        if self.min_separation < self.cube_size * np.sqrt(2):
+            raise ValueError(
+                "min_separation must be at least cube_size * sqrt(2) = "
+                f"{self.cube_size * np.sqrt(2):.3f} m so the cubes cannot overlap, got "
+                f"{self.min_separation}"
+            )
+        if self.min_separation > self.spawn_half * 2:
+            raise ValueError(
+                f"min_separation {self.min_separation} cannot be met in a square of side "
+                f"{2 * self.spawn_half}"
+            )
 
 
 class StackCubeTask(TaskBase):
     """Reset distribution, goal, reward and success of StackCube-v0."""
 
     id = "StackCube-v0"
+    Config = StackCubeConfig
     REWARD_MAX = 15.0
     BASE_NAME = "green"
     WORKSPACE_MARGIN = 0.08  # the point cloud is cropped to the spawn square grown by this
 
-    def __init__(
-        self,
-        episode_length: int = StackCubeConfig.episode_length,
-        cube_size: float = StackCubeConfig.cube_size,
-        spawn_half: float = StackCubeConfig.spawn_half,
-        min_separation: float = StackCubeConfig.min_separation,
-        xy_tolerance: float | None = None,
-        z_tolerance: float = StackCubeConfig.z_tolerance,
-    ):
-        check_episode_length(episode_length)
-        if xy_tolerance is None:
-            xy_tolerance = maniskill_xy_tolerance(cube_size)
-        check_positive(
-            cube_size=cube_size,
-            spawn_half=spawn_half,
-            min_separation=min_separation,
-            xy_tolerance=xy_tolerance,
-            z_tolerance=z_tolerance,
-        )
-        if not 0.02 <= cube_size <= 0.07:
-            raise ValueError(
-                f"cube_size must be in [0.02, 0.07] m (the hand opens 8 cm), got {cube_size}"
-            )
-        if min_separation < cube_size * np.sqrt(2):
-            raise ValueError(
-                "min_separation must be at least cube_size * sqrt(2) = "
-                f"{cube_size * np.sqrt(2):.3f} m so the cubes cannot overlap, got {min_separation}"
-            )
-        if spawn_half > 0.3:
-            raise ValueError(f"spawn_half must be at most 0.3 m (the workspace), got {spawn_half}")
-        if min_separation > spawn_half * 2:
-            raise ValueError(
-                f"min_separation {min_separation} cannot be met in a square of side "
-                f"{2 * spawn_half}"
-            )
-        self.cfg = StackCubeConfig(
-            cube_size, spawn_half, min_separation, xy_tolerance, z_tolerance, episode_length
-        )
+    def setup(self) -> None:
         # the observation sees the table around the spawn square, not all of it: the green
         # cube's top is then ~5% of the background points instead of ~1%
-        h, (z_lo, z_hi) = spawn_half + self.WORKSPACE_MARGIN, _CLOUD_Z
+        h, (z_lo, z_hi) = self.cfg.spawn_half + self.WORKSPACE_MARGIN, _CLOUD_Z
         self.workspace = ((-h, -h, z_lo), (h, h, z_hi))
-        self.object: ObjectSpec = cube("object", cube_size)
-        self.base: ObjectSpec = cube(self.BASE_NAME, cube_size)
-
-    @property
-    def episode_length(self) -> int:
-        return self.cfg.episode_length
+        self.object: ObjectSpec = cube("object", self.cfg.cube_size)
+        self.base: ObjectSpec = cube(self.BASE_NAME, self.cfg.cube_size)
 
     def agent_defaults(self) -> dict[str, float]:
         """The authors' StackCube values: reward x 0.2, TD target in [-20, 0], temperature 2."""
         return {"reward_scale": 0.2, "td_min": -20.0, "td_max": 0.0, "temperature": 2.0}
 
-    def scene(self, cameras: tuple[CameraSpec, ...]) -> SceneSpec:
-        return SceneSpec(bins=(), objects=(self.object, self.base), cameras=cameras)
+    def scene(self, obj: ObjectSpec, cameras: tuple[CameraSpec, ...]) -> SceneSpec:
+        return SceneSpec(bins=(), objects=(obj, self.base), cameras=cameras)
 
-    def reset(self, backend: Backend, scene: SceneSpec, rng: np.random.Generator) -> Pose:
+    def reset(self, backend: Backend, episode: Episode, rng: np.random.Generator) -> Placement:
         h = self.cfg.spawn_half
         while True:
             red, green = rng.uniform(-h, h, (2, 2))
@@ -132,14 +121,17 @@ class StackCubeTask(TaskBase):
                 break
         yaws = rng.uniform(0.0, 2 * np.pi, 2)
         place_resting(backend, self.base, green, float(yaws[1]), settle_after=False)
-        place_resting(backend, self.object, red, float(yaws[0]))
+        place_resting(backend, episode.object, red, float(yaws[0]))
         settle(backend, self.base.name)
-        return object_pose(backend, self.object.name)
+        return Placement(
+            object_pose(backend, episode.object.name),
+            others={self.base.name: object_pose(backend, self.base.name)},
+        )
 
     # ---- goal, reward and success ------------------------------------------------------------
-    def goal_pose(self, backend: Backend) -> Pose:
+    def goal_pose(self, backend: Backend, episode: Episode) -> Pose:
         """The red cube centred on the green one, in its current orientation."""
-        red = object_pose(backend, self.object.name)
+        red = object_pose(backend, episode.object.name)
         green = object_pose(backend, self.base.name)
         return Pose(green.pos + np.array([0.0, 0.0, self.cfg.cube_size]), red.quat)
 
@@ -150,8 +142,8 @@ class StackCubeTask(TaskBase):
             and abs(d[2] - self.cfg.cube_size) <= self.cfg.z_tolerance
         )
 
-    def evaluate(self, backend: Backend, grasped: bool) -> Outcome:
-        red = object_pose(backend, self.object.name)
+    def evaluate(self, backend: Backend, episode: Episode, grasped: bool) -> Outcome:
+        red = object_pose(backend, episode.object.name)
         green = object_pose(backend, self.base.name)
         goal = green.pos + np.array([0.0, 0.0, self.cfg.cube_size])
         dist = float(np.linalg.norm(red.pos - goal))

@@ -1,0 +1,217 @@
+"""What the scripted oracles share: action builders, one grasp planner, one place planner and
+the 2-D rotation they all turn offsets with.
+
+Everything reads a `PrivilegedView` (`sgmp_bench.tasks.base`) and the observation's points and
+mask, and returns an action of the primitive interface (primitive, point index, five params).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from sgmp_bench.primitives import PRIMITIVE_NAMES, MotionConfig
+from sgmp_bench.spec import quat_to_matrix, wrap_angle
+from sgmp_bench.tasks.base import PrivilegedView
+
+POKE, GRASP, MOVE_TO, MOVE_DELTA, OPEN = (
+    PRIMITIVE_NAMES.index(n) for n in ("poke", "grasp", "move_to", "move_delta", "open_gripper")
+)
+MOTION = MotionConfig()
+
+
+# ---- geometry --------------------------------------------------------------------------------
+def rotate_xy(v: np.ndarray, angle: float | np.ndarray) -> np.ndarray:
+    """`v` (..., 2 or 3) turned by `angle` about world z (z, if given, unchanged). With an array
+    of K angles and one vector, the K turned vectors (K, dim)."""
+    v = np.asarray(v, float)
+    c, s = np.cos(angle), np.sin(angle)
+    x = c * v[..., 0] - s * v[..., 1]
+    y = s * v[..., 0] + c * v[..., 1]
+    parts = [x, y] + ([np.broadcast_to(v[..., 2], np.shape(x))] if v.shape[-1] == 3 else [])
+    return np.stack(parts, axis=-1)
+
+
+def yaw_params(theta: float) -> tuple[float, float]:
+    """(tx, ty) with atan2(tx, ty) = theta (the paper's yaw parametrisation)."""
+    return math.sin(theta), math.cos(theta)
+
+
+def closing_yaw(close_dir: np.ndarray) -> float:
+    """The hand yaw whose fingers close along the horizontal direction `close_dir` (at yaw theta
+    the closing axis is (-sin theta, cos theta))."""
+    return math.atan2(-close_dir[0], close_dir[1])
+
+
+def relative_yaw(r_from: np.ndarray, r_to: np.ndarray) -> float:
+    """Rotation about world z taking orientation r_from to r_to (exact when the same face is up)."""
+    r = r_to @ r_from.T
+    return math.atan2(r[1, 0], r[0, 0])
+
+
+# ---- actions ---------------------------------------------------------------------------------
+def action(primitive: int, point: int, params=()) -> dict:
+    p = np.zeros(5, np.float32)
+    p[: len(params)] = params
+    return {"primitive": int(primitive), "point": int(point), "params": p}
+
+
+def open_action() -> dict:
+    return action(OPEN, 0)
+
+
+def move_delta_action(delta: np.ndarray, d_yaw: float = 0.0) -> dict:
+    """Translate the TCP by `delta` metres, turn by d_yaw. A delta beyond move_delta_scale on
+    some axis is shortened along its own direction (not clipped per axis)."""
+    p = np.asarray(delta, float) / MOTION.move_delta_scale
+    p = p / max(1.0, float(np.max(np.abs(p))))
+    return action(MOVE_DELTA, 0, np.r_[p, yaw_params(d_yaw)])
+
+
+def move_to_action(view: PrivilegedView, pts, mask, target_tcp: np.ndarray, theta: float) -> dict:
+    """move_to with the TCP ending at `target_tcp` and the hand at yaw `theta`: grounded on the
+    background point from which the target is reachable (|offset| <= d4 per axis) with the
+    smallest offset, or, when none reaches, the one with the smallest clipped error."""
+    bg = np.flatnonzero(~mask)
+    d4 = view.object.max_dimension
+    off = (np.asarray(target_tcp, float) - pts[bg]) / d4
+    worst = np.max(np.abs(off), axis=1)
+    if np.any(worst <= 1.0):
+        j = int(np.argmin(worst))
+    else:
+        err = np.linalg.norm(off - np.clip(off, -1.0, 1.0), axis=1)
+        j = int(np.argmin(err))
+    return action(MOVE_TO, bg[j], np.r_[np.clip(off[j], -1.0, 1.0), yaw_params(theta)])
+
+
+def move_to_reaches(view: PrivilegedView, pts, mask, target_tcp, tol: float = 1e-3) -> bool:
+    """Whether some background point has `target_tcp` within d4 on every axis."""
+    bg = np.flatnonzero(~mask)
+    off = np.abs(np.asarray(target_tcp, float) - pts[bg])
+    return bool(np.any(np.all(off <= view.object.max_dimension - tol, axis=1)))
+
+
+# ---- the grasp planner -----------------------------------------------------------------------
+def grasp_at(pts, mask, target: np.ndarray, close_dir: np.ndarray) -> dict:
+    """Grasp at the observed object point nearest `target` (world), the fingers closing along
+    the horizontal direction `close_dir`."""
+    obj = np.flatnonzero(mask)
+    i = obj[np.argmin(np.linalg.norm(pts[obj] - target, axis=1))]
+    return action(GRASP, i, yaw_params(closing_yaw(close_dir)))
+
+
+def finger_clearance(view: PrivilegedView, centre: np.ndarray, axis: np.ndarray) -> float:
+    """How far the open fingers' outer faces, closing along `axis` at `centre`, stay from what
+    they could hit: a bin wall around them (xy distance inside the bin) or another free object's
+    centre. Infinite when there is nothing."""
+    h = view.scene.hand
+    reach = h.finger_range + h.pad_size[1] + h.finger_size[1]
+    best = np.inf
+    for sgn in (-1.0, 1.0):
+        tip = centre[:2] + sgn * reach * axis[:2]
+        for b in view.scene.bins:
+            lo, hi = b.inner_bounds()
+            if np.all(tip >= lo - 0.05) and np.all(tip <= hi + 0.05):
+                best = min(best, float(np.min(np.r_[tip - lo, hi - tip])))
+        for name, pose in view.poses.items():
+            if name != view.object.name:
+                best = min(best, float(np.linalg.norm(tip - pose.pos[:2])))
+    return best
+
+
+def top_grasp(view: PrivilegedView, pts, mask) -> dict:
+    """Grasp the object at the top of its centre (the observed point nearest it), closing along
+    its narrowest horizontal body axis (a box's; any horizontal one for other shapes) or,
+    between equal ones, the one whose fingers stay furthest from walls and other objects."""
+    pose = view.object_pose
+    obj_idx = np.flatnonzero(mask)
+    top = np.r_[pose.pos[:2], pts[obj_idx, 2].max()]
+    r = quat_to_matrix(pose.quat)
+    boxes = view.object.boxes
+    size = np.asarray(boxes[0].size) if boxes else np.ones(3)
+    up = int(np.argmax(np.abs(r[2])))  # the body axis closest to world z
+    horiz = [a for a in range(3) if a != up]
+    narrow = min(size[a] for a in horiz)
+    cands = [a for a in horiz if size[a] <= narrow + 1e-6]
+    close_axis = max(cands, key=lambda a: finger_clearance(view, pose.pos, r[:, a]))
+    return grasp_at(pts, mask, top, r[:, close_axis])
+
+
+# ---- the place planner -----------------------------------------------------------------------
+def tcp_offset(view: PrivilegedView) -> np.ndarray:
+    """Held object's centre minus the measured TCP (world frame, metres)."""
+    return view.object_pose.pos - np.asarray(view.hand_measured[:3])
+
+
+def place_target(view: PrivilegedView, centre: np.ndarray, d_yaw: float = 0.0):
+    """TCP position and yaw that put the held object's centre at `centre` after the hand turns
+    by `d_yaw` from its commanded yaw (the object's offset from the TCP turns with the hand)."""
+    target = np.asarray(centre, float) - rotate_xy(tcp_offset(view), d_yaw)
+    return target, float(view.hand_command[3]) + d_yaw
+
+
+def place_action(view: PrivilegedView, pts, mask, centre: np.ndarray, d_yaw: float = 0.0):
+    """One move_to that brings the held object's centre to `centre`, turned by `d_yaw`."""
+    target, yaw = place_target(view, centre, d_yaw)
+    return move_to_action(view, pts, mask, target, wrap_angle(yaw))
+
+
+def _travel_along_closing(view, centre: np.ndarray, yaw: float, d: np.ndarray) -> np.ndarray:
+    """For candidate turns `d` (K,): the component (metres) along the hand's closing axis of the
+    horizontal travel that would bring the held object to `centre` after turning by d."""
+    rel_d = rotate_xy(tcp_offset(view)[:2], d)
+    v = np.asarray(centre[:2], float) - rel_d - np.asarray(view.hand_measured[:2])
+    axis = np.stack([-np.sin(yaw + d), np.cos(yaw + d)], axis=1)
+    return np.abs(np.sum(v * axis, axis=1))
+
+
+def _aligning_turn(view, centre: np.ndarray, yaw: float) -> tuple[float, float]:
+    """The yaw change in [-90, 90] degrees (1-degree grid, the smallest among near-equals)
+    after which the travel to `centre` runs across the hand's closing axis, and the travel's
+    remaining component along that axis (metres)."""
+    d = np.radians(np.arange(-90, 91))
+    along = _travel_along_closing(view, centre, yaw, d) + 1e-4 * np.abs(d)
+    k = int(np.argmin(along))
+    return float(d[k]), float(along[k] - 1e-4 * abs(d[k]))
+
+
+def carry_action(
+    view: PrivilegedView,
+    pts,
+    mask,
+    centre: np.ndarray,
+    approach: float,
+    done_xy: float = 0.01,
+    down_xy: float | None = None,
+    max_along: float = 0.003,
+) -> dict | None:
+    """The next move that brings the held object's centre to `centre`, ending straight down
+    from a hover pose `approach` above the target. Returns None when the object is there
+    (within `done_xy` horizontally, 6 mm vertically); it goes down from the hover pose once
+    within `down_xy` (default `done_xy`) of the target.
+
+    The fingers hold an object by friction across the closing axis only: along it a held
+    object can slide between the fingers when the hand accelerates (PyBullet: the two finger
+    motors push with equal saturated forces, so nothing centres it). So before a horizontal
+    travel whose component along the closing axis exceeds `max_along` the hand first turns
+    (move_delta, yaw only) so that the travel runs across that axis, then travels to the hover
+    pose (move_to when a background point reaches it, else move_delta), then goes straight
+    down; the object's offset in the hand is measured anew before every move."""
+    target, yaw = place_target(view, centre)
+    tcp = np.asarray(view.hand_measured[:3])
+    err = target - tcp
+    exy = float(np.linalg.norm(err[:2]))
+    if exy < done_xy and abs(err[2]) < 0.006:
+        return None
+    if exy < (done_xy if down_xy is None else down_xy) and err[2] <= 0.0:  # straight down
+        return move_delta_action(np.r_[0.0, 0.0, err[2]])
+    along = float(_travel_along_closing(view, centre, yaw, np.zeros(1))[0])
+    if along > max_along:
+        d, after = _aligning_turn(view, centre, yaw)
+        if abs(d) > math.radians(3) and after < along / 2:
+            return move_delta_action(np.zeros(3), d)
+    hover = target + [0.0, 0.0, approach]
+    if move_to_reaches(view, pts, mask, hover):
+        return move_to_action(view, pts, mask, hover, wrap_angle(yaw))
+    return move_delta_action(hover - tcp)
