@@ -64,12 +64,22 @@ def _x_to(axis) -> sapien.Pose:
     return sapien.Pose(q=(q / np.linalg.norm(q)).astype(np.float32))
 
 
+# Vulkan's device and SAPIEN's compiled shaders live as long as some render system does: when the
+# last one is released, the next scene's first render compiles them again (~6.5 s here, every
+# time a process closes its SAPIEN env and opens another). One idle render system kept for the
+# process makes that a one-off (measured: 6.6 s for the first backend, then 0.0 s for each new
+# one, against 6.5 s for every one without it).
+_KEEP_RENDERER: list = []
+
+
 class SapienBackend:
     """The Backend protocol on SAPIEN 3.0.x (PhysX CPU)."""
 
     name = "sapien"
 
     def __init__(self, scene: SceneSpec):
+        if not _KEEP_RENDERER:
+            _KEEP_RENDERER.append(sapien.render.RenderSystem())
         self.scene = scene
         sapien.physx.set_scene_config(
             gravity=np.asarray(scene.physics.gravity, np.float32),

@@ -9,7 +9,7 @@ Scene perturbations change the SceneSpec the engine is built from (the env rebui
   object_friction, table_friction, finger_friction   uniform [lo, hi] (absolute coefficients)
   object_mass                                        multiplier, uniform [lo, hi]
   object_scale                                       multiplier on the object's size, for tasks
-                                                     that support it (`set_object_scale`)
+                                                     that support it (`Task.scalable`)
   gripper_gains                                      multiplier on every hand servo gain
   timestep                                           seconds, uniform [lo, hi] within SAFE_TIMESTEP
   camera_position                                    metres: each camera moves by a uniform offset

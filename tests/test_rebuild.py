@@ -25,7 +25,7 @@ def test_sapien_rebuild_matches_a_fresh_backend():
     )
     b = make_backend("sapien", base)
     try:
-        b.rebuild(DoorTask().scene(base.cameras))  # a scene with an articulation and no bins
+        b.rebuild(DoorTask().sample(None, base.cameras).scene)  # an articulation and no bins
         assert b.joint_position("door") == 0.0
         b.rebuild(other)
         pos, quat, labels = _drop_and_look(b, other)
