@@ -7,6 +7,8 @@ diag(1, -1, -1); MuJoCo's depth buffer is linearised to metres and its far-plane
 
 from __future__ import annotations
 
+import dataclasses
+
 import atexit
 import os
 import weakref
@@ -136,17 +138,25 @@ class MujocoBackend:
             hulls = [ConvexHull(np.asarray(p.vertices)) for p in o.convex_parts]
             vols += [h.volume for h in hulls]
             total = sum(vols)
+            # geometry names are qualified by the object's: two objects of the set both have
+            # parts named object_hull00, and MuJoCo refuses repeated names
             for b, v in zip(o.boxes, vols, strict=False):
                 g = _add_box(
-                    body, b, o.friction, mass=o.mass * v / total, condim=6, margin=ph.contact_margin
+                    body,
+                    dataclasses.replace(b, name=f"{o.name}/{b.name}"),
+                    o.friction,
+                    mass=o.mass * v / total,
+                    condim=6,
+                    margin=ph.contact_margin,
                 )
                 g.friction = [o.friction, 0.005, ph.rolling_friction]
             for part, v in zip(o.convex_parts, vols[len(o.boxes) :], strict=True):
-                spec.add_mesh(name=part.name + "_mesh", uservert=np.ravel(part.vertices).tolist())
+                mesh = f"{o.name}/{part.name}_mesh"
+                spec.add_mesh(name=mesh, uservert=np.ravel(part.vertices).tolist())
                 body.add_geom(
-                    name=part.name,
+                    name=f"{o.name}/{part.name}",
                     type=mujoco.mjtGeom.mjGEOM_MESH,
-                    meshname=part.name + "_mesh",
+                    meshname=mesh,
                     mass=o.mass * v / total,
                     friction=[o.friction, 0.005, ph.rolling_friction],
                     condim=6,

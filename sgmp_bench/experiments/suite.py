@@ -121,7 +121,6 @@ class Suite:
 # (lowest, highest) allowed for numeric keys, by key name wherever they appear; None: unbounded
 _BOUNDS: dict[str, tuple[float | None, float | None]] = {
     "episodes": (1, 100_000),
-    "episode_length": (1, 10_000),
     "camera_size": (16, 2048),
     "n_object_points": (1, 100_000),
     "n_background_points": (1, 100_000),
@@ -298,7 +297,7 @@ def _check_task_options(entry: TaskEntry, prefix: str, source: str, lines: dict)
         entry.task_options[key] = value
     try:
         cls.Config(**entry.task_options)
-    except (ValueError, KeyError) as exc:
+    except (ValueError, KeyError, OSError) as exc:  # OSError: a mesh file that is not there
         where = _where(source, lines, f"{prefix}task_options")
         msg = exc.args[0] if exc.args else exc
         raise SuiteError(f"{where}: {entry.task}: {msg}") from None

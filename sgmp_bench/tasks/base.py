@@ -62,7 +62,7 @@ class Outcome:
     distance: float  # task-specific distance to success (metres, radians...); 0 when solved
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)  # compared by identity: it holds arrays
 class Episode:
     """One episode's draw, held by the environment. `goal` is filled in from the reset's
     `Placement` (a goal that depends on the state, like StackCube's, stays None and comes from
@@ -80,7 +80,7 @@ class Episode:
         return dataclasses.replace(self, goal=placed.goal)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Placement:
     """What a reset placed: the manipulated object's pose after settling, the goal pose when the
     reset fixed one, and the other free objects' poses."""
@@ -90,7 +90,7 @@ class Placement:
     others: Mapping[str, Pose] = field(default_factory=lambda: types.MappingProxyType({}))
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class PrivilegedView:
     """What a scripted oracle sees besides the observation (`SgmpEnv.privileged`): the task
     (its options and geometry), the episode, the goal now, the true poses of the free objects
