@@ -7,9 +7,8 @@ diag(1, -1, -1); MuJoCo's depth buffer is linearised to metres and its far-plane
 
 from __future__ import annotations
 
-import dataclasses
-
 import atexit
+import dataclasses
 import os
 import weakref
 
