@@ -17,7 +17,8 @@ finite) raise ValueError naming the problem. Well-formed but inadmissible action
 not valid in the current grasped state, or an object primitive on a background point (or the
 reverse) -- are a documented no-op: nothing moves, the step counts, and the reward is lowered by
 `invalid_penalty`; info["invalid"] says why. A simulation that blows up ends the episode
-(terminated, info["sim_error"] set) instead of crashing the run.
+(terminated, info["sim_error"] set) instead of crashing the run; so does an object left more
+than 5 mm inside the table, a bin or a fixture (`sgmp_bench.penetration`).
 """
 
 from __future__ import annotations
@@ -29,7 +30,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from sgmp_bench import registry
+from sgmp_bench import penetration, registry
 from sgmp_bench.backend import SimulationError
 from sgmp_bench.camera import (
     PointCloud,
@@ -238,6 +239,7 @@ class SgmpEnv(gym.Env):
             self.executor.reset()
         placed = self.task.reset(self.backend, episode, self.np_random)
         self.episode = episode.with_placement(placed)
+        penetration.check(self.backend, self.scene)
         self._steps = 0
         self.grasped = is_grasped(self.backend, self.object)
         obs = self._observe()
@@ -311,6 +313,7 @@ class SgmpEnv(gym.Env):
                 info["notes"] = res.notes
                 self.grasped = res.grasped
             object_pose(self.backend, self.object.name)  # raises if the engine blew up
+            penetration.check(self.backend, self.scene)  # or let an object through the world
             obs = self._observe()
             out = self.task.evaluate(self.backend, self.episode, self.grasped)
         except SimulationError as exc:

@@ -1,0 +1,61 @@
+"""An object left inside the static world is a simulation fault with its reason, never a silent
+invalid episode (issue 12: PyBullet let meshes sink 31-47 mm into the table unnoticed)."""
+
+import numpy as np
+import pytest
+
+from sgmp_bench import penetration
+from sgmp_bench.env import SgmpEnv
+from sgmp_bench.objects import get_object
+from sgmp_bench.spec import SceneSpec, yaw_quat
+
+CUBE = get_object("cube5")
+UP = np.array([1.0, 0.0, 0.0, 0.0])
+
+
+@pytest.mark.parametrize(
+    "pos, quat, depth, where",
+    [
+        ((0.3, 0.0, 0.025), UP, 0.0, None),  # resting on the table
+        ((0.3, 0.0, 0.015), UP, 0.01, "table"),  # 1 cm into it
+        ((0.3, 0.0, 0.025 - 0.002), yaw_quat(0.7), 0.002, "table"),
+        ((0.0, -0.135, 0.035 - 0.007), UP, 0.007, "bin0_floor"),
+        ((0.0, -0.135, 0.035 - 0.018), UP, 0.018, "bin0_floor"),  # through the 1 cm floor
+        ((0.0, 0.26 + 0.005 + 0.025 - 0.005, 0.04), UP, 0.005, "bin1_wall_y1"),  # into a wall
+    ],
+)
+def test_penetration_depth_of_the_hull_into_static_boxes(pos, quat, depth, where):
+    d, name = penetration.penetration(
+        CUBE, np.asarray(pos), np.asarray(quat), SceneSpec().static_boxes()
+    )
+    assert d == pytest.approx(depth, abs=1e-9) and name == where
+
+
+@pytest.mark.parametrize(
+    "z, message",
+    [(0.01, "is 10.0 mm inside 'table'"), (-0.3, "fell through the table")],  # a 4 cm cube
+)
+def test_a_sunken_object_ends_the_episode_as_a_simulation_fault(z, message):
+    env = SgmpEnv(
+        task="LiftCube-v0",
+        backend="fake",
+        camera_size=48,
+        n_object_points=32,
+        n_background_points=96,
+    )
+    try:
+        obs, _ = env.reset(seed=0)
+        pos, quat = env.backend.get_object_pose("object")
+        env.backend.set_object_pose("object", np.r_[pos[:2], z], quat)  # the engine lets it sink
+        i = int(np.flatnonzero(obs["mask"])[0])
+        _, r, term, trunc, info = env.step({"primitive": 1, "point": i, "params": np.zeros(5)})
+        assert term and not info["success"] and r == -1.0
+        assert message in info["sim_error"]
+        # within the limit (resting contact) nothing is flagged
+        env.reset(seed=0)
+        pos, quat = env.backend.get_object_pose("object")
+        env.backend.set_object_pose("object", pos - [0.0, 0.0, 0.004], quat)
+        _, _, term, _, info = env.step({"primitive": 1, "point": i, "params": np.zeros(5)})
+        assert info["sim_error"] is None
+    finally:
+        env.close()
