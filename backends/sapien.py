@@ -90,18 +90,6 @@ class SapienBackend:
         self._cams: dict[str, tuple[CameraSpec, sapien.render.RenderCameraComponent]] = {}
         self._populate(scene)
 
-    def rebuild(self, scene: SceneSpec) -> None:
-        """Swap in another scene (another object, randomised parameters) in place: everything but
-        the cameras is removed and built anew. Much cheaper than a new backend, whose first
-        render costs seconds of shader compilation."""
-        if scene.physics.gravity != self.scene.physics.gravity:
-            raise ValueError("rebuild cannot change gravity; build a new backend")
-        keep = {cam.entity for _, cam in self._cams.values()}
-        for ent in list(self.s.entities):
-            if ent not in keep:
-                self.s.remove_entity(ent)
-        self._populate(scene)
-
     def _populate(self, scene: SceneSpec) -> None:
         self.scene = scene
         ph = scene.physics

@@ -89,7 +89,3 @@ class Backend(Protocol):
     def close(self) -> None:
         """Release engine resources (renderers, contexts). The backend is unusable afterwards."""
         ...
-
-    # Optional: `rebuild(scene)` swaps in another scene in place, for engines where a fresh
-    # backend is slow to start (SAPIEN compiles its shaders per scene). The env uses it when an
-    # episode's scene changes; without it the env builds a new backend.

@@ -139,14 +139,12 @@ class SgmpEnv(gym.Env):
         self.grasped = False
 
     def _build(self, scene) -> None:
-        """(Re)build the engine for `scene`: at construction, and at a reset whose sampled
-        episode changes the scene itself (another object or scale)."""
-        if self.backend is not None and hasattr(self.backend, "rebuild"):
-            self.backend.rebuild(scene)  # engines whose fresh start is slow (SAPIEN's renderer)
-        else:
-            if self.backend is not None:
-                self.backend.close()
-            self.backend = self._backend_cls(scene)
+        """Build the engine for `scene`: at construction, and at a reset whose sampled episode
+        changes the scene itself (another object or scale). Always a fresh backend, so that an
+        episode never depends on what the process simulated before."""
+        if self.backend is not None:
+            self.backend.close()
+        self.backend = self._backend_cls(scene)
         self.scene = scene
         self.executor = PrimitiveExecutor(self.backend, scene, self.motion)
         crop = self.episode.workspace

@@ -1,40 +1,37 @@
-"""Swapping scenes in place (SAPIEN's `rebuild`) gives the same world as a fresh backend."""
+"""History-independent engines (issue 12): an episode's record depends only on its seed and
+configuration, not on what the process simulated before. The env builds a fresh backend for
+every new scene (SAPIEN's in-place rebuild changed 8 of 10 such episodes when two policies ran
+in the other order), so the same seeds in two orders, with the scene changing between episodes,
+give identical records on every engine."""
 
-import dataclasses
+import pytest
 
-import numpy as np
+from policies.random import RandomPolicy
+from policies.scripted import ScriptedPolicy
+from sgmp_bench.env import SgmpEnv
+from sgmp_bench.experiments.evaluation import run_episode
+from tests.conftest import BACKENDS
 
-from sgmp_bench.spec import BoxSpec, ObjectSpec, SceneSpec, default_rig
-from sgmp_bench.tasks.base import settle
-from sgmp_bench.tasks.door import DoorTask
-from tests.conftest import make_backend
-
-
-def _drop_and_look(b, scene):
-    b.set_object_pose("object", np.array([0.02, -0.13, 0.06]), np.array([0.96, 0.0, 0.28, 0.0]))
-    settle(b, "object")
-    pos, quat = b.get_object_pose("object")
-    _, labels = b.render(scene.cameras[0])
-    return pos, quat, labels
+SMALL = dict(camera_size=64, n_object_points=48, n_background_points=96)
+TIMES = ("wall_s", "step_wall_s")
 
 
-def test_sapien_rebuild_matches_a_fresh_backend():
-    base = SceneSpec(cameras=default_rig(64, 64))
-    other = dataclasses.replace(
-        base, objects=(ObjectSpec("object", (BoxSpec("object_box", (0.07, 0.03, 0.05)),)),)
-    )
-    b = make_backend("sapien", base)
+def _records(backend: str, runs: list[tuple[str, int]]) -> dict:
+    env = SgmpEnv(backend=backend, task_options={"object": "train", "episode_length": 4}, **SMALL)
     try:
-        b.rebuild(DoorTask().sample(None, base.cameras).scene)  # an articulation and no bins
-        assert b.joint_position("door") == 0.0
-        b.rebuild(other)
-        pos, quat, labels = _drop_and_look(b, other)
+        out = {}
+        for policy, seed in runs:
+            pol = ScriptedPolicy() if policy == "scripted" else RandomPolicy(seed)
+            rec = run_episode(env, pol, seed)
+            out[policy, seed] = {k: v for k, v in rec.items() if k not in TIMES}
+        return out
     finally:
-        b.close()
-    fresh = make_backend("sapien", other)
-    try:
-        pos_f, quat_f, labels_f = _drop_and_look(fresh, other)
-    finally:
-        fresh.close()
-    assert np.allclose(pos, pos_f, atol=1e-4) and np.allclose(quat, quat_f, atol=1e-3)
-    assert np.array_equal(labels, labels_f)  # no leftovers of the door scene in the picture
+        env.close()
+
+
+@pytest.mark.parametrize("backend", ["fake", *BACKENDS])
+def test_the_same_episodes_in_another_order_give_the_same_records(backend):
+    runs = [("scripted", 3), ("random", 11), ("scripted", 5), ("random", 4)]
+    first, second = _records(backend, runs), _records(backend, runs[::-1])
+    assert len({r["object"] for r in first.values()}) > 1  # the scene changed between episodes
+    assert first == second
