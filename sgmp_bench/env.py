@@ -189,7 +189,8 @@ class SgmpEnv(gym.Env):
         self.last_registration = None
         if cloud.n_object_observed:
             pose = object_pose(self.backend, self.object.name)
-            goal = self.task.goal_pose(self.backend, self.episode) or pose
+            goal = self.task.goal_pose(self.backend, self.episode)
+            goal = pose if goal is None else goal  # no goal: zero flow
             pts_obj = cloud.points[obj].astype(np.float64)
             if self.goal_flow_mode == "registration":
                 flow[obj] = self._registered_flow(pts[labels == label], pts_obj, pose, goal)
