@@ -5,6 +5,10 @@ os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
 # the kinematic test engine (tests/fake_backend.py), backend "fake", in this process and in every
 # process a test starts (command lines, worker pools)
 os.environ["SGMP_BENCH_PLUGINS"] = "tests.fake_backend"
+# under pytest-xdist (make test) each worker process gets one core: one torch thread each
+if "PYTEST_XDIST_WORKER" in os.environ:
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    os.environ.setdefault("MKL_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
