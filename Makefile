@@ -30,7 +30,7 @@ run: $(STAMP)
 
 test: $(STAMP)
 	$(VENV)/bin/ruff check sgmp_bench backends policies tests scripts
-	$(PYTHON) -m pytest tests --ignore=tests/bench -rs
+	$(PYTHON) -m pytest tests --ignore=tests/bench -rs -n auto --dist loadfile
 	$(PYTHON) -m pytest tests/bench --benchmark-disable -rs
 
 # one core, as the targets are stated (taskset where it exists)
