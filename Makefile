@@ -31,7 +31,7 @@ run: $(STAMP)
 test: $(STAMP)
 	$(VENV)/bin/ruff check sgmp_bench backends policies tests scripts
 	$(PYTHON) -m pytest tests --ignore=tests/bench -rs -n auto --dist loadfile
-	$(PYTHON) -m pytest tests/bench --benchmark-disable -rs
+	$(PYTHON) -m pytest tests/bench --benchmark-disable -rs -n auto
 
 # one core, as the targets are stated (taskset where it exists)
 TASKSET := $(shell command -v taskset >/dev/null 2>&1 && echo taskset -c 0)
