@@ -408,7 +408,9 @@ class SgmpEnv(gym.Env):
         """What a scripted oracle may read: the episode, the goal now, every free object's true
         pose, the hand's commanded and measured poses, the grasped state (never the engine)."""
         poses = {o.name: object_pose(self.backend, o.name) for o in self.scene.objects}
-        pose = poses.get(self.object.name) or object_pose(self.backend, self.object.name)
+        pose = poses.get(self.object.name)
+        if pose is None:  # an articulation (Door) is not a free object
+            pose = object_pose(self.backend, self.object.name)
         tcp, width = self.backend.hand_state()
         return PrivilegedView(
             task=self.task,

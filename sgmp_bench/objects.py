@@ -121,13 +121,14 @@ def mesh_object(
             f"0.01-{MAX_MESH_EXTENT} m: give the scale that turns its units into metres"
         )
     faces = np.asarray(mesh.faces)
-    if trimesh.Trimesh(v, faces).is_convex:
+    centred = trimesh.Trimesh(v, faces)
+    if centred.is_convex:
         parts = [simplify_hull(v, MAX_HULL_VERTICES)]
     else:
         cache = None if os.environ.get(CACHE_ENV) else _user_cache()
         parts = convex_decomposition(v, faces, cache=cache)
     if mesh.is_watertight:
-        volume = abs(float(trimesh.Trimesh(v, faces).volume))
+        volume = abs(float(centred.volume))
     else:
         volume = sum(float(trimesh.convex.convex_hull(q).volume) for q in parts)
     obj = ObjectSpec(

@@ -39,8 +39,7 @@ def my_tasks(tmp_path_factory):
         yield folder
     finally:
         sys.path.remove(str(folder))
-        for table in (registry.TASKS,):
-            table.pop("RaiseCube-v0", None)
+        registry.TASKS.pop("RaiseCube-v0", None)
         gymnasium.registry.pop("sgmp/RaiseCube-v0", None)
         sys.modules.pop("my_tasks", None)
 

@@ -266,11 +266,21 @@ class TaskBase:
         cameras: tuple[CameraSpec, ...],
         object_scale: float = 1.0,
     ) -> Episode:
-        """The task's one object (`self.object`) in `self.scene`; nothing is drawn. (Tasks that
-        draw the object give their nominal episode, drawing nothing, when `rng` is None.)"""
+        """The episode: the object `draw` gives, in `self.scene`, with the task's crop. Without
+        an `rng`, the nominal episode (nothing drawn)."""
         self._check_scale(object_scale)
+        key, obj, data = self.draw(rng, object_scale)
+        scene = self.scene(obj, cameras)
+        return Episode(obj, scene, key, self.workspace, data=types.MappingProxyType(dict(data)))
+
+    def draw(
+        self, rng: np.random.Generator | None, object_scale: float
+    ) -> tuple[str, ObjectSpec, Mapping[str, Any]]:
+        """The episode's manipulated object: its key, the object, and what the task derives
+        from it for the episode (`Episode.data`). Here the task's one object (`self.object`);
+        tasks that draw one per episode override this, drawing nothing when `rng` is None."""
         obj = self.object  # type: ignore[attr-defined]
-        return Episode(obj, self.scene(obj, cameras), obj.name, self.workspace)
+        return obj.name, obj, {}
 
     def _check_scale(self, factor: float) -> None:
         if factor != 1.0 and not self.scalable:

@@ -13,7 +13,6 @@ success when that distance is under `success_threshold` (0.03 m).
 
 from __future__ import annotations
 
-import types
 from dataclasses import dataclass
 from typing import Literal
 
@@ -92,15 +91,11 @@ class DoubleBinTask(TaskBase):
         """The authors' DoubleBin values: TD target in [-20, 0], temperature 0.1."""
         return {"td_min": -20.0, "td_max": 0.0, "temperature": 0.1}
 
-    def sample(
-        self,
-        rng: np.random.Generator | None,
-        cameras: tuple[CameraSpec, ...],
-        object_scale: float = 1.0,
-    ) -> Episode:
-        """Draw the episode's object (from the split) and scale (times `object_scale`, a domain
-        randomisation factor). One object at its own scale draws nothing; without an `rng`, the
-        nominal episode: the pool's first object at unit scale."""
+    def draw(self, rng: np.random.Generator | None, object_scale: float):
+        """The episode's object (from the split) and scale (times `object_scale`, a domain
+        randomisation factor), with its model points. One object at its own scale draws
+        nothing; without an `rng`, the nominal episode: the pool's first object at unit
+        scale."""
         lo, hi = self.cfg.scale_range
         if rng is None or (len(self.pool) == 1 and (lo, hi) == (1.0, 1.0)):
             name, scale = self.pool[0], float(object_scale)
@@ -109,10 +104,7 @@ class DoubleBinTask(TaskBase):
             scale = float(rng.uniform(lo, hi)) * float(object_scale)
         base = get_object(name)
         obj: ObjectSpec = base if scale == 1.0 else scaled(base, scale)
-        data = {"model_points": self.model_points(name) * scale, "scale": scale}
-        return Episode(
-            obj, self.scene(obj, cameras), name, self.workspace, data=types.MappingProxyType(data)
-        )
+        return name, obj, {"model_points": self.model_points(name) * scale, "scale": scale}
 
     def scene(self, obj: ObjectSpec, cameras: tuple[CameraSpec, ...]) -> SceneSpec:
         return SceneSpec(objects=(obj,), cameras=cameras)

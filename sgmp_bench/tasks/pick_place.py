@@ -138,21 +138,14 @@ class PickPlaceTask(TaskBase):
         """The episode's object's container."""
         return self.containers[OBJECT_NAMES.index(episode.object_key)]
 
-    def sample(
-        self,
-        rng: np.random.Generator | None,
-        cameras: tuple[CameraSpec, ...],
-        object_scale: float = 1.0,
-    ) -> Episode:
-        """Draw the episode's object (unless fixed by the `object` option; without an `rng`,
-        the first)."""
-        self._check_scale(object_scale)
+    def draw(self, rng: np.random.Generator | None, object_scale: float):
+        """The episode's object (unless fixed by the `object` option; without an `rng`, the
+        first)."""
         name = self.cfg.object
         if name == "random":
             i = 0 if rng is None else int(rng.integers(len(OBJECT_NAMES)))
             name = OBJECT_NAMES[i]
-        obj = OBJECTS[name]
-        return Episode(obj, self.scene(obj, cameras), name, self.workspace)
+        return name, OBJECTS[name], {}
 
     def scene(self, obj: ObjectSpec, cameras: tuple[CameraSpec, ...]) -> SceneSpec:
         return SceneSpec(bins=(self.big_bin, *self.containers), objects=(obj,), cameras=cameras)
