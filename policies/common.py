@@ -279,9 +279,22 @@ class TD3Agent:
         self.critic_target = copy.deepcopy(self.critic)
         for p in list(self.actor_target.parameters()) + list(self.critic_target.parameters()):
             p.requires_grad_(False)
+        # every module of the four networks, for switching train/eval mode without recursing
+        self._modules = [
+            m
+            for net in (self.actor, self.critic, self.actor_target, self.critic_target)
+            for m in net.modules()
+        ]
         self._set_train(False)
-        self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=self.hp.lr)
-        self.critic_opt = torch.optim.Adam(self.critic.parameters(), lr=self.hp.lr)
+        # foreach: one fused call per step for all parameters (the default on CPU is a Python
+        # loop over them, ~4 ms per step for these networks)
+        self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=self.hp.lr, foreach=True)
+        self.critic_opt = torch.optim.Adam(self.critic.parameters(), lr=self.hp.lr, foreach=True)
+        # Polyak averaging and the copy of BatchNorm statistics, as flat lists
+        self._polyak_pairs = [
+            (*(list(n.parameters()) for n in (tgt, net)), *(list(n.buffers()) for n in (tgt, net)))
+            for net, tgt in ((self.actor, self.actor_target), (self.critic, self.critic_target))
+        ]
         self.updates = 0
 
     # ---- to implement ------------------------------------------------------------------------
@@ -316,8 +329,10 @@ class TD3Agent:
         disagree and the critic drifts pessimistic (measured here on LiftCube; CrossQ, Bhatt et
         al. 2024, makes the same point). Their running statistics are copied from the online
         networks at every target update, for evaluation-mode use."""
-        for net in (self.actor, self.critic, self.actor_target, self.critic_target):
-            net.train(mode)
+        # what Module.train(mode) sets, without its recursion and Module.__setattr__'s checks
+        # (`training` is a plain instance attribute): 3-5 ms per update otherwise
+        for m in self._modules:
+            m.__dict__["training"] = mode
 
     def smoothed(self, a: torch.Tensor, mask: torch.Tensor | None = None) -> torch.Tensor:
         """Target policy smoothing: clipped Gaussian noise, then back into (-1, 1); times `mask`
@@ -395,12 +410,10 @@ class TD3Agent:
 
     @torch.no_grad()
     def _polyak(self) -> None:
-        tau = self.hp.tau
-        for net, tgt in ((self.actor, self.actor_target), (self.critic, self.critic_target)):
-            for p, pt in zip(net.parameters(), tgt.parameters(), strict=True):
-                pt.mul_(1 - tau).add_(p, alpha=tau)
-            for buf, buf_t in zip(net.buffers(), tgt.buffers(), strict=True):
-                buf_t.copy_(buf)  # BatchNorm running statistics: copied, not averaged
+        for tgt_params, params, tgt_bufs, bufs in self._polyak_pairs:
+            torch._foreach_lerp_(tgt_params, params, self.hp.tau)  # pt + tau (p - pt)
+            if bufs:  # BatchNorm running statistics: copied, not averaged
+                torch._foreach_copy_(tgt_bufs, bufs)
 
     def state_dict(self) -> dict[str, Any]:
         return {
@@ -422,6 +435,9 @@ class TD3Agent:
         self.critic_target.load_state_dict(d["critic_target"])
         self.actor_opt.load_state_dict(d["actor_opt"])
         self.critic_opt.load_state_dict(d["critic_opt"])
+        for opt in (self.actor_opt, self.critic_opt):  # checkpoints written before foreach
+            for group in opt.param_groups:
+                group["foreach"] = True
         self.updates = int(d["updates"])
         self.rng.bit_generator.state = d["rng"]
 

@@ -72,3 +72,23 @@ def filled_buffer(agent, env, n: int = 96, seed: int = 0, capacity: int = 256):
         )
         obs = nxt
     return buf
+
+
+# ---- scheduling under pytest-xdist -----------------------------------------------------------
+UNMARKED_COST = 0.15  # seconds: what a test without a `cost` mark takes here, roughly
+
+
+def pytest_collection_modifyitems(session, config, items):
+    """Files in decreasing order of their expected run time, tests within a file in their
+    written order. `make test` hands whole files to its two workers (`--dist loadfile`), in
+    collection order: with the alphabetical order the heaviest file (the toy learning test)
+    came near the end and ran alone while the other worker idled. Longest first keeps the two
+    workers' totals close. A test's expected time is its `cost` mark (seconds on the
+    development VM), else UNMARKED_COST."""
+    cost: dict[str, float] = {}
+    for item in items:
+        mark = item.get_closest_marker("cost")
+        c = float(mark.args[0]) if mark else UNMARKED_COST
+        cost[item.fspath.strpath] = cost.get(item.fspath.strpath, 0.0) + c
+    order = {f: n for n, f in enumerate(sorted(cost, key=lambda f: -cost[f]))}
+    items.sort(key=lambda item: order[item.fspath.strpath])  # stable: written order kept

@@ -109,6 +109,7 @@ def test_cli_smoke_run_writes_summary(tmp_path):
     assert (out / "suite.yaml").exists()
 
 
+@pytest.mark.cost(18)
 def test_cli_trains_learning_agents_and_tags_their_rows(tmp_path, capfd):
     out = tmp_path / "run"
     assert main(["run", str(SUITES / "smoke-train.yaml"), "--out", str(out)]) == 0
@@ -226,3 +227,19 @@ def test_multi_task_run_writes_one_row_per_task(tmp_path):
         ("doublebin-se3", "scripted", 1),
     ]
     assert rows[0]["success_rate"] == 1.0  # the door oracle opens it every time
+
+
+def test_suite_values_parse_as_yaml_safe_load_parses_them():
+    """The line-recording loader builds every scalar (ints, floats, booleans, nulls, quoted
+    strings, dates, YAML 1.1's hex and underscores) exactly as yaml.safe_load does."""
+    import yaml
+
+    from sgmp_bench.experiments.suite import _plain
+
+    text = (
+        "a: 1\nb: 2.5\nc: true\nd: null\ne: '3'\nf: 1e-3\ng: [1, x, 0x10, ~, 2026-12-16]\n"
+        "h: {i: -.inf, j: yes, k: 'no'}\nl: 0.0003\nm: 1_000\nn: &x [1, 2]\no: *x\n"
+    )
+    lines: dict = {}
+    assert _plain(yaml.compose(text), "", lines, [1000]) == yaml.safe_load(text)
+    assert lines["h.k"] == 8 and lines["o"] == 11

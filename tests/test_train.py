@@ -34,6 +34,7 @@ def one_thread():
     torch.set_num_threads(n)
 
 
+@pytest.mark.cost(55)
 def test_hacman_pp_solves_the_toy_task(tmp_path, one_thread):
     cfg = TrainOptions(
         steps=1200,

@@ -152,9 +152,18 @@ def _bound_key(path: str) -> str:
 
 
 # ---- YAML with line numbers ------------------------------------------------------------------
-def _plain(node: yaml.Node, path: str, lines: dict[str, int], budget: list[int]) -> Any:
+def _plain(
+    node: yaml.Node,
+    path: str,
+    lines: dict[str, int],
+    budget: list[int],
+    scalars: yaml.constructor.SafeConstructor | None = None,
+) -> Any:
     """The Python value of a composed node, recording each key path's line. Aliases are
-    expanded, within `budget` nodes in all (a one-element list, counted down)."""
+    expanded, within `budget` nodes in all (a one-element list, counted down). Scalars are
+    built by `scalars`, a safe constructor (the composer has already resolved their tags)."""
+    if scalars is None:
+        scalars = yaml.constructor.SafeConstructor()
     budget[0] -= 1
     if budget[0] < 0:
         raise SuiteError(
@@ -169,11 +178,13 @@ def _plain(node: yaml.Node, path: str, lines: dict[str, int], budget: list[int])
             sub = f"{path}.{key}" if path else key
             if key in out:
                 raise SuiteError(f"line {k.start_mark.line + 1}: duplicate key {sub!r}")
-            out[key] = _plain(v, sub, lines, budget)
+            out[key] = _plain(v, sub, lines, budget, scalars)
         return out
     if isinstance(node, yaml.SequenceNode):
-        return [_plain(v, f"{path}[{i}]", lines, budget) for i, v in enumerate(node.value)]
-    return yaml.safe_load(yaml.serialize(node))
+        return [
+            _plain(v, f"{path}[{i}]", lines, budget, scalars) for i, v in enumerate(node.value)
+        ]
+    return scalars.construct_object(node)
 
 
 def _where(source: str, lines: dict[str, int], path: str) -> str:
