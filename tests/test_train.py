@@ -34,12 +34,12 @@ def one_thread():
     torch.set_num_threads(n)
 
 
-@pytest.mark.cost(55)
+@pytest.mark.cost(25)
 def test_hacman_pp_solves_the_toy_task(tmp_path, one_thread):
     cfg = TrainOptions(
         steps=1200,
         random_steps=100,
-        updates_per_step=2,
+        updates_per_step=1,
         eval_every=600,
         eval_episodes=50,
         checkpoint_every=1200,
@@ -54,7 +54,8 @@ def test_hacman_pp_solves_the_toy_task(tmp_path, one_thread):
         progress=False,
     )
     result = evaluate_agent(agent, ToyPointEnv(8, 8, 0.05), 200, seed0=555)
-    assert result["success_rate"] >= 0.85, result  # measured 0.935; random actions ~0.1
+    # measured 0.94 (seeds 1 and 2: 0.905, 0.92); random actions ~0.1
+    assert result["success_rate"] >= 0.85, result
     rows = list(csv.DictReader(open(tmp_path / "curve.csv")))
     assert [int(float(r["step"])) for r in rows] == [600, 1200]
     assert not (tmp_path / "curve.png").exists()  # plots are the report's
