@@ -86,7 +86,16 @@ class MotionConfig:
     yaw_speed: float = 4.0  # rad/s
     # durations in seconds of simulated time, turned into steps of the backend's timestep
     control_period: float = 0.01  # between servo-target updates
-    settle_time: float = 0.05  # after a move that ends near an object (~4 / servo bandwidth)
+    settle_time: float = 0.05  # at least this after a move that ends near an object
+    # ... and then until the hand is still (speeds measured over one control period), at most
+    # settle_max_time in all: a fixed wait left MuJoCo and SAPIEN still turning at ~1.9 rad/s
+    settle_speed: float = 0.01  # m/s
+    settle_yaw_speed: float = 0.05  # rad/s
+    settle_max_time: float = 0.3
+    # guarded approaches (grasp descent, poke): stop where the hand, touching the object, falls
+    # behind its moving target by this much more than when the touch began (it is blocked:
+    # pressing on would push the object into the table)
+    guard_lag: float = 0.01
     gripper_time: float = 0.24  # for the fingers to close or open
     workspace_lo: tuple[float, float, float] = (-0.35, -0.35, 0.0)
     workspace_hi: tuple[float, float, float] = (0.35, 0.35, 0.6)
@@ -118,6 +127,7 @@ class PrimitiveExecutor:
         dt = backend.timestep
         self._control_steps = max(1, round(self.cfg.control_period / dt))
         self._settle_steps = max(1, round(self.cfg.settle_time / dt))
+        self._settle_max_steps = max(self._settle_steps, round(self.cfg.settle_max_time / dt))
         self._gripper_steps = max(1, round(self.cfg.gripper_time / dt))
 
     @property
@@ -149,10 +159,12 @@ class PrimitiveExecutor:
         width: float | None = None,
         settle: bool = True,
         speed: float | None = None,
-    ) -> None:
+        guard: ObjectSpec | None = None,
+    ) -> bool:
         """Drive the TCP to `pose` (x, y, z, yaw; yaw is a joint angle, not wrapped) in a straight
         line at `speed` (default: the configured speed near objects); fingers go to `width` at
-        the same time."""
+        the same time. With `guard` (an object), stop early where the hand touches it and is
+        blocked (`MotionConfig.guard_lag`), holding where it is. Returns False when stopped so."""
         goal = self._clamp(np.asarray(pose, dtype=float))
         start, w0 = self._target.copy(), self._width
         w1 = self._width if width is None else float(width)
@@ -162,7 +174,10 @@ class PrimitiveExecutor:
             abs(goal[3] - start[3]) / self.cfg.yaw_speed,
             dt,
         )
+        direction = goal[:3] - start[:3]
+        direction = direction / max(float(np.linalg.norm(direction)), 1e-9)
         n = int(math.ceil(duration / dt))
+        completed, lag0 = True, None
         for i in range(1, n + 1):
             a = i / n
             self._target = start + a * (goal - start)
@@ -171,8 +186,49 @@ class PrimitiveExecutor:
             self._run(self._control_steps)
             if self.frame_hook is not None:
                 self.frame_hook()
+            if guard is not None:
+                lag0, blocked = self._blocked(direction, guard, lag0)
+                if blocked:
+                    completed = False
+                    break
         if settle:
-            self._run(self._settle_steps)
+            self._settle()
+        return completed
+
+    def _blocked(
+        self, direction: np.ndarray, obj: ObjectSpec, lag0: float | None
+    ) -> tuple[float | None, bool]:
+        """Whether the hand, touching `obj`, now lags its target along the move by guard_lag
+        more than when the touch began (the servo's own tracking lag in free motion does not
+        count): it is blocked, and the target is pulled back to where the hand is. Returns the
+        lag at the touch (None before it) and that verdict."""
+        if not self.backend.in_contact("hand", obj.name):
+            return None, False
+        tcp, _ = self.backend.hand_state()
+        lag = float((self._target[:3] - np.asarray(tcp[:3], float)) @ direction)
+        if lag0 is None:
+            return lag, False
+        if lag - lag0 <= self.cfg.guard_lag:
+            return lag0, False
+        self._target = np.r_[np.asarray(tcp[:3], float), self._target[3]]
+        self.backend.set_hand_target(self._target, self._width)
+        return lag0, True
+
+    def _settle(self) -> None:
+        """Wait settle_time, then until the hand is still, at most settle_max_time in all."""
+        self._run(self._settle_steps)
+        waited = self._settle_steps
+        period = self.backend.timestep * self._control_steps
+        before, _ = self.backend.hand_state()
+        while waited < self._settle_max_steps:
+            self._run(self._control_steps)
+            waited += self._control_steps
+            now, _ = self.backend.hand_state()
+            v = np.linalg.norm(np.asarray(now[:3]) - np.asarray(before[:3])) / period
+            w = abs(float(now[3]) - float(before[3])) / period
+            if v < self.cfg.settle_speed and w < self.cfg.settle_yaw_speed:
+                break
+            before = now
 
     def set_fingers(self, width: float) -> None:
         """Command the fingers and wait for them (no wait when they are already commanded so)."""
@@ -234,8 +290,10 @@ class PrimitiveExecutor:
             speed=c.travel_speed,
         )
         self.move(np.r_[pre, yaw])
-        self.move(np.r_[loc, yaw], settle=False)
-        self.move(np.r_[np.asarray(loc) + c.poke_delta_scale * p[:3], yaw])
+        if not self.move(np.r_[loc, yaw], settle=False, guard=obj):
+            res.notes.append("poke blocked on the way in")
+        if not self.move(np.r_[np.asarray(loc) + c.poke_delta_scale * p[:3], yaw], guard=obj):
+            res.notes.append("poke blocked")
         self.go_home(width=self.hand.finger_range)
 
     def _grasp(self, p, obj, loc, normal, res) -> None:
@@ -248,7 +306,8 @@ class PrimitiveExecutor:
             width=self.hand.finger_range,
             speed=c.travel_speed,
         )
-        self.move(np.r_[loc[:2], loc[2] - c.grasp_depth, yaw])
+        if not self.move(np.r_[loc[:2], loc[2] - c.grasp_depth, yaw], guard=obj):
+            res.notes.append("grasp descent blocked")
         self.set_fingers(0.0)
         t = self._target
         self.move(np.r_[t[:2], t[2] + c.lift, t[3]])
