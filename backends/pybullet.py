@@ -25,13 +25,13 @@ from sgmp_bench.spec import (
     ArticulationSpec,
     BoxSpec,
     CameraSpec,
-    HandSpec,
     SceneSpec,
     quat_to_matrix,
 )
 
 # link indices of the hand multibody (base = -1 is fixed at the world origin)
 _X, _Y, _Z, _YAW, _LEFT, _LEFT_PAD, _RIGHT, _RIGHT_PAD = range(8)
+_NO_LIMIT = 1e6  # N or N m: the PD force of a joint without a limit in HandSpec
 _HAND_JOINTS = (_X, _Y, _Z, _YAW)
 
 
@@ -121,7 +121,6 @@ class PybulletBackend:
         self._group["hand"] = [(self.hand_id, None)]
         self._group["left_pad"] = [(self.hand_id, _LEFT_PAD)]
         self._group["right_pad"] = [(self.hand_id, _RIGHT_PAD)]
-        self._gains = self._motor_gains(scene.hand)
         self._targets = np.r_[scene.hand.home, scene.hand.finger_range]
         self._cams = {c.name: self._camera_matrices(c) for c in scene.cameras}
         self.teleport_hand(np.asarray(scene.hand.home), scene.hand.finger_range)
@@ -351,41 +350,37 @@ class PybulletBackend:
     def timestep(self) -> float:
         return self.scene.physics.timestep
 
-    @staticmethod
-    def _motor_gains(h: HandSpec) -> tuple[tuple[float, float], ...]:
-        """(position, velocity) gains of the xyz, yaw and finger motors. PyBullet's position
-        motors take unitless gains; HandSpec's gains scale them relative to the spec's defaults
-        (so randomised gains act here as on the other engines)."""
-        ref = HandSpec()
-        return (
-            (0.3 * h.kp_xyz / ref.kp_xyz, h.kv_xyz / ref.kv_xyz),
-            (0.3 * h.kp_yaw / ref.kp_yaw, h.kv_yaw / ref.kv_yaw),
-            (0.3 * h.kp_finger / ref.kp_finger, h.kv_finger / ref.kv_finger),
-        )
-
     def _apply_targets(self) -> None:
-        p, h, t, gains = self.p, self.scene.hand, self._targets, self._gains
-        forces = (400.0, 400.0, 400.0, 40.0)
-        for j, v, f in zip(_HAND_JOINTS, t[:4], forces, strict=True):
-            kp, kv = gains[1] if j == _YAW else gains[0]
+        """HandSpec's PD law on every hand joint, as MuJoCo and SAPIEN run it: force =
+        kp (target - q) - kv qdot, clipped to the joint's force limit (none for x, y, z and yaw;
+        finger_force for the fingers). PyBullet's PD_CONTROL takes these gains in SI units
+        (its POSITION_CONTROL motors take unitless gains and no force law)."""
+        p, h, t = self.p, self.scene.hand, self._targets
+        for name, j, v in zip(
+            ("hand_x", "hand_y", "hand_z", "hand_yaw"), _HAND_JOINTS, t[:4], strict=True
+        ):
+            kp, kv, limit = h.drive(name)
             p.setJointMotorControl2(
                 self.hand_id,
                 j,
-                pb.POSITION_CONTROL,
+                pb.PD_CONTROL,
                 targetPosition=float(v),
-                force=f,
+                targetVelocity=0.0,
+                force=_NO_LIMIT if limit is None else limit,
                 positionGain=kp,
                 velocityGain=kv,
             )
-        for j in (_LEFT, _RIGHT):
+        for name, j in (("left_finger", _LEFT), ("right_finger", _RIGHT)):
+            kp, kv, limit = h.drive(name)
             p.setJointMotorControl2(
                 self.hand_id,
                 j,
-                pb.POSITION_CONTROL,
+                pb.PD_CONTROL,
                 targetPosition=float(t[4]),
-                force=h.finger_force,
-                positionGain=gains[2][0],
-                velocityGain=gains[2][1],
+                targetVelocity=0.0,
+                force=_NO_LIMIT if limit is None else limit,
+                positionGain=kp,
+                velocityGain=kv,
             )
 
     def step(self, n: int = 1) -> None:
