@@ -319,6 +319,8 @@ class PybulletBackend:
             p.changeDynamics(bid, link, jointLowerLimit=0.0, jointUpperLimit=h.finger_range)
         for link in range(n):
             p.changeDynamics(bid, link, linearDamping=0.0, angularDamping=0.0)
+            # the default velocity motor would resist the PD forces (PD_CONTROL adds torques)
+            p.setJointMotorControl2(bid, link, pb.VELOCITY_CONTROL, targetVelocity=0.0, force=0.0)
         # the two finger motors push with equal capped forces and nothing else ties them, so a
         # held object could slide along the closing direction (1 cm and more); a gear constraint
         # keeps the fingers symmetric about the TCP, as the other engines' equal drives do
