@@ -58,6 +58,10 @@ def _close_weak(ref) -> None:
         obj.close()
 
 
+CONTACT_TIMECONST_STEPS = 2.0  # contact time constant in physics steps (MuJoCo's minimum)
+CONTACT_SOLIMP = (0.95, 0.99, 0.001, 0.5, 2.0)
+
+
 class MujocoBackend:
     """The Backend protocol on MuJoCo 3.3.x."""
 
@@ -120,6 +124,12 @@ class MujocoBackend:
         # seconds; two no-slip iterations stop it. They cost ~30% of a primitive step, so scenes
         # of boxes only (which rest still without them) go without.
         spec.option.noslip_iterations = 2 if any(o.convex_parts for o in scene.objects) else 0
+        # contacts: MuJoCo's default soft contact (time constant 0.02 s, impedance 0.9-0.95)
+        # let a light object pressed by the hand sink 10-14 mm into a bin floor (capsules,
+        # ellipsoids, L-shapes, under a guarded poke's ~40 N); a time constant of two steps
+        # and impedance 0.95-0.99 keep every object of the set within 3.3 mm (measured)
+        spec.default.geom.solref = [CONTACT_TIMECONST_STEPS * ph.timestep, 1.0]
+        spec.default.geom.solimp = list(CONTACT_SOLIMP)
         spec.stat.extent = 1.0  # so znear/zfar below are in metres
         if scene.cameras:
             spec.visual.map.znear = min(c.near for c in scene.cameras)
@@ -204,10 +214,10 @@ class MujocoBackend:
         hand = spec.worldbody.add_body(name="hand", pos=[0, 0, 0], gravcomp=1.0)
         for jname, axis in zip(_HAND_JOINTS[:3], np.eye(3), strict=True):
             hand.add_joint(
-                name=jname, type=mujoco.mjtJoint.mjJNT_SLIDE, axis=list(axis), damping=5.0
+                name=jname, type=mujoco.mjtJoint.mjJNT_SLIDE, axis=list(axis)
             )
         hand.add_joint(
-            name="hand_yaw", type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, 0, 1], damping=0.5
+            name="hand_yaw", type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, 0, 1]
         )
         palm = h.palm_box()
         _add_box(hand, BoxSpec("palm", palm.size, palm.pos), h.friction, mass=h.mass)
@@ -218,7 +228,6 @@ class MujocoBackend:
                 type=mujoco.mjtJoint.mjJNT_SLIDE,
                 axis=[0, sign, 0],
                 range=[0.0, h.finger_range],
-                damping=2.0,
             )
             for b, nm in ((h.finger_box(), f"{side}_finger_geom"), (h.pad_box(), f"{side}_pad")):
                 pos = (b.pos[0], sign * b.pos[1], b.pos[2])

@@ -31,7 +31,6 @@ from sgmp_bench.spec import (
 
 # link indices of the hand multibody (base = -1 is fixed at the world origin)
 _X, _Y, _Z, _YAW, _LEFT, _LEFT_PAD, _RIGHT, _RIGHT_PAD = range(8)
-_NO_LIMIT = 1e6  # N or N m: the PD force of a joint without a limit in HandSpec
 _HAND_JOINTS = (_X, _Y, _Z, _YAW)
 
 
@@ -122,6 +121,8 @@ class PybulletBackend:
         self._group["left_pad"] = [(self.hand_id, _LEFT_PAD)]
         self._group["right_pad"] = [(self.hand_id, _RIGHT_PAD)]
         self._targets = np.r_[scene.hand.home, scene.hand.finger_range]
+        self._pd_joints = [*_HAND_JOINTS, _LEFT, _RIGHT]
+        self._hand_drives()
         self._cams = {c.name: self._camera_matrices(c) for c in scene.cameras}
         self.teleport_hand(np.asarray(scene.hand.home), scene.hand.finger_range)
 
@@ -319,7 +320,7 @@ class PybulletBackend:
             p.changeDynamics(bid, link, jointLowerLimit=0.0, jointUpperLimit=h.finger_range)
         for link in range(n):
             p.changeDynamics(bid, link, linearDamping=0.0, angularDamping=0.0)
-            # the default velocity motor would resist the PD forces (PD_CONTROL adds torques)
+            # the default velocity motor would resist the PD forces (TORQUE_CONTROL adds them)
             p.setJointMotorControl2(bid, link, pb.VELOCITY_CONTROL, targetVelocity=0.0, force=0.0)
         # the two finger motors push with equal capped forces and nothing else ties them, so a
         # held object could slide along the closing direction (1 cm and more); a gear constraint
@@ -352,47 +353,53 @@ class PybulletBackend:
     def timestep(self) -> float:
         return self.scene.physics.timestep
 
-    def _apply_targets(self) -> None:
-        """HandSpec's PD law on every hand joint, as MuJoCo and SAPIEN run it: force =
-        kp (target - q) - kv qdot, clipped to the joint's force limit (none for x, y, z and yaw;
-        finger_force for the fingers). PyBullet's PD_CONTROL takes these gains in SI units
-        (its POSITION_CONTROL motors take unitless gains and no force law)."""
-        p, h, t = self.p, self.scene.hand, self._targets
-        for name, j, v in zip(
-            ("hand_x", "hand_y", "hand_z", "hand_yaw"), _HAND_JOINTS, t[:4], strict=True
-        ):
-            kp, kv, limit = h.drive(name)
-            p.setJointMotorControl2(
-                self.hand_id,
-                j,
-                pb.PD_CONTROL,
-                targetPosition=float(v),
-                targetVelocity=0.0,
-                force=_NO_LIMIT if limit is None else limit,
-                positionGain=kp,
-                velocityGain=kv,
-            )
-        for name, j in (("left_finger", _LEFT), ("right_finger", _RIGHT)):
-            kp, kv, limit = h.drive(name)
-            p.setJointMotorControl2(
-                self.hand_id,
-                j,
-                pb.PD_CONTROL,
-                targetPosition=float(t[4]),
-                targetVelocity=0.0,
-                force=_NO_LIMIT if limit is None else limit,
-                positionGain=kp,
-                velocityGain=kv,
-            )
+    def _hand_drives(self) -> None:
+        """HandSpec's drives of the six hand joints (x, y, z, yaw, left, right finger) as arrays
+        for `_pd_forces`, and each joint's effective inertia: the diagonal of the hand's joint-
+        space mass matrix at home (constant for the slides; the yaw's changes by under 1% with
+        the finger opening), and the weight the z slide carries (for gravity compensation,
+        which MuJoCo's gravcomp and SAPIEN's gravity-free hand links give too)."""
+        h = self.scene.hand
+        names = ("hand_x", "hand_y", "hand_z", "hand_yaw", "left_finger", "right_finger")
+        drives = [h.drive(n) for n in names]
+        self._kp = np.array([d[0] for d in drives])
+        self._kv = np.array([d[1] for d in drives])
+        self._limit = np.array([np.inf if d[2] is None else d[2] for d in drives])
+        q0 = [*h.home, h.finger_range, h.finger_range]
+        m = np.asarray(self.p.calculateMassMatrix(self.hand_id, [float(v) for v in q0]))
+        self._inertia = np.diag(m).copy()
+        g = -float(self.scene.physics.gravity[2])
+        self._gravity_ff = np.zeros(6)
+        self._gravity_ff[2] = self._inertia[2] * g  # everything the z slide moves
+
+    def _pd_forces(self) -> np.ndarray:
+        """The joint forces of HandSpec's PD law, kp (target - q) - kv qdot, integrated
+        implicitly over the coming step (as MuJoCo's implicit integrator and PhysX's drives
+        do): with the joint's inertia m the force that brings the velocity to
+        v' = (m qdot / dt + kp (target - q)) / (m / dt + kv + kp dt), clipped to the joint's
+        force limit. An explicit PD force is unstable at these gains and the 4 ms step (the yaw's
+        kv / m ~ 3200 1/s); PyBullet's POSITION_CONTROL motors take unitless gains, not a
+        force law."""
+        states = self.p.getJointStates(self.hand_id, self._pd_joints)
+        q = np.array([s[0] for s in states])
+        qd = np.array([s[1] for s in states])
+        t = self._targets
+        target = np.r_[t[:4], t[4], t[4]]
+        dt, m = self.timestep, self._inertia
+        v_next = (m * qd / dt + self._kp * (target - q)) / (m / dt + self._kv + self._kp * dt)
+        force = np.clip(m * (v_next - qd) / dt, -self._limit, self._limit)
+        return force + self._gravity_ff
 
     def step(self, n: int = 1) -> None:
-        step = self.p.stepSimulation
+        p, bid, joints = self.p, self.hand_id, self._pd_joints
         for _ in range(int(n)):
-            step()
+            p.setJointMotorControlArray(
+                bid, joints, pb.TORQUE_CONTROL, forces=self._pd_forces().tolist()
+            )
+            p.stepSimulation()
 
     def set_hand_target(self, pose: np.ndarray, width: float) -> None:
         self._targets = np.r_[np.asarray(pose, float), float(width)]
-        self._apply_targets()
 
     def hand_state(self) -> tuple[np.ndarray, float]:
         states = self.p.getJointStates(self.hand_id, [*_HAND_JOINTS, _LEFT, _RIGHT])
@@ -472,7 +479,6 @@ class PybulletBackend:
     def restore_state(self, state) -> None:
         self.p.restoreState(stateId=state.state_id)
         self._targets = state.targets.copy()
-        self._apply_targets()
 
     def close(self) -> None:
         if self.p.isConnected():

@@ -95,7 +95,8 @@ class MotionConfig:
     # guarded approaches (grasp descent, poke): stop where the hand, touching the object, falls
     # behind its moving target by this much more than when the touch began (it is blocked:
     # pressing on would push the object into the table)
-    guard_lag: float = 0.01
+    guard_lag: float = 0.004  # (16 N of the xyz servo: kp_xyz 4000 N/m)
+    guard_speed: float = 0.4  # m/s of the target on guarded approaches (grasp descent, poke)
     gripper_time: float = 0.24  # for the fingers to close or open
     workspace_lo: tuple[float, float, float] = (-0.35, -0.35, 0.0)
     workspace_hi: tuple[float, float, float] = (0.35, 0.35, 0.6)
@@ -290,9 +291,10 @@ class PrimitiveExecutor:
             speed=c.travel_speed,
         )
         self.move(np.r_[pre, yaw])
-        if not self.move(np.r_[loc, yaw], settle=False, guard=obj):
+        if not self.move(np.r_[loc, yaw], settle=False, guard=obj, speed=c.guard_speed):
             res.notes.append("poke blocked on the way in")
-        if not self.move(np.r_[np.asarray(loc) + c.poke_delta_scale * p[:3], yaw], guard=obj):
+        end = np.r_[np.asarray(loc) + c.poke_delta_scale * p[:3], yaw]
+        if not self.move(end, guard=obj, speed=c.guard_speed):
             res.notes.append("poke blocked")
         self.go_home(width=self.hand.finger_range)
 
@@ -306,7 +308,8 @@ class PrimitiveExecutor:
             width=self.hand.finger_range,
             speed=c.travel_speed,
         )
-        if not self.move(np.r_[loc[:2], loc[2] - c.grasp_depth, yaw], guard=obj):
+        descent = np.r_[loc[:2], loc[2] - c.grasp_depth, yaw]
+        if not self.move(descent, guard=obj, speed=c.guard_speed):
             res.notes.append("grasp descent blocked")
         self.set_fingers(0.0)
         t = self._target

@@ -21,14 +21,11 @@ ALL = [n for s in SPLITS for n in split_objects(s)]
 MAX_TIME = 4.0
 DROPS = 2
 
-MUJOCO_WALL = (
-    "MuJoCo 3.3.7 (libccd, multi-point CCD): bowl_01's second drop lands against the bin wall and "
-    "its 8 mm base hull stays 5.8 mm inside the floor box, with contact depths of several cm "
-    "reported for the wall and floor (the native collider does the same for thin wedges, worse)"
-)
 # Known engine defects, observed on this test's drops (deterministic per machine). strict: a fix
-# shows up as a failure (XPASS), so the entry is removed, not forgotten.
-KNOWN: dict[tuple[str, str], str] = {("mujoco", "bowl_01"): MUJOCO_WALL}
+# shows up as a failure (XPASS), so the entry is removed, not forgotten. The last one (MuJoCo:
+# bowl_01's thin base hull left 5.8 mm inside the bin floor) went with MuJoCo's stiffer contacts
+# (backends/mujoco.py, CONTACT_SOLIMP).
+KNOWN: dict[tuple[str, str], str] = {}
 
 
 @pytest.mark.parametrize("name", ALL)

@@ -1,13 +1,17 @@
 """An object left inside the static world is a simulation fault with its reason, never a silent
-invalid episode (issue 12: PyBullet let meshes sink 31-47 mm into the table unnoticed)."""
+invalid episode (issue 12: PyBullet let meshes sink 31-47 mm into the table unnoticed); and the
+hand's approaches do not press objects into it in the first place."""
 
 import numpy as np
 import pytest
 
 from sgmp_bench import penetration
 from sgmp_bench.env import SgmpEnv
-from sgmp_bench.objects import get_object
+from sgmp_bench.objects import SPLITS, get_object, split_objects
+from sgmp_bench.primitives import PRIMITIVE_NAMES, PrimitiveExecutor
 from sgmp_bench.spec import SceneSpec, yaw_quat
+from sgmp_bench.tasks.base import object_pose, settle
+from tests.conftest import BACKENDS, make_backend
 
 CUBE = get_object("cube5")
 UP = np.array([1.0, 0.0, 0.0, 0.0])
@@ -59,3 +63,47 @@ def test_a_sunken_object_ends_the_episode_as_a_simulation_fault(z, message):
         assert info["sim_error"] is None
     finally:
         env.close()
+
+
+ALL = [n for s in SPLITS for n in split_objects(s)]
+GRASP, POKE = PRIMITIVE_NAMES.index("grasp"), PRIMITIVE_NAMES.index("poke")
+
+
+@pytest.mark.cost(5)
+@pytest.mark.parametrize("backend_name", BACKENDS)
+def test_guarded_approaches_press_no_object_into_the_floor(backend_name):
+    """Every object of the set, resting upright on a bin floor: a top grasp centred on its
+    highest point (the fingers land on it) and a poke straight down into it (commanded 10 cm
+    deep) leave it at most 5 mm inside the floor at every servo update. Measured before the
+    guarded approaches and MuJoCo's stiffer contacts: up to 14 mm on MuJoCo (capsules pressed
+    by a poke), 47 mm on PyBullet (a bottle); now at most 3.3 mm on any engine."""
+    worst = {}
+    for name in ALL:
+        obj = get_object(name)
+        scene = SceneSpec(objects=(obj,), cameras=())
+        b = make_backend(backend_name, scene)
+        try:
+            ex = PrimitiveExecutor(b, scene)
+            boxes, local = scene.static_boxes(), obj.local_vertices()
+            bin0 = scene.bins[0]
+            reach = float(np.linalg.norm(local, axis=1).max())
+            for k, params in ((GRASP, [0.0, 1.0, 0, 0, 0]), (POKE, [0, 0, -1.0, 0, 1.0])):
+                ex.reset()
+                start = np.r_[bin0.center_xy, bin0.floor_z + reach + 0.01]
+                b.set_object_pose(obj.name, start, np.array([1.0, 0, 0, 0]))
+                settle(b, obj.name)
+                pose = object_pose(b, obj.name)
+                top = np.r_[pose.pos[:2], pose.apply(local)[:, 2].max()]
+                depth = [0.0]
+
+                def record(depth=depth, obj=obj, b=b, boxes=boxes):
+                    pos, quat = b.get_object_pose(obj.name)
+                    depth.append(penetration.penetration(obj, pos, quat, boxes)[0])
+
+                ex.frame_hook = record
+                ex.execute(k, np.array(params), obj, top, np.array([0.0, 0.0, 1.0]))
+                worst[(name, PRIMITIVE_NAMES[k])] = max(depth)
+        finally:
+            b.close()
+    deep = {key: round(d * 1000, 1) for key, d in worst.items() if d > 0.005}
+    assert not deep, f"{backend_name}: pressed into the floor (mm): {deep}"
