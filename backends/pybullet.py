@@ -10,6 +10,7 @@ pad on each finger (a link of its own, so contacts name the pad).
 from __future__ import annotations
 
 import contextlib
+import math
 import os
 import sys
 import weakref
@@ -354,25 +355,25 @@ class PybulletBackend:
         return self.scene.physics.timestep
 
     def _hand_drives(self) -> None:
-        """HandSpec's drives of the six hand joints (x, y, z, yaw, left, right finger) as arrays
-        for `_pd_forces`, and each joint's effective inertia: the diagonal of the hand's joint-
-        space mass matrix at home (constant for the slides; the yaw's changes by under 1% with
-        the finger opening), and the weight the z slide carries (for gravity compensation,
-        which MuJoCo's gravcomp and SAPIEN's gravity-free hand links give too)."""
+        """Per hand joint (x, y, z, yaw, left, right finger), for `_pd_forces`: its effective
+        inertia (the diagonal of the hand's joint-space mass matrix at home: constant for the
+        slides, the yaw's changes by under 1% with the finger opening), HandSpec's stiffness,
+        damping and force limit, and a feed-forward force: on the z slide the weight it
+        carries (gravity compensation, which MuJoCo's gravcomp and SAPIEN's gravity-free hand
+        links give too)."""
         h = self.scene.hand
         names = ("hand_x", "hand_y", "hand_z", "hand_yaw", "left_finger", "right_finger")
-        drives = [h.drive(n) for n in names]
-        self._kp = np.array([d[0] for d in drives])
-        self._kv = np.array([d[1] for d in drives])
-        self._limit = np.array([np.inf if d[2] is None else d[2] for d in drives])
-        q0 = [*h.home, h.finger_range, h.finger_range]
-        m = np.asarray(self.p.calculateMassMatrix(self.hand_id, [float(v) for v in q0]))
-        self._inertia = np.diag(m).copy()
-        g = -float(self.scene.physics.gravity[2])
-        self._gravity_ff = np.zeros(6)
-        self._gravity_ff[2] = self._inertia[2] * g  # everything the z slide moves
+        q0 = [float(v) for v in (*h.home, h.finger_range, h.finger_range)]
+        inertia = np.diag(np.asarray(self.p.calculateMassMatrix(self.hand_id, q0)))
+        weight = float(inertia[2]) * -float(self.scene.physics.gravity[2])
+        self._pd = []
+        for j, name in enumerate(names):
+            kp, kv, limit = h.drive(name)
+            ff = weight if j == 2 else 0.0
+            lim = math.inf if limit is None else float(limit)
+            self._pd.append((float(inertia[j]), float(kp), float(kv), lim, ff))
 
-    def _pd_forces(self) -> np.ndarray:
+    def _pd_forces(self) -> list[float]:
         """The joint forces of HandSpec's PD law, kp (target - q) - kv qdot, integrated
         implicitly over the coming step (as MuJoCo's implicit integrator and PhysX's drives
         do): with the joint's inertia m the force that brings the velocity to
@@ -380,22 +381,25 @@ class PybulletBackend:
         force limit. An explicit PD force is unstable at these gains and the 4 ms step (the yaw's
         kv / m ~ 3200 1/s); PyBullet's POSITION_CONTROL motors take unitless gains, not a
         force law."""
-        states = self.p.getJointStates(self.hand_id, self._pd_joints)
-        q = np.array([s[0] for s in states])
-        qd = np.array([s[1] for s in states])
         t = self._targets
-        target = np.r_[t[:4], t[4], t[4]]
-        dt, m = self.timestep, self._inertia
-        v_next = (m * qd / dt + self._kp * (target - q)) / (m / dt + self._kv + self._kp * dt)
-        force = np.clip(m * (v_next - qd) / dt, -self._limit, self._limit)
-        return force + self._gravity_ff
+        dt = self.timestep
+        out = []
+        # six joints in plain floats: half the time of numpy at this size (it runs every step)
+        for (q, qd, *_), target, (m, kp, kv, lim, ff) in zip(
+            self.p.getJointStates(self.hand_id, self._pd_joints),
+            (t[0], t[1], t[2], t[3], t[4], t[4]),
+            self._pd,
+            strict=True,
+        ):
+            v_next = (m * qd / dt + kp * (target - q)) / (m / dt + kv + kp * dt)
+            f = m * (v_next - qd) / dt
+            out.append(min(max(f, -lim), lim) + ff)
+        return out
 
     def step(self, n: int = 1) -> None:
         p, bid, joints = self.p, self.hand_id, self._pd_joints
         for _ in range(int(n)):
-            p.setJointMotorControlArray(
-                bid, joints, pb.TORQUE_CONTROL, forces=self._pd_forces().tolist()
-            )
+            p.setJointMotorControlArray(bid, joints, pb.TORQUE_CONTROL, forces=self._pd_forces())
             p.stepSimulation()
 
     def set_hand_target(self, pose: np.ndarray, width: float) -> None:
