@@ -58,7 +58,15 @@ def _close_weak(ref) -> None:
         obj.close()
 
 
-CONTACT_TIMECONST_STEPS = 2.0  # contact time constant in physics steps (MuJoCo's minimum)
+# Contact softness (solref time constant, solimp impedance). MuJoCo's defaults (0.02 s, 0.9-0.95)
+# let light objects pressed by the hand sink 10-17 mm into a bin floor (capsules, rings,
+# ellipsoids; measured under the guarded approaches) and bowl_01's thin base stay 5.8 mm inside
+# it after a drop. Impedance 0.95-0.99 everywhere and 0.016 s on the table and bins keep every
+# object of the set within 5 mm when pressed (worst 4.4 mm) and every drop within 5 mm; 0.008 s
+# (two steps, MuJoCo's minimum) sank them less but flung cubes out of the world in DoubleBin
+# episodes (5 of 40 scripted), and a stiffer time constant on every geom did too.
+CONTACT_TIMECONST = 0.02  # s: objects and the hand (MuJoCo's default)
+STATIC_CONTACT_TIMECONST = 0.016  # s: the table and the bins
 CONTACT_SOLIMP = (0.95, 0.99, 0.001, 0.5, 2.0)
 
 
@@ -124,11 +132,8 @@ class MujocoBackend:
         # seconds; two no-slip iterations stop it. They cost ~30% of a primitive step, so scenes
         # of boxes only (which rest still without them) go without.
         spec.option.noslip_iterations = 2 if any(o.convex_parts for o in scene.objects) else 0
-        # contacts: MuJoCo's default soft contact (time constant 0.02 s, impedance 0.9-0.95)
-        # let a light object pressed by the hand sink 10-14 mm into a bin floor (capsules,
-        # ellipsoids, L-shapes, under a guarded poke's ~40 N); a time constant of two steps
-        # and impedance 0.95-0.99 keep every object of the set within 3.3 mm (measured)
-        spec.default.geom.solref = [CONTACT_TIMECONST_STEPS * ph.timestep, 1.0]
+        # contact softness: see CONTACT_TIMECONST
+        spec.default.geom.solref = [CONTACT_TIMECONST, 1.0]
         spec.default.geom.solimp = list(CONTACT_SOLIMP)
         spec.stat.extent = 1.0  # so znear/zfar below are in metres
         if scene.cameras:
@@ -137,8 +142,11 @@ class MujocoBackend:
             spec.visual.global_.offwidth = max(c.width for c in scene.cameras)
             spec.visual.global_.offheight = max(c.height for c in scene.cameras)
         world = spec.worldbody
+        # the table and bins: a stiffer contact time constant, which their solmix makes the one
+        # of every contact with them (friction is still the larger of the two geoms')
+        stiff = {"solref": [STATIC_CONTACT_TIMECONST, 1.0], "solmix": 1000.0}
         for box in scene.static_boxes():
-            _add_box(world, box, ph.table_friction, margin=ph.contact_margin)
+            _add_box(world, box, ph.table_friction, margin=ph.contact_margin, **stiff)
         self._add_hand(spec, scene)
         for o in scene.objects:
             body = world.add_body(name=o.name, pos=[0.0, 0.0, 0.5])

@@ -92,10 +92,13 @@ class MotionConfig:
     settle_speed: float = 0.01  # m/s
     settle_yaw_speed: float = 0.05  # rad/s
     settle_max_time: float = 0.3
-    # guarded approaches (grasp descent, poke): stop where the hand, touching the object, falls
-    # behind its moving target by this much more than when the touch began (it is blocked:
-    # pressing on would push the object into the table)
+    # guarded approaches (grasp descent, poke): a segment heading into the table (its direction
+    # at least 30 deg below horizontal) stops where the hand, touching the object, falls behind
+    # its moving target by guard_lag more than when the touch began (it is blocked: pressing on
+    # would push the object into the table). Sideways pushes are not guarded: an object that
+    # resists them (a door on its hinge, a cube being accelerated) is what a poke is for.
     guard_lag: float = 0.004  # (16 N of the xyz servo: kp_xyz 4000 N/m)
+    guard_below: float = -0.5  # z of the unit direction at or below which a segment is guarded
     guard_speed: float = 0.4  # m/s of the target on guarded approaches (grasp descent, poke)
     gripper_time: float = 0.24  # for the fingers to close or open
     workspace_lo: tuple[float, float, float] = (-0.35, -0.35, 0.0)
@@ -177,6 +180,8 @@ class PrimitiveExecutor:
         )
         direction = goal[:3] - start[:3]
         direction = direction / max(float(np.linalg.norm(direction)), 1e-9)
+        if direction[2] > self.cfg.guard_below:
+            guard = None  # not heading into the table
         n = int(math.ceil(duration / dt))
         completed, lag0 = True, None
         for i in range(1, n + 1):

@@ -76,7 +76,7 @@ def test_guarded_approaches_press_no_object_into_the_floor(backend_name):
     highest point (the fingers land on it) and a poke straight down into it (commanded 10 cm
     deep) leave it at most 5 mm inside the floor at every servo update. Measured before the
     guarded approaches and MuJoCo's stiffer contacts: up to 14 mm on MuJoCo (capsules pressed
-    by a poke), 47 mm on PyBullet (a bottle); now at most 3.3 mm on any engine."""
+    by a poke), 47 mm on PyBullet (a bottle); now at most 4.4 mm (MuJoCo, ring_03)."""
     worst = {}
     for name in ALL:
         obj = get_object(name)
