@@ -58,6 +58,18 @@ def _close_weak(ref) -> None:
         obj.close()
 
 
+# Contact softness (solref time constant, solimp impedance). MuJoCo's defaults (0.02 s, 0.9-0.95)
+# let light objects pressed by the hand sink 10-17 mm into a bin floor (capsules, rings,
+# ellipsoids; measured under the guarded approaches) and bowl_01's thin base stay 5.8 mm inside
+# it after a drop. Impedance 0.95-0.99 everywhere and 0.016 s on the table and bins keep every
+# object of the set within 5 mm when pressed (worst 4.4 mm) and every drop within 5 mm; 0.008 s
+# (two steps, MuJoCo's minimum) sank them less but flung cubes out of the world in DoubleBin
+# episodes (5 of 40 scripted), and a stiffer time constant on every geom did too.
+CONTACT_TIMECONST = 0.02  # s: objects and the hand (MuJoCo's default)
+STATIC_CONTACT_TIMECONST = 0.016  # s: the table and the bins
+CONTACT_SOLIMP = (0.95, 0.99, 0.001, 0.5, 2.0)
+
+
 class MujocoBackend:
     """The Backend protocol on MuJoCo 3.3.x."""
 
@@ -120,6 +132,9 @@ class MujocoBackend:
         # seconds; two no-slip iterations stop it. They cost ~30% of a primitive step, so scenes
         # of boxes only (which rest still without them) go without.
         spec.option.noslip_iterations = 2 if any(o.convex_parts for o in scene.objects) else 0
+        # contact softness: see CONTACT_TIMECONST
+        spec.default.geom.solref = [CONTACT_TIMECONST, 1.0]
+        spec.default.geom.solimp = list(CONTACT_SOLIMP)
         spec.stat.extent = 1.0  # so znear/zfar below are in metres
         if scene.cameras:
             spec.visual.map.znear = min(c.near for c in scene.cameras)
@@ -127,8 +142,11 @@ class MujocoBackend:
             spec.visual.global_.offwidth = max(c.width for c in scene.cameras)
             spec.visual.global_.offheight = max(c.height for c in scene.cameras)
         world = spec.worldbody
+        # the table and bins: a stiffer contact time constant, which their solmix makes the one
+        # of every contact with them (friction is still the larger of the two geoms')
+        stiff = {"solref": [STATIC_CONTACT_TIMECONST, 1.0], "solmix": 1000.0}
         for box in scene.static_boxes():
-            _add_box(world, box, ph.table_friction, margin=ph.contact_margin)
+            _add_box(world, box, ph.table_friction, margin=ph.contact_margin, **stiff)
         self._add_hand(spec, scene)
         for o in scene.objects:
             body = world.add_body(name=o.name, pos=[0.0, 0.0, 0.5])
@@ -204,10 +222,10 @@ class MujocoBackend:
         hand = spec.worldbody.add_body(name="hand", pos=[0, 0, 0], gravcomp=1.0)
         for jname, axis in zip(_HAND_JOINTS[:3], np.eye(3), strict=True):
             hand.add_joint(
-                name=jname, type=mujoco.mjtJoint.mjJNT_SLIDE, axis=list(axis), damping=5.0
+                name=jname, type=mujoco.mjtJoint.mjJNT_SLIDE, axis=list(axis)
             )
         hand.add_joint(
-            name="hand_yaw", type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, 0, 1], damping=0.5
+            name="hand_yaw", type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, 0, 1]
         )
         palm = h.palm_box()
         _add_box(hand, BoxSpec("palm", palm.size, palm.pos), h.friction, mass=h.mass)
@@ -218,7 +236,6 @@ class MujocoBackend:
                 type=mujoco.mjtJoint.mjJNT_SLIDE,
                 axis=[0, sign, 0],
                 range=[0.0, h.finger_range],
-                damping=2.0,
             )
             for b, nm in ((h.finger_box(), f"{side}_finger_geom"), (h.pad_box(), f"{side}_pad")):
                 pos = (b.pos[0], sign * b.pos[1], b.pos[2])

@@ -10,6 +10,7 @@ pad on each finger (a link of its own, so contacts name the pad).
 from __future__ import annotations
 
 import contextlib
+import math
 import os
 import sys
 import weakref
@@ -25,7 +26,6 @@ from sgmp_bench.spec import (
     ArticulationSpec,
     BoxSpec,
     CameraSpec,
-    HandSpec,
     SceneSpec,
     quat_to_matrix,
 )
@@ -121,8 +121,9 @@ class PybulletBackend:
         self._group["hand"] = [(self.hand_id, None)]
         self._group["left_pad"] = [(self.hand_id, _LEFT_PAD)]
         self._group["right_pad"] = [(self.hand_id, _RIGHT_PAD)]
-        self._gains = self._motor_gains(scene.hand)
         self._targets = np.r_[scene.hand.home, scene.hand.finger_range]
+        self._pd_joints = [*_HAND_JOINTS, _LEFT, _RIGHT]
+        self._hand_drives()
         self._cams = {c.name: self._camera_matrices(c) for c in scene.cameras}
         self.teleport_hand(np.asarray(scene.hand.home), scene.hand.finger_range)
 
@@ -320,6 +321,8 @@ class PybulletBackend:
             p.changeDynamics(bid, link, jointLowerLimit=0.0, jointUpperLimit=h.finger_range)
         for link in range(n):
             p.changeDynamics(bid, link, linearDamping=0.0, angularDamping=0.0)
+            # the default velocity motor would resist the PD forces (TORQUE_CONTROL adds them)
+            p.setJointMotorControl2(bid, link, pb.VELOCITY_CONTROL, targetVelocity=0.0, force=0.0)
         # the two finger motors push with equal capped forces and nothing else ties them, so a
         # held object could slide along the closing direction (1 cm and more); a gear constraint
         # keeps the fingers symmetric about the TCP, as the other engines' equal drives do
@@ -351,51 +354,56 @@ class PybulletBackend:
     def timestep(self) -> float:
         return self.scene.physics.timestep
 
-    @staticmethod
-    def _motor_gains(h: HandSpec) -> tuple[tuple[float, float], ...]:
-        """(position, velocity) gains of the xyz, yaw and finger motors. PyBullet's position
-        motors take unitless gains; HandSpec's gains scale them relative to the spec's defaults
-        (so randomised gains act here as on the other engines)."""
-        ref = HandSpec()
-        return (
-            (0.3 * h.kp_xyz / ref.kp_xyz, h.kv_xyz / ref.kv_xyz),
-            (0.3 * h.kp_yaw / ref.kp_yaw, h.kv_yaw / ref.kv_yaw),
-            (0.3 * h.kp_finger / ref.kp_finger, h.kv_finger / ref.kv_finger),
-        )
+    def _hand_drives(self) -> None:
+        """Per hand joint (x, y, z, yaw, left, right finger), for `_pd_forces`: its effective
+        inertia (the diagonal of the hand's joint-space mass matrix at home: constant for the
+        slides, the yaw's changes by under 1% with the finger opening), HandSpec's stiffness,
+        damping and force limit, and a feed-forward force: on the z slide the weight it
+        carries (gravity compensation, which MuJoCo's gravcomp and SAPIEN's gravity-free hand
+        links give too)."""
+        h = self.scene.hand
+        names = ("hand_x", "hand_y", "hand_z", "hand_yaw", "left_finger", "right_finger")
+        q0 = [float(v) for v in (*h.home, h.finger_range, h.finger_range)]
+        inertia = np.diag(np.asarray(self.p.calculateMassMatrix(self.hand_id, q0)))
+        weight = float(inertia[2]) * -float(self.scene.physics.gravity[2])
+        self._pd = []
+        for j, name in enumerate(names):
+            kp, kv, limit = h.drive(name)
+            ff = weight if j == 2 else 0.0
+            lim = math.inf if limit is None else float(limit)
+            self._pd.append((float(inertia[j]), float(kp), float(kv), lim, ff))
 
-    def _apply_targets(self) -> None:
-        p, h, t, gains = self.p, self.scene.hand, self._targets, self._gains
-        forces = (400.0, 400.0, 400.0, 40.0)
-        for j, v, f in zip(_HAND_JOINTS, t[:4], forces, strict=True):
-            kp, kv = gains[1] if j == _YAW else gains[0]
-            p.setJointMotorControl2(
-                self.hand_id,
-                j,
-                pb.POSITION_CONTROL,
-                targetPosition=float(v),
-                force=f,
-                positionGain=kp,
-                velocityGain=kv,
-            )
-        for j in (_LEFT, _RIGHT):
-            p.setJointMotorControl2(
-                self.hand_id,
-                j,
-                pb.POSITION_CONTROL,
-                targetPosition=float(t[4]),
-                force=h.finger_force,
-                positionGain=gains[2][0],
-                velocityGain=gains[2][1],
-            )
+    def _pd_forces(self) -> list[float]:
+        """The joint forces of HandSpec's PD law, kp (target - q) - kv qdot, integrated
+        implicitly over the coming step (as MuJoCo's implicit integrator and PhysX's drives
+        do): with the joint's inertia m the force that brings the velocity to
+        v' = (m qdot / dt + kp (target - q)) / (m / dt + kv + kp dt), clipped to the joint's
+        force limit. An explicit PD force is unstable at these gains and the 4 ms step (the yaw's
+        kv / m ~ 3200 1/s); PyBullet's POSITION_CONTROL motors take unitless gains, not a
+        force law."""
+        t = self._targets
+        dt = self.timestep
+        out = []
+        # six joints in plain floats: half the time of numpy at this size (it runs every step)
+        for (q, qd, *_), target, (m, kp, kv, lim, ff) in zip(
+            self.p.getJointStates(self.hand_id, self._pd_joints),
+            (t[0], t[1], t[2], t[3], t[4], t[4]),
+            self._pd,
+            strict=True,
+        ):
+            v_next = (m * qd / dt + kp * (target - q)) / (m / dt + kv + kp * dt)
+            f = m * (v_next - qd) / dt
+            out.append(min(max(f, -lim), lim) + ff)
+        return out
 
     def step(self, n: int = 1) -> None:
-        step = self.p.stepSimulation
+        p, bid, joints = self.p, self.hand_id, self._pd_joints
         for _ in range(int(n)):
-            step()
+            p.setJointMotorControlArray(bid, joints, pb.TORQUE_CONTROL, forces=self._pd_forces())
+            p.stepSimulation()
 
     def set_hand_target(self, pose: np.ndarray, width: float) -> None:
         self._targets = np.r_[np.asarray(pose, float), float(width)]
-        self._apply_targets()
 
     def hand_state(self) -> tuple[np.ndarray, float]:
         states = self.p.getJointStates(self.hand_id, [*_HAND_JOINTS, _LEFT, _RIGHT])
@@ -475,7 +483,6 @@ class PybulletBackend:
     def restore_state(self, state) -> None:
         self.p.restoreState(stateId=state.state_id)
         self._targets = state.targets.copy()
-        self._apply_targets()
 
     def close(self) -> None:
         if self.p.isConnected():
