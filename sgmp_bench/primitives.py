@@ -99,7 +99,7 @@ class MotionConfig:
     # resists them (a door on its hinge, a cube being accelerated) is what a poke is for.
     guard_lag: float = 0.004  # (16 N of the xyz servo: kp_xyz 4000 N/m)
     guard_below: float = -0.5  # z of the unit direction at or below which a segment is guarded
-    guard_speed: float = 0.4  # m/s of the target on guarded approaches (grasp descent, poke)
+    guard_speed: float = 0.4  # m/s of the target on guarded segments
     gripper_time: float = 0.24  # for the fingers to close or open
     workspace_lo: tuple[float, float, float] = (-0.35, -0.35, 0.0)
     workspace_hi: tuple[float, float, float] = (0.35, 0.35, 0.6)
@@ -167,21 +167,24 @@ class PrimitiveExecutor:
     ) -> bool:
         """Drive the TCP to `pose` (x, y, z, yaw; yaw is a joint angle, not wrapped) in a straight
         line at `speed` (default: the configured speed near objects); fingers go to `width` at
-        the same time. With `guard` (an object), stop early where the hand touches it and is
-        blocked (`MotionConfig.guard_lag`), holding where it is. Returns False when stopped so."""
+        the same time. With `guard` (an object) a segment heading into the table is guarded: it
+        runs at guard_speed and stops early where the hand touches the object and is blocked
+        (`MotionConfig.guard_lag`), holding where it is. Returns False when stopped so."""
         goal = self._clamp(np.asarray(pose, dtype=float))
         start, w0 = self._target.copy(), self._width
         w1 = self._width if width is None else float(width)
+        direction = goal[:3] - start[:3]
+        direction = direction / max(float(np.linalg.norm(direction)), 1e-9)
+        if direction[2] > self.cfg.guard_below:
+            guard = None  # not heading into the table: not guarded
+        elif guard is not None:
+            speed = self.cfg.guard_speed
         dt = self.backend.timestep * self._control_steps
         duration = max(
             np.linalg.norm(goal[:3] - start[:3]) / (speed or self.cfg.speed),
             abs(goal[3] - start[3]) / self.cfg.yaw_speed,
             dt,
         )
-        direction = goal[:3] - start[:3]
-        direction = direction / max(float(np.linalg.norm(direction)), 1e-9)
-        if direction[2] > self.cfg.guard_below:
-            guard = None  # not heading into the table
         n = int(math.ceil(duration / dt))
         completed, lag0 = True, None
         for i in range(1, n + 1):
@@ -296,10 +299,10 @@ class PrimitiveExecutor:
             speed=c.travel_speed,
         )
         self.move(np.r_[pre, yaw])
-        if not self.move(np.r_[loc, yaw], settle=False, guard=obj, speed=c.guard_speed):
+        if not self.move(np.r_[loc, yaw], settle=False, guard=obj):
             res.notes.append("poke blocked on the way in")
         end = np.r_[np.asarray(loc) + c.poke_delta_scale * p[:3], yaw]
-        if not self.move(end, guard=obj, speed=c.guard_speed):
+        if not self.move(end, guard=obj):
             res.notes.append("poke blocked")
         self.go_home(width=self.hand.finger_range)
 
@@ -314,7 +317,7 @@ class PrimitiveExecutor:
             speed=c.travel_speed,
         )
         descent = np.r_[loc[:2], loc[2] - c.grasp_depth, yaw]
-        if not self.move(descent, guard=obj, speed=c.guard_speed):
+        if not self.move(descent, guard=obj):
             res.notes.append("grasp descent blocked")
         self.set_fingers(0.0)
         t = self._target
