@@ -22,13 +22,13 @@ episodes: 50
 seed: 0
 train:
   backend: mujoco
-  steps: 7000
+  steps: 12000
   random_steps: 1000
-  updates_per_step: 1.0
+  updates_per_step: 0.5
   buffer_size: 100000
-  eval_every: 1000
+  eval_every: 2000
   eval_episodes: 20
-  checkpoint_every: 1000
+  checkpoint_every: 2000
   seeds:
   - 0
   - 1
