@@ -406,7 +406,7 @@ class PybulletBackend:
         self._targets = np.r_[np.asarray(pose, float), float(width)]
 
     def hand_state(self) -> tuple[np.ndarray, float]:
-        states = self.p.getJointStates(self.hand_id, [*_HAND_JOINTS, _LEFT, _RIGHT])
+        states = self.p.getJointStates(self.hand_id, self._pd_joints)
         q = np.array([s[0] for s in states])
         return q[:4], float(0.5 * (q[4] + q[5]))
 
