@@ -31,6 +31,7 @@ from sgmp_bench.spec import (  # noqa: E402
     CameraSpec,
     SceneSpec,
     matrix_to_quat,
+    quat_to_matrix,
 )
 
 _HAND_JOINTS = ("hand_x", "hand_y", "hand_z", "hand_yaw")
@@ -321,6 +322,14 @@ class MujocoBackend:
         a = self._obj_q[name]
         q = self.data.qpos
         return q[a : a + 3].copy(), q[a + 3 : a + 7].copy()
+
+    def get_object_velocity(self, name: str) -> tuple[np.ndarray, np.ndarray]:
+        # a free joint's velocity: the body origin's linear velocity (world), angular (body)
+        d = self._obj_d[name]
+        v = self.data.qvel[d : d + 6]
+        a = self._obj_q[name]
+        rot = quat_to_matrix(self.data.qpos[a + 3 : a + 7])
+        return v[:3].copy(), rot @ v[3:]
 
     def joint_position(self, link: str) -> float:
         return float(self.data.qpos[self.model.jnt_qposadr[self._link_joint[link]]])

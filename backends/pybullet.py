@@ -425,6 +425,14 @@ class PybulletBackend:
         q = _wxyz(orn)
         return np.array(pos) - quat_to_matrix(q) @ self._com[name], q
 
+    def get_object_velocity(self, name: str) -> tuple[np.ndarray, np.ndarray]:
+        # PyBullet's base frame is the centre of mass: carry its velocity to the object origin
+        lin, ang = self.p.getBaseVelocity(self._objects[name])
+        _, orn = self.p.getBasePositionAndOrientation(self._objects[name])
+        w = np.array(ang)
+        origin = -(quat_to_matrix(_wxyz(orn)) @ self._com[name])
+        return np.array(lin) + np.cross(w, origin), w
+
     def joint_position(self, link: str) -> float:
         return float(self.p.getJointState(*self._links[link])[0])
 

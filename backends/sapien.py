@@ -350,6 +350,14 @@ class SapienBackend:
         p = ent.pose
         return np.asarray(p.p, float), np.asarray(p.q, float)
 
+    def get_object_velocity(self, name: str) -> tuple[np.ndarray, np.ndarray]:
+        # PhysX reports the centre of mass's velocity: carry it to the entity's origin
+        body = self._objects[name]
+        w = np.asarray(body.get_angular_velocity(), float)
+        com = body.entity.pose * body.get_cmass_local_pose()
+        origin = np.asarray(body.entity.pose.p, float) - np.asarray(com.p, float)
+        return np.asarray(body.get_linear_velocity(), float) + np.cross(w, origin), w
+
     def joint_position(self, link: str) -> float:
         a, i = self._arts[link]
         return float(a.get_qpos()[i])

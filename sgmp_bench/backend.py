@@ -55,6 +55,11 @@ class Backend(Protocol):
         of an articulation link's frame (an articulation's name means its first link)."""
         ...
 
+    def get_object_velocity(self, name: str) -> tuple[np.ndarray, np.ndarray]:
+        """World-frame linear velocity (3,) of a free object's frame origin (m/s) and its
+        angular velocity (3,) (rad/s)."""
+        ...
+
     def joint_position(self, link: str) -> float:
         """Angle (radians) of the joint that moves articulation link `link`."""
         ...

@@ -124,6 +124,10 @@ class FakeBackend:
         if self._state["held"] == name:
             self._state["held"], self._state["grip"] = None, None
 
+    def get_object_velocity(self, name: str) -> tuple[np.ndarray, np.ndarray]:
+        self.get_object_pose(name)  # the name check
+        return np.zeros(3), np.zeros(3)  # kinematic: everything is at rest after each call
+
     def joint_position(self, link: str) -> float:
         raise NotImplementedError("the fake engine has no articulations")
 

@@ -9,7 +9,8 @@ Goal pose (goal flow): the red cube resting centred on the green cube where that
 red cube's current orientation.
 Success: the red cube rests on the green one -- horizontal offset of the centres at most
 `xy_tolerance` (ManiSkill2's: half the cube's face diagonal + 5 mm, 0.033 m for 4 cm cubes),
-height difference within `z_tolerance` (5 mm) of one cube edge -- and is not grasped.
+height difference within `z_tolerance` (5 mm) of one cube edge -- is static (ManiSkill's
+thresholds: under `static_speed` 1 cm/s and `static_spin` 0.5 rad/s) and is not grasped.
 Reward: ManiSkill2's staged dense reward, shifted by its maximum (15), so it is non-positive and
 0 at success. On top but still grasped: 10 + 2 * finger opening / full opening. Otherwise:
 reach 1 - tanh(3 |tcp - red|), and while grasped + 1 + 2 (1 - tanh(5 |red - goal|)) - 3 * height
@@ -68,6 +69,8 @@ class StackCubeConfig(TaskConfig):
     # 0: ManiSkill2's tolerance for the cube size (half the face diagonal + 5 mm)
     xy_tolerance: float = option(0.0, 0.0, doc="success: red's horizontal offset from green")
     z_tolerance: float = positive(0.005, doc="success: |height difference - cube_size|")
+    static_speed: float = positive(0.01, doc="success: red's speed under this (m/s)")
+    static_spin: float = positive(0.5, doc="success: red's angular speed under this (rad/s)")
     episode_length: int = EPISODE_LENGTH(8)
 
     def __post_init__(self) -> None:
@@ -142,13 +145,20 @@ class StackCubeTask(TaskBase):
             and abs(d[2] - self.cfg.cube_size) <= self.cfg.z_tolerance
         )
 
+    def static(self, backend: Backend, name: str) -> bool:
+        lin, ang = backend.get_object_velocity(name)
+        return bool(
+            np.linalg.norm(lin) <= self.cfg.static_speed
+            and np.linalg.norm(ang) <= self.cfg.static_spin
+        )
+
     def evaluate(self, backend: Backend, episode: Episode, grasped: bool) -> Outcome:
         red = object_pose(backend, episode.object.name)
         green = object_pose(backend, self.base.name)
         goal = green.pos + np.array([0.0, 0.0, self.cfg.cube_size])
         dist = float(np.linalg.norm(red.pos - goal))
         if self.on_top(red, green):
-            if not grasped:
+            if not grasped and self.static(backend, episode.object.name):
                 return Outcome(0.0, True, 0.0)
             _, width = backend.hand_state()
             r = 10.0 + 2.0 * float(np.clip(width / backend.scene.hand.finger_range, 0.0, 1.0))
