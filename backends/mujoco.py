@@ -126,9 +126,10 @@ class MujocoBackend:
         # stiff position servos on light fingers need implicit damping to stay stable
         spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
         spec.option.enableflags |= mujoco.mjtEnableBit.mjENBL_MULTICCD
-        # MuJoCo 3.3's native convex collider lets thin meshes (wedges) tunnel through a 1 cm
-        # floor box with a single contact; libccd does not
-        spec.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_NATIVECCD
+        # MuJoCo 3.3's native convex collider (the default). libccd, used here before the
+        # stiffer contacts below, flung large meshes out of the bins on landing: 8 of 88 DoubleBin
+        # resets over the object set (mugs, rings, wedges at 2.5 m/s into a wall); the native
+        # one, 0 of 264 (`tests/test_object_physics.py` drops every object on every engine).
         # soft contacts let resting round polyhedra (bottles, ellipsoids) creep and rock for
         # seconds; two no-slip iterations stop it. They cost ~30% of a primitive step, so scenes
         # of boxes only (which rest still without them) go without.

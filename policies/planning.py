@@ -121,21 +121,156 @@ def finger_clearance(view: PrivilegedView, centre: np.ndarray, axis: np.ndarray)
 
 
 def top_grasp(view: PrivilegedView, pts, mask) -> dict:
-    """Grasp the object at the top of its centre (the observed point nearest it), closing along
-    its narrowest horizontal body axis (a box's; any horizontal one for other shapes) or,
-    between equal ones, the one whose fingers stay furthest from walls and other objects."""
+    """Grasp the object from above. A box object (the tasks' cubes, peg, boxes): at the top of
+    its centre (the observed point nearest it), closing along its narrowest horizontal body
+    axis or, between equal ones, the one whose fingers stay furthest from walls and other
+    objects. Any other object (convex parts): the grasp `model_grasp` plans on its shape,
+    falling back to the top of its centre across its narrowest horizontal extent."""
     pose = view.object_pose
     obj_idx = np.flatnonzero(mask)
     top = np.r_[pose.pos[:2], pts[obj_idx, 2].max()]
     r = quat_to_matrix(pose.quat)
-    boxes = view.object.boxes
-    size = np.asarray(boxes[0].size) if boxes else np.ones(3)
+    if view.object.convex_parts:
+        planned = model_grasp(view, pts, mask)
+        if planned is not None:
+            return planned
+        dirs = _closing_dirs(r)
+        widths = np.ptp(_world_vertices(view) @ dirs.T, axis=0)
+        cands = dirs[widths <= widths.min() + 1e-3]
+        close_dir = max(cands, key=lambda d: finger_clearance(view, pose.pos, d))
+        return grasp_at(pts, mask, top, close_dir)
+    size = np.asarray(view.object.boxes[0].size)
     up = int(np.argmax(np.abs(r[2])))  # the body axis closest to world z
     horiz = [a for a in range(3) if a != up]
     narrow = min(size[a] for a in horiz)
     cands = [a for a in horiz if size[a] <= narrow + 1e-6]
     close_axis = max(cands, key=lambda a: finger_clearance(view, pose.pos, r[:, a]))
     return grasp_at(pts, mask, top, r[:, close_axis])
+
+
+N_DIRS = 12  # closing directions tried, over 180 degrees
+
+
+def _closing_dirs(r: np.ndarray) -> np.ndarray:
+    """Horizontal unit directions (K, 3): N_DIRS evenly over 180 degrees and the horizontal
+    projections of the body axes."""
+    a = np.arange(N_DIRS) * np.pi / N_DIRS
+    dirs = [np.stack([np.cos(a), np.sin(a), np.zeros_like(a)], 1)]
+    for k in range(3):
+        h = np.r_[r[:2, k], 0.0]
+        if np.linalg.norm(h) > 0.3:
+            dirs.append((h / np.linalg.norm(h))[None])
+    return np.concatenate(dirs)
+
+
+def _world_vertices(view: PrivilegedView) -> np.ndarray:
+    pose = view.object_pose
+    return view.object.local_vertices() @ quat_to_matrix(pose.quat).T + pose.pos
+
+
+_HULLS: dict[int, list[tuple[np.ndarray, np.ndarray, np.ndarray, float]]] = {}
+
+
+def _part_hulls(obj) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, float]]:
+    """Per convex part (and box) of `obj`, in its frame: hull planes (A, b) with A x + b <= 0
+    inside, the centre and radius of a bounding sphere. Cached per object."""
+    from scipy.spatial import ConvexHull
+
+    key = id(obj)
+    if key not in _HULLS:
+        parts = []
+        corners = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)]) / 2
+        for b in obj.boxes:
+            parts.append(quat_to_matrix(b.quat) @ (corners * b.size).T + np.asarray(b.pos)[:, None])
+        parts = [p.T for p in parts] + [np.asarray(p.vertices, float) for p in obj.convex_parts]
+        out = []
+        for v in parts:
+            eq = ConvexHull(v).equations
+            c = v.mean(0)
+            out.append((eq[:, :3], eq[:, 3], c, float(np.linalg.norm(v - c, axis=1).max())))
+        _HULLS[key] = out
+    return _HULLS[key]
+
+
+def _solid(view: PrivilegedView, x: np.ndarray, tol: float = 1e-3) -> np.ndarray:
+    """Which world points (..., 3) lie inside the object (within `tol` of it)."""
+    pose = view.object_pose
+    r = quat_to_matrix(pose.quat)
+    local = (np.reshape(x, (-1, 3)) - pose.pos) @ r
+    inside = np.zeros(len(local), bool)
+    for a, b, c, rad in _part_hulls(view.object):
+        near = np.flatnonzero(np.linalg.norm(local - c, axis=1) <= rad + tol)
+        if len(near):
+            inside[near] |= np.all(local[near] @ a.T + b <= tol, axis=1)
+    return inside.reshape(np.shape(x)[:-1])
+
+
+def model_grasp(view: PrivilegedView, pts, mask, n_points: int = 32) -> dict | None:
+    """A top grasp planned on the object's shape (its convex parts, in its true pose): over
+    observed object points (the grasp's grounding, up to `n_points` of the highest) and
+    closing directions, keep those where the open fingers descend beside the object, not onto
+    it (the columns they travel through are free down to the pads' lowest point) and where the
+    pads, at the height the grasp takes them to, close on material that fits between them;
+    choose the one whose material is most centred between the pads, then nearest the object's
+    centre. None when no grasp passes (e.g. an object wider than the opening everywhere)."""
+    h, cfg = view.scene.hand, MOTION
+    pose = view.object_pose
+    obj_idx = np.flatnonzero(mask)
+    if len(obj_idx) == 0:
+        return None
+    order = obj_idx[np.argsort(-pts[obj_idx, 2])]
+    cand = order[:: max(1, len(order) // n_points)][:n_points]
+    dirs = _closing_dirs(quat_to_matrix(pose.quat))
+    floor = max((b.floor_z for b in view.scene.bins), default=0.0)
+    min_tcp = floor + h.finger_bottom + cfg.min_tcp_clearance
+    gap = h.finger_range  # each pad's face, open, from the TCP along the closing axis
+    outer = gap + h.pad_size[1] + h.finger_size[1]
+    t_in = np.arange(-gap + 0.002, gap - 0.0019, 0.002)  # between the open pads
+    t_out = np.r_[np.arange(-outer, -gap, 0.003), np.arange(gap + 0.001, outer + 1e-9, 0.003)]
+    lateral = np.array([-0.4, 0.0, 0.4]) * h.pad_size[0]
+    top = float(_world_vertices(view)[:, 2].max())
+    best, best_key = None, None
+    for i in cand:
+        p = pts[i]
+        tcp_z = max(p[2] - cfg.grasp_depth, min_tcp)
+        pad_z = tcp_z + np.array([-0.4, 0.0, 0.4]) * h.pad_size[2]
+        col_z = np.arange(tcp_z - h.finger_bottom + 0.002, top + 0.003, 0.005)
+        for d in dirs:
+            side = np.array([-d[1], d[0], 0.0])
+            # the fingers' columns, from above the object down to the pads' lowest point
+            xy = (
+                p[None, None, None, :2]
+                + t_out[:, None, None, None] * d[:2]
+                + lateral[None, :, None, None] * side[:2]
+            )
+            shape = (len(t_out), len(lateral), len(col_z))
+            cols = np.concatenate(
+                [np.broadcast_to(xy, shape + (2,)), np.broadcast_to(col_z[:, None], shape + (1,))],
+                -1,
+            )
+            if _solid(view, cols).any():
+                continue
+            line = (
+                np.r_[p[:2], 0.0][None, None, None]
+                + t_in[:, None, None, None] * d
+                + lateral[None, :, None, None] * side
+                + np.c_[np.zeros((len(pad_z), 2)), pad_z][None, None]
+            )
+            solid = _solid(view, line).any(axis=(1, 2))
+            if solid.sum() < 3:  # less than ~5 mm of material between the pads
+                continue
+            t_mat = t_in[solid]
+            mid = 0.5 * (t_mat.min() + t_mat.max())
+            clear = finger_clearance(view, np.r_[p[:2], tcp_z], d)
+            if clear < 0.005:
+                continue
+            key = (round(float(np.linalg.norm(p[:2] - pose.pos[:2])) / 0.01), abs(mid))
+            if best_key is None or key < best_key:
+                best, best_key = (i, d), key
+    if best is None:
+        return None
+    i, d = best
+    return action(GRASP, i, yaw_params(closing_yaw(d)))
 
 
 # ---- the place planner -----------------------------------------------------------------------

@@ -229,8 +229,10 @@ class PhysicsSpec:
     solver_iterations: int = 20
     contact_margin: float = 0.001
     # rolling resistance of free objects (metres: torque per unit normal force), so round
-    # objects come to rest; MuJoCo and PyBullet apply it, PhysX (SAPIEN) has no rolling friction
-    rolling_friction: float = 0.001
+    # objects come to rest; MuJoCo and PyBullet apply it, PhysX (SAPIEN) has no rolling friction.
+    # 0.001 left a mug on its side rocking at 2-3 cm/s for good on PyBullet (dropped where
+    # DoubleBin's reset drops it, tests/test_object_physics.py)
+    rolling_friction: float = 0.003
 
 
 @dataclass(frozen=True)

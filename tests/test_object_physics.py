@@ -1,20 +1,25 @@
 """Every object of every split, dropped into a bin on every backend, comes to rest there.
 
-Per (backend, object): one backend, two drops in random orientations, the object's farthest
-point 2 cm above the floor.
-Each drop must settle (`settle` returns before its max_time), end with its pose inside the bin,
-penetrate the floor by at most 5 mm (the lowest model vertex) and then move less than 2 mm over
-a further 0.5 s. A case that fails because of a known engine defect, not the object, is a strict
-xfail naming the defect (one case: see KNOWN).
+Per (backend, object): one backend, two drops in random orientations from where DoubleBin's
+reset drops objects (`drop_position`: anywhere 6 cm from the walls, 5 cm + half the object's
+size above the floor). Each drop must settle (`settle` returns before its max_time), end with
+its pose inside the bin, no deeper than 5 mm in the floor or a wall (`penetration.check`, as the
+env checks every step) and then move less than 2 mm over a further 0.5 s. (Dropped at the bin's
+centre from 2 cm, as this test did before, MuJoCo's libccd collider passed while it flung 8 of
+88 DoubleBin resets out of the bins.) A case that fails because of a known engine defect, not
+the object, is a strict xfail naming the defect (none now: see KNOWN).
 """
 
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
+from sgmp_bench import penetration
+from sgmp_bench.backend import SimulationError
 from sgmp_bench.objects import SPLITS, get_object, split_objects
 from sgmp_bench.spec import SceneSpec
 from sgmp_bench.tasks.base import object_pose, settle
+from sgmp_bench.tasks.doublebin import drop_position
 from tests.conftest import BACKENDS, make_backend
 
 ALL = [n for s in SPLITS for n in split_objects(s)]
@@ -41,15 +46,18 @@ def test_drop_into_bin(backend_name, name, request):
         bin0 = scene.bins[0]
         lo, hi = bin0.inner_bounds()
         local = obj.local_vertices()
-        reach = float(np.linalg.norm(local, axis=1).max())
         rng = np.random.default_rng(ALL.index(name))
         for k in range(DROPS):
             x, y, z, w = Rotation.random(random_state=rng).as_quat()
-            pos = np.r_[bin0.center_xy, bin0.floor_z + reach + 0.02]
-            b.set_object_pose(obj.name, pos, np.array([w, x, y, z]))
+            quat = np.array([w, x, y, z])
+            b.set_object_pose(obj.name, drop_position(obj, bin0, quat, rng, 0.06, 0.05), quat)
             steps = settle(b, obj.name, max_time=MAX_TIME)
             what = f"{name} on {backend_name}, drop {k}"
             assert steps < round(MAX_TIME / b.timestep), f"{what}: still moving after {MAX_TIME} s"
+            try:
+                penetration.check(b, scene)
+            except SimulationError as exc:
+                pytest.fail(f"{what}: {exc}")
             rest = object_pose(b, obj.name)
             assert np.all(rest.pos[:2] >= lo) and np.all(rest.pos[:2] <= hi), f"{what}: left"
             lowest = rest.apply(local)[:, 2].min()

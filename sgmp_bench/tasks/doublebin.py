@@ -21,7 +21,15 @@ from scipy.spatial.transform import Rotation
 
 from sgmp_bench.backend import Backend
 from sgmp_bench.objects import SPLITS, get_object, scaled, split_objects, surface_points
-from sgmp_bench.spec import CameraSpec, ObjectSpec, SceneSpec, quat_mul, yaw_quat
+from sgmp_bench.spec import (
+    BinSpec,
+    CameraSpec,
+    ObjectSpec,
+    SceneSpec,
+    quat_mul,
+    quat_to_matrix,
+    yaw_quat,
+)
 from sgmp_bench.tasks.base import (
     Episode,
     Outcome,
@@ -37,6 +45,9 @@ from sgmp_bench.tasks.base import (
 from sgmp_bench.tasks.common import EPISODE_LENGTH, positive
 
 GoalMode = Literal["se2", "se3"]
+
+
+DROP_CLEARANCE = 0.005  # metres between a dropped object and the walls and floor at its start
 
 
 @dataclass(frozen=True)
@@ -118,12 +129,10 @@ class DoubleBinTask(TaskBase):
         rng: np.random.Generator,
         quat: np.ndarray,
     ) -> Pose:
-        obj = episode.object
+        obj, c = episode.object, self.cfg
         b = episode.scene.bins[bin_idx]
-        lo, hi = b.inner_bounds(self.cfg.bin_margin)
-        xy = rng.uniform(lo, hi)
-        z = b.floor_z + self.cfg.drop_height + obj.max_dimension / 2
-        backend.set_object_pose(obj.name, np.r_[xy, z], quat)
+        pos = drop_position(obj, b, quat, rng, c.bin_margin, c.drop_height)
+        backend.set_object_pose(obj.name, pos, quat)
         settle(backend, obj.name)
         return object_pose(backend, obj.name)
 
@@ -157,6 +166,28 @@ class DoubleBinTask(TaskBase):
     def evaluate(self, backend: Backend, episode: Episode, grasped: bool) -> Outcome:
         d = self.distance(episode, object_pose(backend, episode.object.name))
         return Outcome(-d, d < self.cfg.success_threshold, d)
+
+
+def drop_position(
+    obj: ObjectSpec,
+    b: BinSpec,
+    quat: np.ndarray,
+    rng: np.random.Generator,
+    margin: float,
+    drop_height: float,
+) -> np.ndarray:
+    """Where a reset drops `obj`, turned by `quat`, into bin `b`: xy uniform at least `margin`
+    from the walls (the centre's), and the object's own extent clear of them; `drop_height` +
+    half its largest dimension above the floor, its lowest point at least clear of it."""
+    lo, hi = b.inner_bounds(margin)
+    v = obj.local_vertices() @ quat_to_matrix(quat).T
+    wall_lo, wall_hi = b.inner_bounds(0.0)
+    lo = np.maximum(lo, wall_lo - v[:, :2].min(0) + DROP_CLEARANCE)
+    hi = np.minimum(hi, wall_hi - v[:, :2].max(0) - DROP_CLEARANCE)
+    wide = lo > hi  # wider than the bin allows: centred between the walls on that axis
+    lo[wide] = hi[wide] = ((lo + hi) / 2)[wide]
+    z = b.floor_z + max(drop_height + obj.max_dimension / 2, -v[:, 2].min() + DROP_CLEARANCE)
+    return np.r_[rng.uniform(lo, hi), z]
 
 
 def _random_quat(rng: np.random.Generator) -> np.ndarray:
