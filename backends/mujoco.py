@@ -9,21 +9,20 @@ from __future__ import annotations
 
 import atexit
 import dataclasses
-import os
 import weakref
 
-os.environ.setdefault("MUJOCO_GL", "egl")
-os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
-if "XDG_RUNTIME_DIR" not in os.environ:  # silences Mesa's warning about a missing runtime dir
-    _rt = f"/tmp/sgmp-xdg-{os.getuid()}"
-    os.makedirs(_rt, mode=0o700, exist_ok=True)
-    os.environ["XDG_RUNTIME_DIR"] = _rt
+from sgmp_bench.backend import headless_rendering, unknown_group
+
+headless_rendering("egl")
 
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
-from scipy.spatial import ConvexHull  # noqa: E402
 
-from sgmp_bench.camera import camera_to_world, opencv_to_opengl_rotation  # noqa: E402
+from sgmp_bench.camera import (  # noqa: E402
+    camera_to_world,
+    clear_invalid_depth,
+    opencv_to_opengl_rotation,
+)
 from sgmp_bench.spec import (  # noqa: E402
     SEG_HAND,
     ArticulationSpec,
@@ -153,30 +152,27 @@ class MujocoBackend:
         for o in scene.objects:
             body = world.add_body(name=o.name, pos=[0.0, 0.0, 0.5])
             body.add_freejoint(name=o.name + "_free")
-            vols = [float(np.prod(b.size)) for b in o.boxes]
-            hulls = [ConvexHull(np.asarray(p.vertices)) for p in o.convex_parts]
-            vols += [h.volume for h in hulls]
-            total = sum(vols)
+            masses = o.part_masses()  # boxes, then convex parts
             # geometry names are qualified by the object's: two objects of the set both have
             # parts named object_hull00, and MuJoCo refuses repeated names
-            for b, v in zip(o.boxes, vols, strict=False):
+            for b, mass in zip(o.boxes, masses, strict=False):
                 g = _add_box(
                     body,
                     dataclasses.replace(b, name=f"{o.name}/{b.name}"),
                     o.friction,
-                    mass=o.mass * v / total,
+                    mass=mass,
                     condim=6,
                     margin=ph.contact_margin,
                 )
                 g.friction = [o.friction, 0.005, ph.rolling_friction]
-            for part, v in zip(o.convex_parts, vols[len(o.boxes) :], strict=True):
+            for part, mass in zip(o.convex_parts, masses[len(o.boxes) :], strict=True):
                 mesh = f"{o.name}/{part.name}_mesh"
                 spec.add_mesh(name=mesh, uservert=np.ravel(part.vertices).tolist())
                 body.add_geom(
                     name=f"{o.name}/{part.name}",
                     type=mujoco.mjtGeom.mjGEOM_MESH,
                     meshname=mesh,
-                    mass=o.mass * v / total,
+                    mass=mass,
                     friction=[o.friction, 0.005, ph.rolling_friction],
                     condim=6,
                     margin=ph.contact_margin,
@@ -212,23 +208,16 @@ class MujocoBackend:
                 limited=mujoco.mjtLimited.mjLIMITED_TRUE,
                 damping=link.damping,
             )
-            vols = [float(np.prod(b.size)) for b in link.boxes]
-            for b, v in zip(link.boxes, vols, strict=True):
-                _add_box(
-                    body, b, link.friction, mass=link.mass * v / sum(vols), condim=4, margin=margin
-                )
+            for b, mass in zip(link.boxes, link.box_masses(), strict=True):
+                _add_box(body, b, link.friction, mass=mass, condim=4, margin=margin)
             bodies[link.name] = body
 
     def _add_hand(self, spec: mujoco.MjSpec, scene: SceneSpec) -> None:
         h = scene.hand
         hand = spec.worldbody.add_body(name="hand", pos=[0, 0, 0], gravcomp=1.0)
         for jname, axis in zip(_HAND_JOINTS[:3], np.eye(3), strict=True):
-            hand.add_joint(
-                name=jname, type=mujoco.mjtJoint.mjJNT_SLIDE, axis=list(axis)
-            )
-        hand.add_joint(
-            name="hand_yaw", type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, 0, 1]
-        )
+            hand.add_joint(name=jname, type=mujoco.mjtJoint.mjJNT_SLIDE, axis=list(axis))
+        hand.add_joint(name="hand_yaw", type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, 0, 1])
         palm = h.palm_box()
         _add_box(hand, BoxSpec("palm", palm.size, palm.pos), h.friction, mass=h.mass)
         for side, sign in (("left", 1.0), ("right", -1.0)):
@@ -362,7 +351,7 @@ class MujocoBackend:
         try:
             return self._group_masks[name]
         except KeyError:
-            raise KeyError(f"no body group {name!r}; have {sorted(self._group_masks)}") from None
+            raise unknown_group(name, self._group_masks) from None
 
     def _renderer(self, cam: CameraSpec) -> mujoco.Renderer:
         key = (cam.height, cam.width)
@@ -408,9 +397,7 @@ class MujocoBackend:
             if g.segid >= 0 and g.objtype == int(mujoco.mjtObj.mjOBJ_GEOM):
                 lut[g.segid + 1] = self._seg_lut[g.objid]
         labels = lut[np.clip(segid, 0, scn.ngeom)]
-        bad = (labels == 0) | (depth >= camera.far * 0.999) | (depth <= camera.near)
-        depth[bad] = 0.0
-        return depth, labels
+        return clear_invalid_depth(depth, labels, camera), labels
 
     def save_state(self):
         spec = mujoco.mjtState.mjSTATE_INTEGRATION

@@ -19,7 +19,8 @@ import numpy as np
 import pybullet as pb
 from pybullet_utils import bullet_client
 
-from sgmp_bench.camera import camera_to_world
+from sgmp_bench.backend import unknown_group
+from sgmp_bench.camera import camera_to_world, clear_invalid_depth, label_table, lookup_labels
 from sgmp_bench.hull import outward_hull
 from sgmp_bench.spec import (
     SEG_HAND,
@@ -98,8 +99,7 @@ class PybulletBackend:
         for box in scene.static_boxes():
             bid = self._static_box(box, ph.table_friction, ph.contact_margin)
             self._label_of[bid] = scene.static_label(box.name)
-            group = "table" if box.name == "table" else box.name.split("_")[0]
-            self._group.setdefault(group, []).append((bid, None))
+            self._group.setdefault(scene.static_group(box.name), []).append((bid, None))
         self._objects: dict[str, int] = {}
         self._com: dict[str, np.ndarray] = {}  # object frame -> base inertial frame offset
         for o in scene.objects:
@@ -121,6 +121,7 @@ class PybulletBackend:
         self._group["hand"] = [(self.hand_id, None)]
         self._group["left_pad"] = [(self.hand_id, _LEFT_PAD)]
         self._group["right_pad"] = [(self.hand_id, _RIGHT_PAD)]
+        self._labels = label_table(self._label_of)
         self._targets = np.r_[scene.hand.home, scene.hand.finger_range]
         self._pd_joints = [*_HAND_JOINTS, _LEFT, _RIGHT]
         self._hand_drives()
@@ -189,8 +190,7 @@ class PybulletBackend:
         # PyBullet's base frame IS its inertial frame (at the first part's centroid here): poses
         # are converted by this offset in get/set_object_pose
         self._com[o.name] = parts[0][3]
-        total = sum(v for _, _, v, _ in parts)
-        masses = [o.mass * v / total for _, _, v, _ in parts]
+        masses = o.part_masses()  # boxes, then convex parts: the order of `parts`
         rest = parts[1:]
         bid = p.createMultiBody(
             baseMass=masses[0],
@@ -451,7 +451,7 @@ class PybulletBackend:
         try:
             ga, gb = self._group[a], self._group[b]
         except KeyError as exc:
-            raise KeyError(f"no body group {exc.args[0]!r}; have {sorted(self._group)}") from None
+            raise unknown_group(exc.args[0], self._group) from None
         for body_a, link_a in ga:
             for body_b, link_b in gb:
                 kw = {}
@@ -478,12 +478,8 @@ class PybulletBackend:
         near, far = camera.near, camera.far
         depth = (far * near / (far - (far - near) * zbuf)).astype(np.float32)
         body = np.where(seg >= 0, seg & ((1 << 24) - 1), -1)
-        lut = np.zeros(max(self._label_of) + 2, dtype=np.int32)  # index -1 -> 0 (nothing)
-        for bid, label in self._label_of.items():
-            lut[bid] = label
-        labels = lut[np.clip(body, -1, len(lut) - 2)]
-        depth[(labels == 0) | (depth >= far * 0.999)] = 0.0
-        return depth, labels
+        labels = lookup_labels(self._labels, body)
+        return clear_invalid_depth(depth, labels, camera), labels
 
     def save_state(self):
         return _Snapshot(self.p, self.p.saveState(), self._targets.copy())

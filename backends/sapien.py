@@ -12,18 +12,21 @@ on a fixed joint, so contacts name the pad.
 from __future__ import annotations
 
 import math
-import os
 
 import numpy as np
 
-if "XDG_RUNTIME_DIR" not in os.environ:  # silences Mesa's warning about a missing runtime dir
-    _rt = f"/tmp/sgmp-xdg-{os.getuid()}"
-    os.makedirs(_rt, mode=0o700, exist_ok=True)
-    os.environ["XDG_RUNTIME_DIR"] = _rt
+from sgmp_bench.backend import headless_rendering, unknown_group
+
+headless_rendering()
 
 import sapien  # noqa: E402
 
-from sgmp_bench.camera import camera_to_world  # noqa: E402
+from sgmp_bench.camera import (  # noqa: E402
+    camera_to_world,
+    clear_invalid_depth,
+    label_table,
+    lookup_labels,
+)
 from sgmp_bench.hull import outward_hull  # noqa: E402
 from sgmp_bench.spec import (  # noqa: E402
     SEG_HAND,
@@ -105,8 +108,7 @@ class SapienBackend:
         for box in scene.static_boxes():
             ent = self._build_static(box, ph.table_friction)
             self._label_of[ent.per_scene_id] = scene.static_label(box.name)
-            group = "table" if box.name == "table" else box.name.split("_")[0]
-            self._group.setdefault(group, set()).add(ent.name)
+            self._group.setdefault(scene.static_group(box.name), set()).add(ent.name)
         self._objects: dict[str, sapien.physx.PhysxRigidDynamicComponent] = {}
         for o in scene.objects:
             ent, body = self._build_object(o)
@@ -118,6 +120,7 @@ class SapienBackend:
         for art in scene.articulations:
             self._build_articulation(art)
         self._build_hand(scene)
+        self._labels = label_table(self._label_of)
         self._place_cameras(scene.cameras)
         self._targets = np.r_[scene.hand.home, scene.hand.finger_range]
         self.teleport_hand(np.asarray(scene.hand.home), scene.hand.finger_range)
@@ -163,8 +166,7 @@ class SapienBackend:
         body = sapien.physx.PhysxRigidDynamicComponent()
         render = sapien.render.RenderBodyComponent()
         hulls = [outward_hull(p.vertices) for p in o.convex_parts]
-        volume = sum(float(np.prod(b.size)) for b in o.boxes) + sum(h.volume for h in hulls)
-        density = o.mass / volume
+        density = o.density
         for b in o.boxes:
             self._attach_box(body, render, b, o.friction, density)
         for part, hull in zip(o.convex_parts, hulls, strict=True):
@@ -381,7 +383,7 @@ class SapienBackend:
         try:
             ga, gb = self._group[a], self._group[b]
         except KeyError as exc:
-            raise KeyError(f"no body group {exc.args[0]!r}; have {sorted(self._group)}") from None
+            raise unknown_group(exc.args[0], self._group) from None
         for c in self.s.get_contacts():
             n0, n1 = c.bodies[0].entity.name, c.bodies[1].entity.name
             if (n0 in ga and n1 in gb) or (n0 in gb and n1 in ga):
@@ -396,13 +398,8 @@ class SapienBackend:
         pos = cam.get_picture("Position")
         seg = cam.get_picture("Segmentation")
         depth = (-pos[..., 2]).astype(np.float32)
-        ids = seg[..., 1].astype(np.int64)
-        lut = np.zeros(max(self._label_of) + 1, dtype=np.int32)
-        for sid, label in self._label_of.items():
-            lut[sid] = label
-        labels = np.where(ids < len(lut), lut[np.clip(ids, 0, len(lut) - 1)], 0).astype(np.int32)
-        depth[(labels == 0) | (depth <= camera.near) | (depth >= camera.far * 0.999)] = 0.0
-        return depth, labels
+        labels = lookup_labels(self._labels, seg[..., 1])
+        return clear_invalid_depth(depth, labels, camera), labels
 
     def save_state(self):
         return (self.s.physx_system.pack(), self._targets.copy())

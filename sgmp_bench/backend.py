@@ -18,6 +18,26 @@ import numpy as np
 from sgmp_bench.spec import CameraSpec, SceneSpec
 
 
+def unknown_group(name: str, groups) -> KeyError:
+    """The error `in_contact` raises for a name that is no contact group."""
+    return KeyError(f"no body group {name!r}; have {sorted(groups)}")
+
+
+def headless_rendering(gl: str | None = None) -> None:
+    """Environment for offscreen rendering without a display, set before the engine is imported:
+    a private XDG_RUNTIME_DIR (silences Mesa's warning about a missing one) and, with `gl`
+    ("egl"), MuJoCo's and PyOpenGL's platform unless the user chose one."""
+    import os
+
+    if gl is not None:
+        os.environ.setdefault("MUJOCO_GL", gl)
+        os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
+    if "XDG_RUNTIME_DIR" not in os.environ:
+        rt = f"/tmp/sgmp-xdg-{os.getuid()}"
+        os.makedirs(rt, mode=0o700, exist_ok=True)
+        os.environ["XDG_RUNTIME_DIR"] = rt
+
+
 class SimulationError(RuntimeError):
     """The engine produced an invalid state (NaN, explosion, object out of the world)."""
 

@@ -24,6 +24,30 @@ PALETTE = np.array(
 )
 
 
+# ---- what every engine's render() does with its raw pictures ---------------------------------
+def label_table(label_of: dict[int, int]) -> np.ndarray:
+    """A lookup table from an engine's non-negative body / entity ids to segmentation labels
+    (ids not in `label_of` map to 0, nothing). Built once per scene, used by `lookup_labels`."""
+    table = np.zeros(max(label_of, default=0) + 1, dtype=np.int32)
+    for k, label in label_of.items():
+        table[k] = label
+    return table
+
+
+def lookup_labels(table: np.ndarray, ids: np.ndarray) -> np.ndarray:
+    """Labels of an id picture; negative or unknown ids (nothing hit) are 0."""
+    ids = np.asarray(ids, np.int64)
+    known = (ids >= 0) & (ids < len(table))
+    return np.where(known, table[np.clip(ids, 0, len(table) - 1)], 0).astype(np.int32)
+
+
+def clear_invalid_depth(depth: np.ndarray, labels: np.ndarray, cam: CameraSpec) -> np.ndarray:
+    """Depth set to 0 (no return) where nothing labelled was hit or the depth lies outside the
+    camera's near and far planes, in place; returns it."""
+    depth[(labels == 0) | (depth <= cam.near) | (depth >= cam.far * 0.999)] = 0.0
+    return depth
+
+
 def shaded_frame(depth: np.ndarray, seg: np.ndarray) -> np.ndarray:
     """An RGB picture (H, W, 3) uint8 from a depth and segmentation render: one flat colour per
     label, darkened with distance. Built from what every engine renders alike, so the same

@@ -71,6 +71,24 @@ class ObjectSpec:
             verts.append(np.asarray(p.vertices, dtype=float).T)
         return np.concatenate(verts, axis=1).T
 
+    def part_volumes(self) -> tuple[float, ...]:
+        """Volume of each box, then of each convex part (its hull), m^3."""
+        from scipy.spatial import ConvexHull
+
+        vols = [float(np.prod(b.size)) for b in self.boxes]
+        vols += [float(ConvexHull(np.asarray(p.vertices, float)).volume) for p in self.convex_parts]
+        return tuple(vols)
+
+    @property
+    def density(self) -> float:
+        """The one uniform density every engine builds the object with (kg/m^3)."""
+        return self.mass / sum(self.part_volumes())
+
+    def part_masses(self) -> tuple[float, ...]:
+        """Mass of each box, then of each convex part, at that density."""
+        rho = self.density
+        return tuple(rho * v for v in self.part_volumes())
+
     @property
     def max_dimension(self) -> float:
         """Largest extent of the object's axis-aligned bounding box in its own frame (d4)."""
@@ -95,6 +113,11 @@ class LinkSpec:
     limits: tuple[float, float] = (-math.pi, math.pi)
     damping: float = 0.1  # N m s / rad
     friction: float = 1.0
+
+    def box_masses(self) -> tuple[float, ...]:
+        """Mass of each box: `mass` shared by volume."""
+        vols = [float(np.prod(b.size)) for b in self.boxes]
+        return tuple(self.mass * v / sum(vols) for v in vols)
 
 
 @dataclass(frozen=True)
@@ -256,6 +279,12 @@ class SceneSpec:
         tx, ty, tz = self.table_size
         table = BoxSpec("table", (tx, ty, tz), (0.0, 0.0, -tz / 2))
         return (table,) + tuple(b for bn in self.bins for b in bn.boxes()) + self.fixtures
+
+    @staticmethod
+    def static_group(box_name: str) -> str:
+        """The contact group of a static box: "table", a bin's name ("bin0" for "bin0_wall_x1",
+        ...) or a fixture's name prefix."""
+        return "table" if box_name == "table" else box_name.split("_")[0]
 
     def static_label(self, box_name: str) -> int:
         return SEG_TABLE if box_name == "table" else SEG_BIN

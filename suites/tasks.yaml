@@ -1,7 +1,6 @@
 # The task library check: the scripted solution of all six tasks on all three engines, one
 # summary.json (results/tasks). DoubleBin on the cube with se2 goals is the headline row; the other
-# object splits and se3 goals are reported too (the DoubleBin oracle plans box grasps, so other
-# shapes fail more often).
+# object splits and se3 goals are reported too (the oracle cannot flip objects for se3 goals).
 name: tasks
 description: scripted solutions of the six tasks on MuJoCo, PyBullet and SAPIEN
 observation: {camera_size: 128, n_object_points: 400, n_background_points: 1000}
