@@ -24,6 +24,7 @@ from sgmp_bench.camera import (  # noqa: E402
     opencv_to_opengl_rotation,
 )
 from sgmp_bench.spec import (  # noqa: E402
+    FINGER_SIDES,
     SEG_HAND,
     ArticulationSpec,
     BoxSpec,
@@ -220,7 +221,7 @@ class MujocoBackend:
         hand.add_joint(name="hand_yaw", type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, 0, 1])
         palm = h.palm_box()
         _add_box(hand, BoxSpec("palm", palm.size, palm.pos), h.friction, mass=h.mass)
-        for side, sign in (("left", 1.0), ("right", -1.0)):
+        for side, sign in FINGER_SIDES.items():
             f = hand.add_body(name=f"{side}_finger_body", gravcomp=1.0)
             f.add_joint(
                 name=f"{side}_finger",
@@ -228,11 +229,11 @@ class MujocoBackend:
                 axis=[0, sign, 0],
                 range=[0.0, h.finger_range],
             )
-            for b, nm in ((h.finger_box(), f"{side}_finger_geom"), (h.pad_box(), f"{side}_pad")):
-                pos = (b.pos[0], sign * b.pos[1], b.pos[2])
+            finger, pad = h.finger_parts(side)
+            for b, nm in ((finger, f"{side}_finger_geom"), (pad, f"{side}_pad")):
                 _add_box(
                     f,
-                    BoxSpec(nm, b.size, pos),
+                    dataclasses.replace(b, name=nm),
                     h.friction,
                     torsion=0.01,
                     mass=h.finger_mass / 2,

@@ -277,12 +277,10 @@ class PybulletBackend:
         palm = h.palm_box()
         col_palm, vis_palm = self._box_shapes((BoxSpec("palm", palm.size, palm.pos),))
         shapes = []
-        for sign in (1.0, -1.0):
-            f, pad = h.finger_box(), h.pad_box()
-            fb = BoxSpec("finger", f.size, (f.pos[0], sign * f.pos[1], f.pos[2]))
-            pb_ = BoxSpec("pad", pad.size, (pad.pos[0], sign * pad.pos[1], pad.pos[2]))
-            shapes.append(self._box_shapes((fb,)))
-            shapes.append(self._box_shapes((pb_,)))
+        for side in ("left", "right"):
+            finger, pad = h.finger_parts(side)
+            shapes.append(self._box_shapes((finger,)))
+            shapes.append(self._box_shapes((pad,)))
         (cl, vl), (clp, vlp), (cr, vr), (crp, vrp) = shapes
         tiny = 0.01
         links = [  # (mass, col, vis, parent, type, axis)

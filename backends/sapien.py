@@ -265,15 +265,15 @@ class SapienBackend:
         )
         yaw_link.add_box_visual(_pose(palm.pos), np.asarray(palm.size) / 2)
         yaw_link.set_mass_and_inertia(h.mass, sapien.Pose(), [1e-3, 1e-3, 1e-3])
-        for side, sign, frame in (("left", 1.0, _ALONG_Y), ("right", -1.0, _ALONG_MINUS_Y)):
+        for side, frame in (("left", _ALONG_Y), ("right", _ALONG_MINUS_Y)):
+            fb, pbx = h.finger_parts(side)
             f = ab.create_link_builder(yaw_link)
             f.set_name(f"{side}_finger_link")
             f.set_joint_name(f"{side}_finger")
             # pose_in_parent = pose_in_child = the rotated joint frame, so at q = 0 the link frame
             # is the hand frame and its geometry is given in the hand frame
             f.set_joint_properties("prismatic", [[0.0, h.finger_range]], frame, frame)
-            fb = h.finger_box()
-            g = _pose((fb.pos[0], sign * fb.pos[1], fb.pos[2]))
+            g = _pose(fb.pos)
             f.add_box_collision(g, np.asarray(fb.size) / 2, material=self._material(h.friction))
             f.add_box_visual(g, np.asarray(fb.size) / 2)
             f.set_mass_and_inertia(h.finger_mass, sapien.Pose(), [1e-5, 1e-5, 1e-5])
@@ -281,8 +281,7 @@ class SapienBackend:
             pad.set_name(f"{side}_pad")
             pad.set_joint_name(f"{side}_pad_fixed")
             pad.set_joint_properties("fixed", [], sapien.Pose(), sapien.Pose())
-            pbx = h.pad_box()
-            g = _pose((pbx.pos[0], sign * pbx.pos[1], pbx.pos[2]))
+            g = _pose(pbx.pos)
             pad.add_box_collision(g, np.asarray(pbx.size) / 2, material=self._material(h.friction))
             pad.add_box_visual(g, np.asarray(pbx.size) / 2)
             pad.set_mass_and_inertia(0.01, sapien.Pose(), [1e-6, 1e-6, 1e-6])

@@ -171,6 +171,9 @@ class BinSpec:
         return c - half, c + half
 
 
+FINGER_SIDES = {"left": 1.0, "right": -1.0}  # the direction (along the hand's y) each opens
+
+
 @dataclass(frozen=True)
 class HandSpec:
     """A floating Panda hand: x, y, z, yaw joints under position control and two prismatic fingers.
@@ -220,6 +223,17 @@ class HandSpec:
         """The left pad box in the finger frame: its inner face lies on y = 0."""
         px, py, pz = self.pad_size
         return BoxSpec("pad", (px, py, pz), (0.0, py / 2, 0.0))
+
+    def finger_parts(self, side: str) -> tuple[BoxSpec, BoxSpec]:
+        """The finger and pad boxes of the "left" finger (at +y) or of the "right" one, its mirror
+        image across y = 0, each in its finger frame; the finger opens along +y or -y."""
+        if side not in FINGER_SIDES:
+            raise ValueError(f"side must be one of {tuple(FINGER_SIDES)}, got {side!r}")
+        sign = FINGER_SIDES[side]
+        return tuple(
+            BoxSpec(b.name, b.size, (b.pos[0], sign * b.pos[1], b.pos[2]))
+            for b in (self.finger_box(), self.pad_box())
+        )
 
     def palm_box(self) -> BoxSpec:
         fz = self.finger_size[2]
