@@ -300,7 +300,7 @@ def test_liftcube_success_against_maniskill_pickcube_and_robosuite_lift(
 # ---- StackCube -----------------------------------------------------------------------------
 
 
-@pytest.mark.cost(6)
+@pytest.mark.cost(3)
 def test_stackcube_success_against_maniskill_stackcube(maniskill):
     from sgmp_bench.tasks.stack_cube import StackCubeTask
 
@@ -353,7 +353,7 @@ def test_stackcube_success_against_maniskill_stackcube(maniskill):
 # ---- PegInsertion --------------------------------------------------------------------------
 
 
-@pytest.mark.cost(4)
+@pytest.mark.cost(2)
 def test_peginsertion_success_against_maniskill_peginsertionside(maniskill):
     import torch
     from mani_skill.utils.structs import Pose as MsPose
@@ -423,20 +423,26 @@ def _rot_x(quat) -> np.ndarray:
 ROBOSUITE_OBJECT = {"cube": "bread", "box": "cereal", "can": "can", "milk": "milk"}
 
 
-@pytest.mark.cost(12)
+@pytest.mark.cost(2)
 @pytest.mark.parametrize("obj", sorted(ROBOSUITE_OBJECT))
 def test_pickplace_success_against_robosuite_pickplace(obj, robosuite_env):
-    rs = robosuite_env("PickPlace", single_object_mode=2, object_type=ROBOSUITE_OBJECT[obj])
-    body = rs.obj_body_id[rs.objects[rs.object_id].name]
-    joint = rs.objects[rs.object_id].joints[0]
+    # one env for the four objects: its success code counts every object in its own bin, so
+    # all but the one under test are parked far away (where its single-object mode keeps them)
+    rs = robosuite_env("PickPlace", single_object_mode=2, object_type="can")
+    ids = [o.name.lower() for o in rs.objects].index(ROBOSUITE_OBJECT[obj])
+    body = rs.obj_body_id[rs.objects[ids].name]
+    joint = rs.objects[ids].joints[0]
+    for k, o in enumerate(rs.objects):
+        if k != ids:
+            rs.sim.data.set_joint_qpos(o.joints[0], np.r_[10.0 + k, 10.0, 10.0, 1.0, 0.0, 0.0, 0.0])
     sites = [rs.robots[0].eef_site_id[arm] for arm in rs.robots[0].arms]
     # the centre of this object's quarter of robosuite's target bin (its not_in_bin bounds)
     bx, by, bz = rs.bin2_pos
     sx, sy = rs.bin_size[0] / 2, rs.bin_size[1] / 2
     quarter = np.array(
         [
-            bx - (sx if rs.object_id in (0, 2) else 0.0) + sx / 2,
-            by - (sy if rs.object_id < 2 else 0.0) + sy / 2,
+            bx - (sx if ids in (0, 2) else 0.0) + sx / 2,
+            by - (sy if ids < 2 else 0.0) + sy / 2,
         ]
     )
     env = SgmpEnv(task="PickPlace-v0", backend="mujoco", task_options={"object": obj}, **SMALL)
@@ -510,7 +516,7 @@ def test_pickplace_success_against_robosuite_pickplace(obj, robosuite_env):
 # ---- Door ----------------------------------------------------------------------------------
 
 
-@pytest.mark.cost(8)
+@pytest.mark.cost(2)
 def test_door_success_against_robosuite_door(robosuite_env):
     rs = robosuite_env("Door")
     env = SgmpEnv(task="Door-v0", backend="mujoco", **SMALL)
