@@ -193,7 +193,10 @@ class HandSpec:
     kp_xyz: float = 4000.0
     kv_xyz: float = 120.0
     kp_yaw: float = 100.0
-    kv_yaw: float = 8.0
+    # about three times critical for the hand's ~0.003 kg m^2 about z (time constant ~0.03 s);
+    # 8 was eight times critical (0.08 s): turns settled until the 0.3 s cap, 10-17% more physics
+    # steps per primitive on every engine. At 2 the Door's pokes failed 2 of 20 on SAPIEN.
+    kv_yaw: float = 3.0
     kp_finger: float = 800.0
     kv_finger: float = 20.0
     finger_force: float = 30.0
