@@ -8,6 +8,7 @@ mask, and returns an action of the primitive interface (primitive, point index, 
 from __future__ import annotations
 
 import math
+from collections import OrderedDict
 
 import numpy as np
 
@@ -168,16 +169,20 @@ def _world_vertices(view: PrivilegedView) -> np.ndarray:
     return view.object.local_vertices() @ quat_to_matrix(pose.quat).T + pose.pos
 
 
-_HULLS: dict[int, list[tuple[np.ndarray, np.ndarray, np.ndarray, float]]] = {}
+_HULLS: OrderedDict[int, tuple[object, list]] = OrderedDict()  # id -> (the object, its hulls)
+_HULL_CACHE_SIZE = 16
 
 
 def _part_hulls(obj) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, float]]:
     """Per convex part (and box) of `obj`, in its frame: hull planes (A, b) with A x + b <= 0
-    inside, the centre and radius of a bounding sphere. Cached per object."""
+    inside, the centre and radius of a bounding sphere. Cached for the last few objects (each
+    entry holds its object, so an id cannot be reused by another while cached)."""
     from scipy.spatial import ConvexHull
 
     key = id(obj)
-    if key not in _HULLS:
+    if key in _HULLS and _HULLS[key][0] is obj:
+        _HULLS.move_to_end(key)
+    else:
         parts = []
         corners = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)]) / 2
         for b in obj.boxes:
@@ -188,8 +193,10 @@ def _part_hulls(obj) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, float]]:
             eq = ConvexHull(v).equations
             c = v.mean(0)
             out.append((eq[:, :3], eq[:, 3], c, float(np.linalg.norm(v - c, axis=1).max())))
-        _HULLS[key] = out
-    return _HULLS[key]
+        _HULLS[key] = (obj, out)
+        while len(_HULLS) > _HULL_CACHE_SIZE:
+            _HULLS.popitem(last=False)
+    return _HULLS[key][1]
 
 
 def _solid(view: PrivilegedView, x: np.ndarray, tol: float = 1e-3) -> np.ndarray:
@@ -211,8 +218,9 @@ def model_grasp(view: PrivilegedView, pts, mask, n_points: int = 32) -> dict | N
     closing directions, keep those where the open fingers descend beside the object, not onto
     it (the columns they travel through are free down to the pads' lowest point) and where the
     pads, at the height the grasp takes them to, close on material that fits between them;
-    choose the one whose material is most centred between the pads, then nearest the object's
-    centre. None when no grasp passes (e.g. an object wider than the opening everywhere)."""
+    choose the one nearest the object's centre (to 1 cm), then with its material most centred
+    between the pads. None when no grasp passes (e.g. an object wider than the opening
+    everywhere)."""
     h, cfg = view.scene.hand, MOTION
     pose = view.object_pose
     obj_idx = np.flatnonzero(mask)

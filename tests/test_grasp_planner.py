@@ -5,8 +5,8 @@
 object and the pads close on material that fits between them. Checked for every object of
 every split at its start pose in the start bin, a third of the set on each engine: a grasp is
 planned, and the grasp primitive run with it holds the object after its lift. Measured over all
-44 objects (first grasp of each, seed = its index): held 41 / 36 / 41 on MuJoCo / PyBullet /
-SAPIEN; the planner it replaced, 27 / 24 / 26."""
+44 objects (first grasp of each, seed = its index): held 41 / 37 / 39 on MuJoCo / PyBullet /
+SAPIEN; the planner it replaced, 28 / 25 / 27."""
 
 import pytest
 
