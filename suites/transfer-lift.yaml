@@ -2,9 +2,8 @@
 # MuJoCo, PyBullet and SAPIEN (2 seeds), each scored on all three engines, with the scripted
 # oracle and random policy as references. LiftCube-v0 with learning-lift's recipe (the `cpu`
 # net, 64 + 192 points, batch 32, lr 3e-4, 1000 random steps, 14000 steps at half an update per
-# step). Run with `sgmp-bench transfer suites/transfer-lift.yaml`. Budget on the 2-core VM,
-# estimated from the measured step costs (PyBullet and SAPIEN steps ~3x MuJoCo's, a fresh
-# engine per randomised episode): about 100 minutes. Not yet run.
+# step). Run with `sgmp-bench transfer suites/transfer-lift.yaml`: 110 minutes on the 2-core VM
+# (2026-12-16; results/transfer-lift).
 name: transfer-lift
 description: HACMan++ randomised on each engine, scored on MuJoCo, PyBullet and SAPIEN (LiftCube)
 task: LiftCube-v0
