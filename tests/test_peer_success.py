@@ -172,7 +172,11 @@ def maniskill():
 
     def get(env_id: str):
         if env_id not in envs:
-            env = gym.make(env_id, obs_mode="state", sim_backend="cpu", render_mode=None)
+            # no render system: SAPIEN allows one render device per process, and the SAPIEN
+            # backend's (kept alive for its compiled shaders) may already hold it
+            env = gym.make(
+                env_id, obs_mode="state", sim_backend="cpu", render_backend="none", render_mode=None
+            )
             env.reset(seed=0)
             envs[env_id] = env
         return envs[env_id].unwrapped
