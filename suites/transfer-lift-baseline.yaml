@@ -1,9 +1,11 @@
 # Issue 16, part 2 (does randomisation shrink the gap, and do the engines rank the agents
 # alike): HACMan++ and the best LiftCube baseline of learning-lift (HACMan-logit), plain and
-# randomised, trained on MuJoCo (2 seeds), scored on all three engines. The plain trials are
-# learning-lift's (same recipe: the pipeline's fingerprints check it; point transfer.checkpoints
-# at that run's folders to reuse them) and the randomised HACMan++ ones transfer-lift's. Run with
-# `sgmp-bench transfer suites/transfer-lift-baseline.yaml`. Not yet run.
+# randomised, trained on MuJoCo (2 seeds), scored on all three engines. The recipe is
+# learning-lift's and transfer-lift's (the pipeline's fingerprints would accept their trials
+# through transfer.checkpoints), but those ran on the physics before session 7's changes, so all
+# eight trials train anew: about 2 h on the 2-core VM (four pairs of ~30 min, then scoring).
+# Run with `sgmp-bench transfer suites/transfer-lift-baseline.yaml`; started 2026-12-16, not
+# finished yet.
 name: transfer-lift-baseline
 description: HACMan++ and HACMan-logit, plain vs randomised on MuJoCo, scored on three engines (LiftCube)
 task: LiftCube-v0
