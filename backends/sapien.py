@@ -206,8 +206,7 @@ class SapienBackend:
                 sapien.Pose(p=np.asarray(link.joint_pos, np.float32), q=frame.q),
                 frame,
             )
-            vols = np.array([np.prod(b.size) for b in link.boxes])
-            density = link.mass / vols.sum()
+            density = link.density
             for b in link.boxes:
                 g = _pose(b.pos, b.quat)
                 half = np.asarray(b.size) / 2

@@ -86,8 +86,9 @@ class ObjectSpec:
 
     def part_masses(self) -> tuple[float, ...]:
         """Mass of each box, then of each convex part, at that density."""
-        rho = self.density
-        return tuple(rho * v for v in self.part_volumes())
+        vols = self.part_volumes()  # one hull per part, computed once
+        rho = self.mass / sum(vols)
+        return tuple(rho * v for v in vols)
 
     @property
     def max_dimension(self) -> float:
@@ -113,6 +114,11 @@ class LinkSpec:
     limits: tuple[float, float] = (-math.pi, math.pi)
     damping: float = 0.1  # N m s / rad
     friction: float = 1.0
+
+    @property
+    def density(self) -> float:
+        """The one uniform density of the link's boxes (kg/m^3)."""
+        return self.mass / sum(float(np.prod(b.size)) for b in self.boxes)
 
     def box_masses(self) -> tuple[float, ...]:
         """Mass of each box: `mass` shared by volume."""
