@@ -286,10 +286,10 @@ class TD3Agent:
             for m in net.modules()
         ]
         self._set_train(False)
-        # foreach: one fused call per step for all parameters (the default on CPU is a Python
-        # loop over them, ~4 ms per step for these networks)
-        self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=self.hp.lr, foreach=True)
-        self.critic_opt = torch.optim.Adam(self.critic.parameters(), lr=self.hp.lr, foreach=True)
+        # fused: one kernel per step for all parameters (the default on CPU is a Python loop
+        # over them, ~4 ms per step for these networks; foreach, a few calls, ~1 ms more)
+        self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=self.hp.lr, fused=True)
+        self.critic_opt = torch.optim.Adam(self.critic.parameters(), lr=self.hp.lr, fused=True)
         # Polyak averaging and the copy of BatchNorm statistics, as flat lists
         self._polyak_pairs = [
             (*(list(n.parameters()) for n in (tgt, net)), *(list(n.buffers()) for n in (tgt, net)))

@@ -122,16 +122,17 @@ def finger_clearance(view: PrivilegedView, centre: np.ndarray, axis: np.ndarray)
 
 
 def top_grasp(view: PrivilegedView, pts, mask) -> dict:
-    """Grasp the object from above. A box object (the tasks' cubes, peg, boxes): at the top of
+    """Grasp the object from above. A single box (the tasks' cubes, peg, boxes): at the top of
     its centre (the observed point nearest it), closing along its narrowest horizontal body
     axis or, between equal ones, the one whose fingers stay furthest from walls and other
-    objects. Any other object (convex parts): the grasp `model_grasp` plans on its shape,
-    falling back to the top of its centre across its narrowest horizontal extent."""
+    objects. Any other object (convex parts, or several boxes as the L and T shapes, whose
+    centre may lie off their material): the grasp `model_grasp` plans on its shape, falling
+    back to the top of its centre across its narrowest horizontal extent."""
     pose = view.object_pose
     obj_idx = np.flatnonzero(mask)
     top = np.r_[pose.pos[:2], pts[obj_idx, 2].max()]
     r = quat_to_matrix(pose.quat)
-    if view.object.convex_parts:
+    if view.object.convex_parts or len(view.object.boxes) > 1:
         planned = model_grasp(view, pts, mask)
         if planned is not None:
             return planned

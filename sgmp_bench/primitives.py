@@ -12,8 +12,8 @@ largest dimension; every yaw is theta = atan2(theta_x, theta_y) about world z):
   open_gripper: open fully.
 
 poke and grasp are valid only while nothing is grasped; the other three only while grasped.
-Whenever a primitive ends with nothing grasped the hand returns home, which is outside every
-camera's view, so the next observation sees the scene unoccluded.
+Whenever a primitive ends with nothing grasped the hand opens and returns home, which is outside
+every camera's view, so the next observation sees the scene unoccluded.
 
 Choices the paper leaves open, made here and kept in `MotionConfig`: the hand moves by linearly
 interpolated servo targets (speed limits below); approaches come from above at `approach_z`; the
@@ -280,8 +280,11 @@ class PrimitiveExecutor:
         res = PrimitiveResult(prim.name)
         getattr(self, "_" + prim.name)(p, obj, loc, normal, res)
         res.grasped = is_grasped(self.backend, obj)
-        if not res.grasped and prim.name != "poke":
-            self.go_home()  # poke already went home
+        if not res.grasped and prim.name != "poke":  # poke already went home
+            # open first: an object caught on a finger, no longer held between the pads, is
+            # left where the grasp was lost instead of being carried home
+            self.set_fingers(self.hand.finger_range)
+            self.go_home()
         res.physics_steps = self._steps - start
         return res
 

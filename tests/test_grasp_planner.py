@@ -4,9 +4,10 @@
 `model_grasp` plans on the object's convex parts: the open fingers must descend beside the
 object and the pads close on material that fits between them. Checked for every object of
 every split at its start pose in the start bin, a third of the set on each engine: a grasp is
-planned, and the grasp primitive run with it holds the object after its lift. Measured over all
-44 objects (first grasp of each, seed = its index): held 41 / 37 / 39 on MuJoCo / PyBullet /
-SAPIEN; the planner it replaced, 28 / 25 / 27."""
+planned, and the grasp primitive run with it holds the object after its lift; every object but
+a single box is grasped as planned. Measured over all 44 objects (first grasp of each, seed = its
+index): held 42 / 38 / 40 on MuJoCo / PyBullet / SAPIEN (41 / 37 / 39 while the L and T shapes,
+made of boxes, took the single-box rule); the planner it replaced, 28 / 25 / 27."""
 
 import pytest
 
@@ -49,6 +50,12 @@ def test_planned_grasps_hold_the_objects(engine):
                 unplanned.append(name)
             a = top_grasp(view, obs["points"], mask)
             assert a["primitive"] == GRASP
+            if a is not None and (view.object.convex_parts or len(view.object.boxes) > 1):
+                planned = model_grasp(view, obs["points"], mask)  # all but a single box
+                assert planned is None or (a["point"], list(a["params"])) == (
+                    planned["point"],
+                    list(planned["params"]),
+                ), name
             try:
                 _, _, _, _, info = env.step(a)
             except SimulationError as exc:  # counted as a miss

@@ -64,3 +64,21 @@ def test_poke_moves_the_object_in_the_commanded_direction(sim, scene, direction)
     moved = backend.get_object_pose("object")[0] - pos
     assert np.linalg.norm(moved[:2]) > 0.01
     assert moved[:2] @ d[:2] / np.linalg.norm(moved[:2]) > 0.9
+
+
+def test_a_lost_grasp_opens_the_fingers_before_the_hand_goes_home(sim, scene):
+    """When a carrying primitive ends with nothing between the pads, the hand opens where it
+    is and then returns home: whatever is still caught on a finger (a mug's rim) is left there,
+    not carried out of every camera's view."""
+    backend, ex = sim
+    pos, yaw = place_flat_cube(backend, scene, np.random.default_rng(5))
+    assert top_grasp(ex, scene, pos, yaw).grasped
+    # the grasp is lost mid-carry: the cube leaves the hand
+    backend.set_object_pose("object", np.array([0.1, -0.13, 0.036]), np.array([1.0, 0, 0, 0]))
+    res = ex.execute(
+        PRIMITIVE_NAMES.index("move_delta"), np.r_[0.5, 0, 0, 0, 1.0], scene.objects[0]
+    )
+    assert not res.grasped
+    hand, width = backend.hand_state()
+    assert width == pytest.approx(scene.hand.finger_range, abs=0.002), "the fingers opened"
+    assert np.allclose(hand[:3], scene.hand.home[:3], atol=0.01), "the hand returned home"
