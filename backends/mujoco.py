@@ -235,7 +235,7 @@ class MujocoBackend:
                     f,
                     dataclasses.replace(b, name=nm),
                     h.friction,
-                    torsion=0.01,
+                    torsion=h.pad_torsion,
                     mass=h.finger_mass / 2,
                     condim=4,
                 )

@@ -313,7 +313,11 @@ class PybulletBackend:
         )
         for link in (_YAW, _LEFT, _LEFT_PAD, _RIGHT, _RIGHT_PAD):
             p.changeDynamics(
-                bid, link, lateralFriction=h.friction, spinningFriction=0.01, restitution=0.0
+                bid,
+                link,
+                lateralFriction=h.friction,
+                spinningFriction=h.pad_torsion,
+                restitution=0.0,
             )
         for link in (_LEFT, _RIGHT):
             p.changeDynamics(bid, link, jointLowerLimit=0.0, jointUpperLimit=h.finger_range)

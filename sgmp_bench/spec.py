@@ -195,6 +195,11 @@ class HandSpec:
     mass: float = 0.7
     finger_mass: float = 0.1
     friction: float = 1.5
+    # torsional (spinning) friction of the fingers and pads, metres (torque per unit normal
+    # force), read by MuJoCo and PyBullet; PhysX (SAPIEN) resists twist through its contact
+    # patch. At 0.01 MuJoCo let a cube grasped across its edges turn out of the pads in lifts
+    # with a turn (52 of 56 held, against 56 on the other engines; scripts/grasp_hold_probe.py)
+    pad_torsion: float = 0.02
     # position-servo gains (N/m, N s/m, N m/rad, ...) and the fingers' force limit
     kp_xyz: float = 4000.0
     kv_xyz: float = 120.0

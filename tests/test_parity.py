@@ -65,6 +65,18 @@ def test_the_same_poke_moves_the_cube_the_same_way():
     assert agree["max_magnitude_ratio"] < 2.0, agree
 
 
+
+@pytest.mark.cost(4)
+@pytest.mark.parametrize("name", BACKENDS)
+def test_a_cube_grasped_off_its_faces_stays_in_the_hand_through_a_turning_lift(name):
+    """The cells where MuJoCo's pads, with torsional friction 0.01, let the cube twist out
+    (grasps 30 and 35 deg off the faces and 1 cm off centre, then a lift with a sideways move and
+    a 0.8 rad turn: 4 of 8 held, against 8 of 8 on PyBullet and SAPIEN; 55-56 of 56 over all
+    cells on every engine at HandSpec.pad_torsion = 0.02). Learned LiftCube policies grasp so."""
+    rows = parity.grasp_hold(name, yaws=(30, 35), offsets=(0.01,), turn=True)
+    held = sum(h for *_, h in rows)
+    assert held >= 7, f"{name} kept the cube in {held} of 8 turning lifts: {rows}"
+
 @pytest.fixture(params=BACKENDS)
 def bare(request):
     top = CameraSpec(

@@ -148,6 +148,59 @@ def grasp_success(backend, scene: SceneSpec, tries: int, seed: int = 7) -> float
     return ok / tries
 
 
+def grasp_hold(
+    backend_name: str,
+    yaws=(0, 10, 20, 30, 35, 40, 45),
+    offsets=(0.0, 0.01),
+    seeds=range(100, 104),
+    turn: bool = False,
+) -> list[tuple[int, float, int]]:
+    """How firmly an engine holds a grasped LiftCube cube: for each grasp yaw (degrees off the
+    cube's faces) and grasp point offset from its centre (metres), over resets `seeds`: grasp,
+    then one move_delta -- straight up, or up with a sideways move and a 0.8 rad turn (`turn`)
+    -- and count the resets that end with the cube lifted (LiftCube's success). Returns
+    (yaw, offset, held) per cell."""
+    from policies.planning import MOVE_DELTA, yaw_params
+    from sgmp_bench.env import SgmpEnv
+    from sgmp_bench.tasks.base import object_pose
+
+    env = SgmpEnv(
+        task="LiftCube-v0",
+        backend=backend_name,
+        camera_size=96,
+        n_object_points=200,
+        n_background_points=400,
+    )
+    delta = [0.6, -0.6, 1.0, np.sin(0.8), np.cos(0.8)] if turn else [0.0, 0.0, 1.0, 0.0, 1.0]
+    out = []
+    try:
+        for deg in yaws:
+            for off in offsets:
+                held = 0
+                for seed in seeds:
+                    obs, _ = env.reset(seed=seed)
+                    pose = object_pose(env.backend, "object")
+                    r = quat_to_matrix(pose.quat)
+                    face = np.arctan2(r[1, 0], r[0, 0])  # the cube's x axis
+                    idx = np.flatnonzero(obs["mask"] > 0.5)
+                    aside = off * np.array([np.cos(face + 1.2), np.sin(face + 1.2)])
+                    target = np.r_[pose.pos[:2] + aside, obs["points"][idx, 2].max()]
+                    i = idx[np.argmin(np.linalg.norm(obs["points"][idx] - target, axis=1))]
+                    close = face + np.radians(deg)  # the fingers close along this direction
+                    theta = np.arctan2(-np.cos(close), np.sin(close))
+                    p = np.r_[yaw_params(theta), 0.0, 0.0, 0.0].astype(np.float32)
+                    _, _, _, _, info = env.step({"primitive": GRASP, "point": int(i), "params": p})
+                    if not info["grasped"]:
+                        continue
+                    a = {"primitive": MOVE_DELTA, "point": 0, "params": np.float32(delta)}
+                    _, _, _, _, info = env.step(a)
+                    held += bool(info["success"])
+                out.append((deg, off, held))
+    finally:
+        env.close()
+    return out
+
+
 def reference_poke(backend, scene: SceneSpec, direction=(1.0, 0.3)) -> np.ndarray:
     """Poke a flat cube at bin0's centre from the side opposite `direction`; xy displacement."""
     ex = PrimitiveExecutor(backend, scene)
