@@ -6,8 +6,9 @@ object and the pads close on material that fits between them. Checked for every 
 every split at its start pose in the start bin, a third of the set on each engine: a grasp is
 planned, and the grasp primitive run with it holds the object after its lift; every object but
 a single box is grasped as planned. Measured over all 44 objects (first grasp of each, seed = its
-index): held 42 / 38 / 40 on MuJoCo / PyBullet / SAPIEN (41 / 37 / 39 while the L and T shapes,
-made of boxes, took the single-box rule); the planner it replaced, 28 / 25 / 27."""
+index): held 43 / 37 / 40 on MuJoCo / PyBullet / SAPIEN (41 / 37 / 39 while the L and T shapes,
+made of boxes, took the single-box rule and the pads' torsional friction was 0.01); the planner
+it replaced, 28 / 25 / 27."""
 
 import pytest
 
