@@ -17,6 +17,8 @@ def test_iqm_is_the_mean_of_the_middle_half_and_ignores_outliers():
     assert iqm(np.arange(100)) == pytest.approx(49.5)
     assert iqm([0.5] * 8 + [100.0, -100.0]) == pytest.approx(0.5)
     assert iqm([[0.2, 0.4], [0.6, 0.8]]) == pytest.approx(0.5)  # pooled
+    rows = np.random.default_rng(1).uniform(size=(7, 12))
+    np.testing.assert_allclose(iqm(rows, axis=1), [iqm(r) for r in rows])  # one per row
 
 
 def test_stratified_bootstrap_resamples_within_each_task():

@@ -28,12 +28,16 @@ def bootstrap_ci(values, n_boot: int = 2000, seed: int = 0) -> tuple[float, floa
     return (float(np.percentile(means, 2.5)), float(np.percentile(means, 97.5)))
 
 
-def iqm(scores) -> float:
+def iqm(scores, axis: int | None = None):
     """Interquartile mean: the mean of the middle 50% of the pooled scores (rliable; Agarwal et
-    al., NeurIPS 2021), robust to outlying runs and less noisy than the median."""
+    al., NeurIPS 2021), robust to outlying runs and less noisy than the median. With `axis`,
+    one IQM per slice along it (an array)."""
     from scipy.stats import trim_mean
 
-    v = np.ravel(np.asarray(scores, dtype=float))
+    v = np.asarray(scores, dtype=float)
+    if axis is not None:
+        return trim_mean(v, 0.25, axis=axis)
+    v = np.ravel(v)
     return float(trim_mean(v, 0.25)) if len(v) else float("nan")
 
 
@@ -42,12 +46,15 @@ def stratified_bootstrap_ci(
 ) -> tuple[float, float]:
     """95% percentile interval of `stat` over the pooled runs, resampling the runs of each task
     with replacement separately (the stratified bootstrap rliable recommends for few runs per
-    task). `runs_by_task`: one 1-D sequence of per-run scores per task."""
+    task). `runs_by_task`: one 1-D sequence of per-run scores per task; `stat(samples, axis=1)`
+    gives one value per row of an (n_boot, runs) array (`iqm`, `np.mean`): all resamples are
+    drawn and scored at once."""
     tasks = [np.asarray(r, dtype=float) for r in runs_by_task if len(r)]
     if not tasks:
         return (float("nan"), float("nan"))
     rng = np.random.default_rng(seed)
-    stats = np.empty(n_boot)
-    for b in range(n_boot):
-        stats[b] = stat(np.concatenate([rng.choice(r, size=len(r), replace=True) for r in tasks]))
+    samples = np.concatenate(
+        [r[rng.integers(0, len(r), size=(n_boot, len(r)))] for r in tasks], axis=1
+    )
+    stats = np.asarray(stat(samples, axis=1), dtype=float)
     return (float(np.percentile(stats, 2.5)), float(np.percentile(stats, 97.5)))
