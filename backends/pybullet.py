@@ -388,7 +388,7 @@ class PybulletBackend:
         out = []
         # six joints in plain floats: half the time of numpy at this size (it runs every step)
         for (q, qd, *_), target, (m, kp, kv, lim, ff) in zip(
-            self.p.getJointStates(self.hand_id, self._pd_joints),
+            pb.getJointStates(self.hand_id, self._pd_joints, physicsClientId=self.p._client),
             (t[0], t[1], t[2], t[3], t[4], t[4]),
             self._pd,
             strict=True,
@@ -399,10 +399,15 @@ class PybulletBackend:
         return out
 
     def step(self, n: int = 1) -> None:
-        p, bid, joints = self.p, self.hand_id, self._pd_joints
+        # pybullet's own functions with the client id: BulletClient wraps each call in a new
+        # functools.partial, a few microseconds of the ~60 of a physics step
+        cid, bid, joints = self.p._client, self.hand_id, self._pd_joints
         for _ in range(int(n)):
-            p.setJointMotorControlArray(bid, joints, pb.TORQUE_CONTROL, forces=self._pd_forces())
-            p.stepSimulation()
+            forces = self._pd_forces()
+            pb.setJointMotorControlArray(
+                bid, joints, pb.TORQUE_CONTROL, forces=forces, physicsClientId=cid
+            )
+            pb.stepSimulation(physicsClientId=cid)
 
     def set_hand_target(self, pose: np.ndarray, width: float) -> None:
         self._targets = np.r_[np.asarray(pose, float), float(width)]
