@@ -3,9 +3,9 @@
 # randomised, trained on MuJoCo (2 seeds), scored on all three engines. The recipe is
 # learning-lift's and transfer-lift's (the pipeline's fingerprints would accept their trials
 # through transfer.checkpoints), but those ran on the physics before session 7's changes, so all
-# eight trials train anew: about 2 h on the 2-core VM (four pairs of ~30 min, then scoring).
-# Run with `sgmp-bench transfer suites/transfer-lift-baseline.yaml`; started 2026-12-16, not
-# finished yet.
+# eight trials train anew: 125 min on the 2-core VM (four pairs of 22-37 min, then ~2 min of
+# scoring), 2026-12-16, results/transfer-lift-baseline.
+# Run with `sgmp-bench transfer suites/transfer-lift-baseline.yaml`.
 name: transfer-lift-baseline
 description: HACMan++ and HACMan-logit, plain vs randomised on MuJoCo, scored on three engines (LiftCube)
 task: LiftCube-v0
