@@ -10,6 +10,8 @@ the table top its centre is, and ends the episode as a simulation fault beyond `
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from sgmp_bench.backend import Backend, SimulationError
@@ -18,30 +20,43 @@ from sgmp_bench.spec import BoxSpec, ObjectSpec, SceneSpec, quat_to_matrix
 LIMIT = 0.005  # metres: resting contact on every engine stays within ~1 mm
 
 
+@functools.lru_cache(maxsize=64)
+def _box_frames(boxes: tuple[BoxSpec, ...]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The boxes' rotations (B, 3, 3), centres (B, 3) and half sizes (B, 3)."""
+    rot = np.array([quat_to_matrix(b.quat) for b in boxes], float).reshape(-1, 3, 3)
+    centre = np.array([b.pos for b in boxes], float).reshape(-1, 3)
+    half = np.array([b.size for b in boxes], float).reshape(-1, 3) / 2
+    return rot, centre, half
+
+
 def penetration(
     obj: ObjectSpec, pos: np.ndarray, quat: np.ndarray, boxes: tuple[BoxSpec, ...]
 ) -> tuple[float, str | None]:
     """How far (metres) the object's collision vertices have gone past the face of a static box
     they entered by, the deepest over `boxes` (world frame), and that box's name (0 and None when
     none has). The entry face is the one the object's centre lies beyond (the side it came from),
-    so a vertex that went through a thin floor still counts in full."""
-    v = obj.local_vertices() @ quat_to_matrix(quat).T + np.asarray(pos, float)
-    best, where = 0.0, None
-    for b in boxes:
-        rot, centre = quat_to_matrix(b.quat), np.asarray(b.pos, float)
-        h = np.asarray(b.size, float) / 2
-        local = (v - centre) @ rot
-        c = (np.asarray(pos, float) - centre) @ rot
-        axis = int(np.argmax(np.abs(c) - h))
-        sign = 1.0 if c[axis] >= 0 else -1.0
-        others = [a for a in range(3) if a != axis]
-        within = np.all(np.abs(local[:, others]) <= h[others], axis=1)
-        if not within.any():
-            continue
-        depth = float(np.max(h[axis] - sign * local[within, axis]))
-        if depth > best:
-            best, where = depth, b.name
-    return best, where
+    so a vertex that went through a thin floor still counts in full. All boxes at once: it runs
+    after every primitive, and at every servo update in the contact tests."""
+    boxes = tuple(boxes)
+    if not boxes:
+        return 0.0, None
+    rot, centre, half = _box_frames(boxes)
+    pos = np.asarray(pos, float)
+    v = obj.local_vertices() @ quat_to_matrix(quat).T + pos
+    local = (v[None] - centre[:, None]) @ rot  # (B, N, 3): the vertices in each box's frame
+    c = ((pos[None] - centre)[:, None] @ rot)[:, 0]  # the object's centre, (B, 3)
+    axis = np.argmax(np.abs(c) - half, axis=1)  # the face the centre lies beyond, per box
+    rows = np.arange(len(boxes))
+    sign = np.where(c[rows, axis] >= 0, 1.0, -1.0)
+    other = np.ones((len(boxes), 3), bool)
+    other[rows, axis] = False
+    within = np.all((np.abs(local) <= half[:, None]) | ~other[:, None], axis=2)  # (B, N)
+    d = half[rows, axis][:, None] - sign[:, None] * local[rows, :, axis]
+    depth = np.where(within, d, -np.inf).max(axis=1)
+    k = int(np.argmax(depth))
+    if depth[k] > 0.0:
+        return float(depth[k]), boxes[k].name
+    return 0.0, None
 
 
 def check(backend: Backend, scene: SceneSpec, limit: float = LIMIT) -> None:

@@ -61,15 +61,21 @@ class ObjectSpec:
     category: str = "box"
 
     def local_vertices(self) -> np.ndarray:
-        """All corner/hull vertices in the object frame, shape (M, 3)."""
-        verts: list[np.ndarray] = []
-        for b in self.boxes:
-            h = np.asarray(b.size) / 2.0
-            corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
-            verts.append(quat_to_matrix(b.quat) @ (corners * h).T + np.asarray(b.pos)[:, None])
-        for p in self.convex_parts:
-            verts.append(np.asarray(p.vertices, dtype=float).T)
-        return np.concatenate(verts, axis=1).T
+        """All corner/hull vertices in the object frame, shape (M, 3): computed once per object
+        (the env's penetration check reads them after every primitive), read-only."""
+        cached = self.__dict__.get("_vertices")
+        if cached is None:
+            verts: list[np.ndarray] = []
+            corners = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)])
+            for b in self.boxes:
+                h = np.asarray(b.size) / 2.0
+                verts.append(quat_to_matrix(b.quat) @ (corners * h).T + np.asarray(b.pos)[:, None])
+            for p in self.convex_parts:
+                verts.append(np.asarray(p.vertices, dtype=float).T)
+            cached = np.concatenate(verts, axis=1).T
+            cached.flags.writeable = False
+            object.__setattr__(self, "_vertices", cached)  # a cache, not a field
+        return cached
 
     def part_volumes(self) -> tuple[float, ...]:
         """Volume of each box, then of each convex part (its hull), m^3."""
