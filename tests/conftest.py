@@ -1,3 +1,4 @@
+import collections
 import os
 
 os.environ.setdefault("MUJOCO_GL", "egl")
@@ -75,9 +76,9 @@ def filled_buffer(agent, env, n: int = 96, seed: int = 0, capacity: int = 256):
 
 
 # ---- scheduling under pytest-xdist -----------------------------------------------------------
-UNMARKED_COST = 0.15  # seconds: what a test without a `cost` mark takes here, roughly
 # Measured seconds per file (`pytest --durations=0` under `make test`, development VM, session 8);
-# the marks' sums were off by up to 20x per file and left one worker idle for 17 s.
+# the per-test `cost` marks it replaced, summed, were off by up to 20x per file and left one
+# worker idle for 17 s.
 FILE_COST = {
     "test_agents.py": 44,
     "test_train.py": 31,
@@ -89,11 +90,12 @@ FILE_COST = {
     "test_render_parity.py": 16,
     "test_penetration.py": 14,
     "test_rebuild.py": 13,
-    "test_peer_success.py": 8,
     "test_parity.py": 9,
+    "test_peer_success.py": 8,
     "test_env.py": 6,
     "test_object_physics.py": 6,
 }
+PER_TEST_COST = 0.15  # seconds: what a test of a file not in FILE_COST takes here, roughly
 
 
 def pytest_collection_modifyitems(session, config, items):
@@ -101,14 +103,8 @@ def pytest_collection_modifyitems(session, config, items):
     written order. `make test` hands whole files to its two workers (`--dist loadfile`), in
     collection order: with the alphabetical order the heaviest file (the toy learning test)
     came near the end and ran alone while the other worker idled. Longest first keeps the two
-    workers' totals close. A file's expected time is FILE_COST's where measured, else the sum
-    of its tests' `cost` marks (seconds on the development VM) and UNMARKED_COST."""
-    cost: dict[str, float] = {}
-    for item in items:
-        mark = item.get_closest_marker("cost")
-        c = float(mark.args[0]) if mark else UNMARKED_COST
-        cost[item.fspath.strpath] = cost.get(item.fspath.strpath, 0.0) + c
-    for path in cost:
-        cost[path] = FILE_COST.get(os.path.basename(path), cost[path])
+    workers' totals close. A file's expected time is FILE_COST's, else PER_TEST_COST per test."""
+    counts = collections.Counter(item.fspath.strpath for item in items)
+    cost = {f: FILE_COST.get(os.path.basename(f), PER_TEST_COST * n) for f, n in counts.items()}
     order = {f: n for n, f in enumerate(sorted(cost, key=lambda f: -cost[f]))}
     items.sort(key=lambda item: order[item.fspath.strpath])  # stable: written order kept

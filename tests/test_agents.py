@@ -242,7 +242,6 @@ def test_the_critic_map_softmax_carries_the_count_prior():
     assert float(v) == pytest.approx(1 / 3, abs=1e-4)
 
 
-@pytest.mark.cost(20)
 def test_actor_map_parameters_differ_between_points():
     """After 1000 updates on a fixed buffer of random actions (half of them from grasped
     states, so every head is trained) the actor's move_to parameters vary across the object

@@ -105,7 +105,6 @@ train_agent("pdqn", ThreeStepToy, cfg, __import__("pathlib").Path({run!r}), HYPE
 """
 
 
-@pytest.mark.cost(3.5)
 def test_a_sigkill_during_training_resumes_without_duplicates(tmp_path, reference):
     run = tmp_path / "run"
     code = TRAIN_SCRIPT.format(root=str(ROOT), run=str(run))
@@ -218,7 +217,6 @@ def _records(out: Path) -> list[dict]:
     return [json.loads(line) for line in open(out / "episodes.jsonl")]
 
 
-@pytest.mark.cost(2.5)
 def test_a_sigkill_during_evaluation_keeps_the_finished_episodes(tmp_path):
     out = tmp_path / "run"
     cmd = [sys.executable, "-m", "sgmp_bench", "run", str(_suite(tmp_path)), "--out", str(out)]
@@ -481,7 +479,6 @@ def html_escape(x: str) -> str:
     return html.escape(x, quote=True)
 
 
-@pytest.mark.cost(11)
 def test_sigterm_stops_a_parallel_training_run_and_its_workers(tmp_path):
     suite = _suite(
         tmp_path,

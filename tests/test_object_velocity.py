@@ -16,7 +16,6 @@ def _rot(q):
     return Rotation.from_matrix(quat_to_matrix(q))
 
 
-@pytest.mark.cost(2)
 @pytest.mark.parametrize("backend_name", BACKENDS)
 @pytest.mark.parametrize("obj_name", ["cube5", "mug_00"])
 def test_object_velocity_matches_the_pose_differences(backend_name, obj_name):

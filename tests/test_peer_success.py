@@ -245,7 +245,6 @@ def lift():
     env.close()
 
 
-@pytest.mark.cost(8)
 def test_liftcube_success_against_maniskill_pickcube_and_robosuite_lift(
     lift, maniskill, robosuite_env
 ):
@@ -304,7 +303,6 @@ def test_liftcube_success_against_maniskill_pickcube_and_robosuite_lift(
 # ---- StackCube -----------------------------------------------------------------------------
 
 
-@pytest.mark.cost(3)
 def test_stackcube_success_against_maniskill_stackcube(maniskill):
     from sgmp_bench.tasks.stack_cube import StackCubeTask
 
@@ -357,7 +355,6 @@ def test_stackcube_success_against_maniskill_stackcube(maniskill):
 # ---- PegInsertion --------------------------------------------------------------------------
 
 
-@pytest.mark.cost(2)
 def test_peginsertion_success_against_maniskill_peginsertionside(maniskill):
     import torch
     from mani_skill.utils.structs import Pose as MsPose
@@ -427,7 +424,6 @@ def _rot_x(quat) -> np.ndarray:
 ROBOSUITE_OBJECT = {"cube": "bread", "box": "cereal", "can": "can", "milk": "milk"}
 
 
-@pytest.mark.cost(2)
 @pytest.mark.parametrize("obj", sorted(ROBOSUITE_OBJECT))
 def test_pickplace_success_against_robosuite_pickplace(obj, robosuite_env):
     # one env for the four objects: its success code counts every object in its own bin, so
@@ -520,7 +516,6 @@ def test_pickplace_success_against_robosuite_pickplace(obj, robosuite_env):
 # ---- Door ----------------------------------------------------------------------------------
 
 
-@pytest.mark.cost(2)
 def test_door_success_against_robosuite_door(robosuite_env):
     rs = robosuite_env("Door")
     env = SgmpEnv(task="Door-v0", backend="mujoco", **SMALL)

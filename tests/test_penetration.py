@@ -69,7 +69,6 @@ ALL = [n for s in SPLITS for n in split_objects(s)]
 GRASP, POKE = PRIMITIVE_NAMES.index("grasp"), PRIMITIVE_NAMES.index("poke")
 
 
-@pytest.mark.cost(5)
 @pytest.mark.parametrize("backend_name", BACKENDS)
 def test_guarded_approaches_press_no_object_into_the_floor(backend_name):
     """Every object of the set, resting upright on a bin floor: a top grasp centred on its

@@ -109,7 +109,6 @@ def test_cli_smoke_run_writes_summary(tmp_path):
     assert (out / "suite.yaml").exists()
 
 
-@pytest.mark.cost(18)
 def test_cli_trains_learning_agents_and_tags_their_rows(tmp_path, capfd):
     out = tmp_path / "run"
     assert main(["run", str(SUITES / "smoke-train.yaml"), "--out", str(out)]) == 0

@@ -34,7 +34,6 @@ def one_thread():
     torch.set_num_threads(n)
 
 
-@pytest.mark.cost(25)
 def test_hacman_pp_solves_the_toy_task(tmp_path, one_thread):
     cfg = TrainOptions(
         steps=1200,

@@ -29,7 +29,6 @@ def test_local_executor_keeps_order_and_reraises():
         run_jobs(_square, [(2,)], "slurm")
 
 
-@pytest.mark.cost(14)
 def test_ray_executor_on_a_local_instance():
     assert run_jobs(_square, [(3,), (1,), (2,)], "ray", workers=2) == [9, 1, 4]
     with pytest.raises(ValueError, match="negative job -1"):
@@ -42,7 +41,6 @@ def test_max_rank_violation():
     assert max_rank_violation(ref, {"a": 0.2, "b": 0.6, "c": 0.3}) == pytest.approx(0.4)
 
 
-@pytest.mark.cost(15)
 def test_transfer_cli_matrix_ranking_and_reuse(tmp_path):
     out = tmp_path / "run"
     assert main(["transfer", str(SUITE), "--out", str(out), "--quiet"]) == 0
