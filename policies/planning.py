@@ -121,6 +121,11 @@ def finger_clearance(view: PrivilegedView, centre: np.ndarray, axis: np.ndarray)
     return best
 
 
+def single_box(obj) -> bool:
+    """Whether `obj` is one box (the grasp rule's case); anything else is planned on its shape."""
+    return not obj.convex_parts and len(obj.boxes) == 1
+
+
 def top_grasp(view: PrivilegedView, pts, mask) -> dict:
     """Grasp the object from above. A single box (the tasks' cubes, peg, boxes): at the top of
     its centre (the observed point nearest it), closing along its narrowest horizontal body
@@ -132,7 +137,7 @@ def top_grasp(view: PrivilegedView, pts, mask) -> dict:
     obj_idx = np.flatnonzero(mask)
     top = np.r_[pose.pos[:2], pts[obj_idx, 2].max()]
     r = quat_to_matrix(pose.quat)
-    if view.object.convex_parts or len(view.object.boxes) > 1:
+    if not single_box(view.object):
         planned = model_grasp(view, pts, mask)
         if planned is not None:
             return planned

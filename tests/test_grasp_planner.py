@@ -12,7 +12,7 @@ it replaced, 28 / 25 / 27."""
 
 import pytest
 
-from policies.planning import GRASP, model_grasp, top_grasp
+from policies.planning import GRASP, model_grasp, single_box, top_grasp
 from policies.scripted import ScriptedPolicy
 from sgmp_bench.backend import SimulationError
 from sgmp_bench.env import SgmpEnv
@@ -22,7 +22,6 @@ from tests.conftest import BACKENDS
 ALL = [n for s in SPLITS for n in split_objects(s)]
 
 
-@pytest.mark.cost(5)
 @pytest.mark.parametrize("engine", range(len(BACKENDS)))
 def test_planned_grasps_hold_the_objects(engine):
     pol = ScriptedPolicy()
@@ -51,8 +50,8 @@ def test_planned_grasps_hold_the_objects(engine):
                 unplanned.append(name)
             a = top_grasp(view, obs["points"], mask)
             assert a["primitive"] == GRASP
-            if a is not None and (view.object.convex_parts or len(view.object.boxes) > 1):
-                planned = model_grasp(view, obs["points"], mask)  # all but a single box
+            if not single_box(view.object):
+                planned = model_grasp(view, obs["points"], mask)
                 assert planned is None or (a["point"], list(a["params"])) == (
                     planned["point"],
                     list(planned["params"]),

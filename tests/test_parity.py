@@ -65,8 +65,6 @@ def test_the_same_poke_moves_the_cube_the_same_way():
     assert agree["max_magnitude_ratio"] < 2.0, agree
 
 
-
-@pytest.mark.cost(4)
 @pytest.mark.parametrize("name", BACKENDS)
 def test_a_cube_grasped_off_its_faces_stays_in_the_hand_through_a_turning_lift(name):
     """The cells where MuJoCo's pads, with torsional friction 0.01, let the cube twist out
@@ -76,6 +74,7 @@ def test_a_cube_grasped_off_its_faces_stays_in_the_hand_through_a_turning_lift(n
     rows = parity.grasp_hold(name, yaws=(30, 35), offsets=(0.01,), turn=True)
     held = sum(h for *_, h in rows)
     assert held >= 7, f"{name} kept the cube in {held} of 8 turning lifts: {rows}"
+
 
 @pytest.fixture(params=BACKENDS)
 def bare(request):
