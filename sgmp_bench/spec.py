@@ -128,8 +128,8 @@ class LinkSpec:
 
     def box_masses(self) -> tuple[float, ...]:
         """Mass of each box: `mass` shared by volume."""
-        vols = [float(np.prod(b.size)) for b in self.boxes]
-        return tuple(self.mass * v / sum(vols) for v in vols)
+        rho = self.density
+        return tuple(rho * float(np.prod(b.size)) for b in self.boxes)
 
 
 @dataclass(frozen=True)
