@@ -20,7 +20,14 @@ import pybullet as pb
 from pybullet_utils import bullet_client
 
 from sgmp_bench.backend import unknown_group
-from sgmp_bench.camera import camera_to_world, clear_invalid_depth, label_table, lookup_labels
+from sgmp_bench.camera import (
+    camera_to_world,
+    clear_invalid_depth,
+    composite,
+    label_table,
+    lookup_labels,
+    static_picture,
+)
 from sgmp_bench.hull import outward_hull
 from sgmp_bench.spec import (
     SEG_HAND,
@@ -98,8 +105,10 @@ class PybulletBackend:
         self._group: dict[str, list[tuple[int, int | None]]] = {}  # name -> (body, link or None)
         for box in scene.static_boxes():
             bid = self._static_box(box, ph.table_friction, ph.contact_margin)
-            self._label_of[bid] = scene.static_label(box.name)
             self._group.setdefault(scene.static_group(box.name), []).append((bid, None))
+        # the static boxes have no visual shape: `render` ray-casts them once per camera
+        self._static = [(b, scene.static_label(b.name)) for b in scene.static_boxes()]
+        self._static_pictures: dict[CameraSpec, tuple[np.ndarray, np.ndarray]] = {}
         self._objects: dict[str, int] = {}
         self._com: dict[str, np.ndarray] = {}  # object frame -> base inertial frame offset
         for o in scene.objects:
@@ -150,7 +159,9 @@ class PybulletBackend:
         p = self.p
         half = [s / 2 for s in box.size]
         col = p.createCollisionShape(pb.GEOM_BOX, halfExtents=half)
-        vis = p.createVisualShape(pb.GEOM_BOX, halfExtents=half)
+        # invisible (TinyRenderer skips alpha 0; a body without a visual shape would be drawn
+        # from its collision shape): `render` ray-casts the static boxes instead
+        vis = p.createVisualShape(pb.GEOM_BOX, halfExtents=half, rgbaColor=[1, 1, 1, 0])
         bid = p.createMultiBody(0.0, col, vis, list(box.pos), _xyzw(box.quat))
         p.changeDynamics(bid, -1, lateralFriction=friction, restitution=0.0, collisionMargin=margin)
         return bid
@@ -471,6 +482,8 @@ class PybulletBackend:
         return False
 
     def render(self, camera: CameraSpec) -> tuple[np.ndarray, np.ndarray]:
+        """The moving bodies drawn by TinyRenderer, composited by depth with the static boxes'
+        ray-cast picture (`camera.static_picture`, cached per camera)."""
         view, proj = self._cams[camera.name]
         _, _, _, zbuf, seg = self.p.getCameraImage(
             camera.width,
@@ -486,6 +499,10 @@ class PybulletBackend:
         depth = (far * near / (far - (far - near) * zbuf)).astype(np.float32)
         body = np.where(seg >= 0, seg & ((1 << 24) - 1), -1)
         labels = lookup_labels(self._labels, body)
+        static = self._static_pictures.get(camera)
+        if static is None:
+            static = self._static_pictures[camera] = static_picture(camera, self._static)
+        depth, labels = composite(depth, labels, static)
         return clear_invalid_depth(depth, labels, camera), labels
 
     def save_state(self):

@@ -74,6 +74,14 @@ def _x_to(axis) -> sapien.Pose:
 # one, against 6.5 s for every one without it).
 _KEEP_RENDERER: list = []
 
+# The cameras render with SAPIEN's "trivial" shader pack: one G-buffer pass writing colour,
+# camera-frame position and segmentation, which is all `render` reads. The default pack adds a
+# shadow pass, deferred lighting and a composite pass whose outputs nothing here uses; on
+# Mesa's CPU Vulkan (lavapipe) it took 2.4-3.3 ms per 128 x 128 camera against 1.3-1.4 ms, with
+# depth within 2e-6 m and labels identical (measured on the default rig), and compiled its
+# shaders in 4.5 s against 1.1 s.
+CAMERA_SHADER = "trivial"
+
 
 class SapienBackend:
     """The Backend protocol on SAPIEN 3.0.x (PhysX CPU)."""
@@ -308,6 +316,9 @@ class SapienBackend:
             if old is None or _intrinsics(old[0]) != _intrinsics(cam):
                 if old is not None:
                     self.s.remove_entity(old[1].entity)
+                # a process-wide setting, read when a camera is made: set it each time, as
+                # another SAPIEN user in the process (ManiSkill) may have changed it
+                sapien.render.set_camera_shader_dir(CAMERA_SHADER)
                 c = self.s.add_camera(
                     cam.name, cam.width, cam.height, math.radians(cam.fovy_deg), cam.near, cam.far
                 )

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sgmp_bench.spec import SEG_BIN, SEG_OBJECT, SEG_TABLE, CameraSpec
+from sgmp_bench.spec import SEG_BIN, SEG_OBJECT, SEG_TABLE, BoxSpec, CameraSpec, quat_to_matrix
 
 # colours by segmentation label: none, table, bin/fixture, hand, object, second object / fixture
 PALETTE = np.array(
@@ -46,6 +46,53 @@ def clear_invalid_depth(depth: np.ndarray, labels: np.ndarray, cam: CameraSpec) 
     camera's near and far planes, in place; returns it."""
     depth[(labels == 0) | (depth <= cam.near) | (depth >= cam.far * 0.999)] = 0.0
     return depth
+
+
+def static_picture(
+    cam: CameraSpec, boxes: list[tuple[BoxSpec, int]]
+) -> tuple[np.ndarray, np.ndarray]:
+    """The depth (H, W) float32 and labels (H, W) int32 of static world-frame boxes alone, each
+    ray through a pixel centre intersected exactly with every box (0 and 0 where it meets none
+    in front of the camera): what a rasteriser draws of them, computed once per camera.
+
+    For PyBullet, whose CPU renderer (TinyRenderer) pays ~0.2 us per covered pixel: the table
+    and the bins cover ~85% of each default camera's pixels and took 2.4 of its 3.6 ms per
+    128 x 128 picture. The static boxes are ray-cast here once and composited with the moving
+    bodies' picture by depth (`composite`)."""
+    k = intrinsics(cam)
+    t = camera_to_world(cam)
+    v, u = np.mgrid[0 : cam.height, 0 : cam.width]
+    rays = np.stack(
+        [(u - k[0, 2]) / k[0, 0], (v - k[1, 2]) / k[1, 1], np.ones(u.shape)], -1
+    ).reshape(-1, 3)  # camera frame, z = 1: a ray's parameter is the pixel's depth
+    rays_w, origin = rays @ t[:3, :3].T, t[:3, 3]
+    depth = np.full(len(rays), np.inf)
+    labels = np.zeros(len(rays), np.int32)
+    for box, label in boxes:
+        r = quat_to_matrix(box.quat)
+        half = np.asarray(box.size, float) / 2
+        o = r.T @ (origin - np.asarray(box.pos, float))  # camera centre in the box frame
+        d = rays_w @ r  # ray directions in the box frame
+        with np.errstate(divide="ignore", invalid="ignore"):  # rays parallel to a face
+            t1, t2 = (-half - o) / d, (half - o) / d
+            near = np.nanmax(np.minimum(t1, t2), axis=1)
+            far = np.nanmin(np.maximum(t1, t2), axis=1)
+        closer = (near <= far) & (near > 0) & (near < depth)
+        depth[closer] = near[closer]
+        labels[closer] = label
+    depth[~np.isfinite(depth)] = 0.0
+    shape = (cam.height, cam.width)
+    return depth.astype(np.float32).reshape(shape), labels.reshape(shape)
+
+
+def composite(
+    depth: np.ndarray, labels: np.ndarray, static: tuple[np.ndarray, np.ndarray]
+) -> tuple[np.ndarray, np.ndarray]:
+    """A picture of the moving bodies (depth, labels; depth 0 or beyond everything where nothing
+    was hit) merged with a `static_picture` by depth: the nearer surface at every pixel."""
+    s_depth, s_labels = static
+    nearer = (s_labels > 0) & ((labels == 0) | (depth <= 0) | (s_depth < depth))
+    return np.where(nearer, s_depth, depth), np.where(nearer, s_labels, labels)
 
 
 def shaded_frame(depth: np.ndarray, seg: np.ndarray) -> np.ndarray:

@@ -3,13 +3,15 @@ import pytest
 
 from sgmp_bench.camera import (
     camera_to_world,
+    composite,
     depth_to_world,
     fuse_rig,
     intrinsics,
     project,
+    static_picture,
     unproject,
 )
-from sgmp_bench.spec import SEG_OBJECT, SEG_TABLE, CameraSpec, quat_to_matrix, yaw_quat
+from sgmp_bench.spec import SEG_OBJECT, SEG_TABLE, BoxSpec, CameraSpec, quat_to_matrix, yaw_quat
 
 CAM = CameraSpec("c", (0.6, 0.2, 0.5), (0.0, 0.0, 0.0), width=160, height=120, fovy_deg=50)
 
@@ -74,3 +76,68 @@ def test_rendered_table_and_box_match_their_surfaces(sim, scene):
     local = (obj - pos) @ quat_to_matrix(quat)
     half = np.asarray(scene.objects[0].boxes[0].size) / 2
     assert np.mean(_box_surface_distance(local, half)) < 0.002
+
+
+def _unit(q):
+    return q / np.linalg.norm(q)
+
+
+def _inside(points, box, tol):
+    """Whether world points lie within a BoxSpec grown by tol."""
+    r = quat_to_matrix(box.quat)
+    local = (points - np.asarray(box.pos)) @ r
+    return np.all(np.abs(local) <= np.asarray(box.size) / 2 + tol, axis=1)
+
+
+def test_static_picture_is_the_exact_ray_cast_of_its_boxes(rng):
+    """Random cameras and turned boxes: every hit pixel back-projects onto the surface of the box
+    its label names, and the ray through a pixel centre meets no box before the pixel's depth
+    (dense samples along it stay outside all of them; out to 3 m for an empty pixel)."""
+    for _ in range(6):
+        boxes = [
+            (
+                BoxSpec(
+                    f"b{i}",
+                    tuple(rng.uniform(0.02, 0.3, 3)),
+                    tuple(rng.uniform(-0.2, 0.2, 3)),
+                    tuple(_unit(rng.normal(size=4))),
+                ),  # any turn
+                i + 1,
+            )
+            for i in range(3)
+        ]
+        eye = rng.uniform(0.5, 0.9, 3) * rng.choice([-1, 1], 3)
+        cam = CameraSpec(
+            "r",
+            tuple(eye),
+            tuple(rng.uniform(-0.05, 0.05, 3)),
+            width=int(rng.integers(40, 90)),
+            height=int(rng.integers(30, 70)),
+            fovy_deg=float(rng.uniform(30, 70)),
+        )
+        depth, labels = static_picture(cam, boxes)
+        assert depth.shape == labels.shape == (cam.height, cam.width)
+        pts, flat = depth_to_world(depth, cam)
+        lab = labels.reshape(-1)[flat]
+        assert (lab > 0).all() and (labels.reshape(-1)[depth.reshape(-1) == 0] == 0).all()
+        for box, label in boxes:
+            mine = pts[lab == label]
+            assert _inside(mine, box, 1e-6).all()  # on (not beyond) its box
+            assert not _inside(mine, box, -1e-4).any()  # on the surface, not inside
+        # each ray, sampled densely, meets no box before its depth (3 m where it is empty)
+        ts = np.linspace(0.01, 3.0, 600)
+        for i in rng.choice(depth.size, 300, replace=False):
+            v, u = divmod(int(i), cam.width)
+            d = depth[v, u] if depth[v, u] > 0 else 3.0
+            t = ts[ts < d - 1e-4]
+            ray = unproject(np.tile([u, v], (len(t), 1)).astype(float), t, cam)
+            assert not any(_inside(ray, b, 0.0).any() for b, _ in boxes)
+
+
+def test_composite_keeps_the_nearer_surface():
+    depth = np.array([[0.5, 0.0, 0.9, 0.7]], np.float32)
+    labels = np.array([[4, 0, 3, 4]], np.int32)
+    static = (np.array([[0.8, 0.6, 0.4, 0.0]], np.float32), np.array([[1, 2, 1, 0]], np.int32))
+    d, lab = composite(depth, labels, static)
+    assert np.allclose(d, [[0.5, 0.6, 0.4, 0.7]])
+    assert lab.tolist() == [[4, 2, 1, 4]]
