@@ -23,6 +23,7 @@ points, 192 background points or none (move_delta and open_gripper have one entr
 from __future__ import annotations
 
 import copy
+import dataclasses
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -267,7 +268,7 @@ class TD3Agent:
         self.hp = hyper or Hyper()
         if self.hp.net not in NET_SIZES:
             raise ValueError(f"unknown net size {self.hp.net!r}; have {sorted(NET_SIZES)}")
-        self.cfg = NET_SIZES[self.hp.net]
+        self.cfg = dataclasses.replace(NET_SIZES[self.hp.net], pos_feature=self.hp.pos_feature)
         self.n_points = n_points
         self.device = torch.device(device)
         torch.manual_seed(seed)

@@ -12,8 +12,9 @@ heads of [128, 128, 128], as in the authors' code) and `cpu` (8 neighbours, narr
 64-d per point, heads of two hidden layers of 64; meant for clouds of a few hundred points).
 
 As in the authors' code, each cloud is mean-centred and scaled to unit max-abs before the
-backbone, positions are not a per-point input feature (set abstraction sees each neighbour's
-offset from its centroid, the global level the centroids' normalised positions), and every
+backbone, positions are not a per-point input feature by default (set abstraction sees each
+neighbour's offset from its centroid, the global level the centroids' normalised positions;
+`NetConfig.pos_feature` adds them, as the authors' `pos_in_feature` does), and every
 backbone layer is Linear -> BatchNorm -> ReLU (`norm="batch"`; "cloud" normalises each cloud on
 its own in the set-abstraction levels only, "none" leaves normalisation out).
 BatchNorm normalises each channel over batch x points, so per-point features differ between
@@ -47,6 +48,9 @@ class NetConfig:
     global_mlp: tuple[int, ...]
     fp_mlps: tuple[tuple[int, ...], tuple[int, ...], tuple[int, ...]]  # coarse -> fine
     heads: tuple[int, ...]  # hidden layers of every head (actor, critic, per primitive)
+    # each point's normalised position as three more input features (the authors'
+    # `pos_in_feature`, off in their configurations; `Hyper.pos_feature`)
+    pos_feature: bool = False
 
     @property
     def point_dim(self) -> int:
@@ -322,6 +326,7 @@ class PointNet2(nn.Module):
         # "cloud" normalises the local encoders only: below the global feature a per-cloud
         # normalisation would subtract what is common to the cloud, the global state itself
         top = "none" if norm == "cloud" else norm
+        in_feats += 3 if cfg.pos_feature else 0
         self.sa1 = mlp((in_feats + 3, *sa1.mlp), norm=norm)
         self.sa2 = mlp((sa1.mlp[-1] + 3, *sa2.mlp), norm=norm)
         self.glob = mlp((sa2.mlp[-1] + 3, *cfg.global_mlp), norm=top)
@@ -337,6 +342,8 @@ class PointNet2(nn.Module):
         if self.vectors is not None:  # displacements scale with the cloud
             feats = feats.clone()
             feats[..., self.vectors] = feats[..., self.vectors] / scale
+        if self.cfg.pos_feature:
+            feats = torch.cat([feats, pos.to(feats.dtype)], -1)
         c1 = _gather(pos, geom["fps1"])  # (B, S1, 3)
         g1 = _gather(torch.cat([pos, feats], -1), geom["group1"])  # (B, S1, k, 3 + F)
         g1 = torch.cat([g1[..., :3] - c1[:, :, None], g1[..., 3:]], -1)

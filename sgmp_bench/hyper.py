@@ -40,6 +40,11 @@ class Hyper:
     # set-abstraction levels only) or "none"
     norm: str = "batch"
     net: str = "cpu"  # a key of policies.networks.NET_SIZES: "cpu" or "paper"
+    # each point's (normalised) position as an input feature of the backbones; off, as in the
+    # authors' configurations (their pos_in_feature). Without it a point's feature is a
+    # function of its neighbourhood's shape and the global feature, so points of a flat bin
+    # floor look alike wherever they are
+    pos_feature: bool = False
     bf16: bool = False
 
     def __post_init__(self) -> None:

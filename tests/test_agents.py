@@ -1,5 +1,7 @@
 """The four learning agents: shapes, masking, save/load, TD loss, and the toy task."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 import torch
@@ -413,3 +415,31 @@ def test_set_abstraction_samples_a_small_object_as_finely_as_its_points():
         nn = split["nn10"][0, :n_obj]
         assert float(on_obj[nn].float().mean()) > 0.8
         assert len({tuple(sorted(r)) for r in nn.tolist()}) >= n1 * n_obj // 256
+
+
+def test_pos_feature_tells_apart_points_of_a_flat_floor():
+    """Without positions as features, a regular floor grid's interior points all have the same
+    neighbourhood shape, so a freshly built backbone gives them (nearly) the same features
+    wherever they are; with `pos_feature` their features depend on where they are. The option
+    reaches every agent's backbones."""
+    from policies.networks import NET_SIZES, PointNet2, compute_geometry
+
+    g = np.linspace(-0.3, 0.3, 16)
+    floor = np.stack(np.meshgrid(g, g), -1).reshape(-1, 2)
+    pos = torch.tensor(np.c_[floor, np.zeros(len(floor))], dtype=torch.float32)[None]
+    feats = torch.zeros(1, len(floor), 4)
+    interior = torch.tensor((np.abs(floor) < 0.2).all(1))
+    spread = {}
+    for flag in (False, True):
+        cfg = dataclasses.replace(NET_SIZES["cpu"], pos_feature=flag)
+        torch.manual_seed(0)
+        net = PointNet2(4, cfg, norm="none").eval()
+        with torch.no_grad():
+            f, _ = net(pos, feats, compute_geometry(pos, cfg))
+        f = f[0, interior]
+        spread[flag] = float((f - f.mean(0)).norm(dim=1).mean() / f.norm(dim=1).mean())
+    assert spread[False] < 0.02 and spread[True] > 0.1, spread
+    for name in AGENTS:
+        agent = make_agent(name, 48, {"pos_feature": True}, seed=0)
+        assert agent.cfg.pos_feature
+        assert agent.critic.backbone.sa1[0].in_features == 4 + 3 + 3
