@@ -16,11 +16,13 @@ import math
 import numpy as np
 
 from policies.planning import (
+    GRASP,
     MOTION,
     MOVE_TO,
     POKE,
     carry_action,
     grasp_at,
+    grasp_of,
     move_delta_action,
     move_to_action,
     open_action,
@@ -34,6 +36,12 @@ from sgmp_bench.spec import quat_to_matrix, wrap_angle
 from sgmp_bench.tasks.base import PrivilegedView
 
 
+def _same_pose(a, b, dist: float = 0.005, angle: float = math.radians(5)) -> bool:
+    """Whether two poses agree to `dist` metres and `angle` radians."""
+    dq = min(1.0, abs(float(np.dot(a.quat, b.quat))))
+    return bool(np.linalg.norm(a.pos - b.pos) < dist and 2 * math.acos(dq) < angle)
+
+
 class DoubleBinOracle:
     """Grasp the top of the object with the fingers across its narrower horizontal side (away
     from the bin walls); move_to the goal with the yaw difference; open; then, if the object is
@@ -43,9 +51,27 @@ class DoubleBinOracle:
         self.place_clearance = place_clearance
         self.poke_max_error = poke_max_error
         self._last: int | None = None
+        # grasps that missed from the object's present pose (a deterministic plan would repeat
+        # them: a bowl's or a wall-side cube's one grasp, ten times): (pose, [(point, dir)]),
+        # and the last grasp with the pose it was planned from
+        self._missed: tuple[object, list] | None = None
+        self._tried: tuple | None = None
 
     def reset(self) -> None:
         self._last = None
+        self._missed = None
+        self._tried = None
+
+    def _avoid(self, pose) -> tuple:
+        """The grasps that missed from (about) this pose (5 mm, 5 degrees): the last action if
+        it was a grasp planned from here, and the misses before it while the object stayed."""
+        if self._missed is not None and not _same_pose(self._missed[0], pose):
+            self._missed = None
+        if self._last == GRASP and self._tried is not None and _same_pose(self._tried[0], pose):
+            if self._missed is None:
+                self._missed = (pose, [])
+            self._missed[1].append(self._tried[1])
+        return tuple(self._missed[1]) if self._missed is not None else ()
 
     def act(self, obs, view: PrivilegedView) -> dict:
         mask = obs["mask"] > 0.5
@@ -65,7 +91,8 @@ class DoubleBinOracle:
             if 0.0 < dist < self.poke_max_error and abs(d_yaw) < math.radians(8):
                 a = self._poke(pose, err, pts, mask)
             else:
-                a = top_grasp(view, pts, mask)
+                a = top_grasp(view, pts, mask, self._avoid(pose))
+        self._tried = (pose, grasp_of(a, pts)) if a["primitive"] == GRASP else None
         self._last = a["primitive"]
         return a
 

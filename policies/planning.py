@@ -12,7 +12,7 @@ from collections import OrderedDict
 
 import numpy as np
 
-from sgmp_bench.primitives import PRIMITIVE_NAMES, MotionConfig
+from sgmp_bench.primitives import PRIMITIVE_NAMES, MotionConfig, yaw_from_params
 from sgmp_bench.spec import quat_to_matrix, wrap_angle
 from sgmp_bench.tasks.base import PrivilegedView
 
@@ -121,24 +121,33 @@ def finger_clearance(view: PrivilegedView, centre: np.ndarray, axis: np.ndarray)
     return best
 
 
+def _same_grasp(p, d, q, e, dist: float = 0.01, angle: float = math.radians(10)) -> bool:
+    """Whether grasps at points p, q closing along horizontal directions d, e (either sense)
+    are the same to `dist` metres and `angle` radians."""
+    near = np.linalg.norm(np.asarray(p)[:2] - np.asarray(q)[:2]) < dist
+    return bool(near and abs(float(np.asarray(d)[:2] @ np.asarray(e)[:2])) > math.cos(angle))
+
+
 def single_box(obj) -> bool:
     """Whether `obj` is one box (the grasp rule's case); anything else is planned on its shape."""
     return not obj.convex_parts and len(obj.boxes) == 1
 
 
-def top_grasp(view: PrivilegedView, pts, mask) -> dict:
+def top_grasp(view: PrivilegedView, pts, mask, avoid: tuple = ()) -> dict:
     """Grasp the object from above. A single box (the tasks' cubes, peg, boxes): at the top of
     its centre (the observed point nearest it), closing along its narrowest horizontal body
     axis or, between equal ones, the one whose fingers stay furthest from walls and other
     objects. Any other object (convex parts, or several boxes as the L and T shapes, whose
     centre may lie off their material): the grasp `model_grasp` plans on its shape, falling
-    back to the top of its centre across its narrowest horizontal extent."""
+    back to the top of its centre across its narrowest horizontal extent. With `avoid` (grasps
+    that missed from this state, see `model_grasp`), any object takes `model_grasp`'s next best
+    (a cube 1.2 cm from a bin wall missed the same box-rule grasp ten times)."""
     pose = view.object_pose
     obj_idx = np.flatnonzero(mask)
     top = np.r_[pose.pos[:2], pts[obj_idx, 2].max()]
     r = quat_to_matrix(pose.quat)
-    if not single_box(view.object):
-        planned = model_grasp(view, pts, mask)
+    if avoid or not single_box(view.object):
+        planned = model_grasp(view, pts, mask, avoid=avoid)
         if planned is not None:
             return planned
         dirs = _closing_dirs(r)
@@ -156,6 +165,13 @@ def top_grasp(view: PrivilegedView, pts, mask) -> dict:
 
 
 N_DIRS = 12  # closing directions tried, over 180 degrees
+
+
+def grasp_of(action: dict, pts) -> tuple[np.ndarray, np.ndarray]:
+    """(point (3,), closing direction (3,)) of a grasp action on the observed points `pts`."""
+    theta = yaw_from_params(*action["params"][:2])
+    point = np.asarray(pts[action["point"]], float)
+    return point, np.array([-math.sin(theta), math.cos(theta), 0.0])
 
 
 def _closing_dirs(r: np.ndarray) -> np.ndarray:
@@ -218,7 +234,9 @@ def _solid(view: PrivilegedView, x: np.ndarray, tol: float = 1e-3) -> np.ndarray
     return inside.reshape(np.shape(x)[:-1])
 
 
-def model_grasp(view: PrivilegedView, pts, mask, n_points: int = 32) -> dict | None:
+def model_grasp(
+    view: PrivilegedView, pts, mask, n_points: int = 32, avoid: tuple = ()
+) -> dict | None:
     """A top grasp planned on the object's shape (its convex parts, in its true pose): over
     observed object points (the grasp's grounding, up to `n_points` of the highest) and
     closing directions, keep those where the open fingers descend beside the object, not onto
@@ -226,7 +244,8 @@ def model_grasp(view: PrivilegedView, pts, mask, n_points: int = 32) -> dict | N
     pads, at the height the grasp takes them to, close on material that fits between them;
     choose the one nearest the object's centre (to 1 cm), then with its material most centred
     between the pads. None when no grasp passes (e.g. an object wider than the opening
-    everywhere)."""
+    everywhere). `avoid`: grasps (point (3,), closing direction (3,)) already tried and missed;
+    a candidate within 1 cm and 10 degrees of one of them is not chosen."""
     h, cfg = view.scene.hand, MOTION
     pose = view.object_pose
     obj_idx = np.flatnonzero(mask)
@@ -277,6 +296,8 @@ def model_grasp(view: PrivilegedView, pts, mask, n_points: int = 32) -> dict | N
             mid = 0.5 * (t_mat.min() + t_mat.max())
             clear = finger_clearance(view, np.r_[p[:2], tcp_z], d)
             if clear < 0.005:
+                continue
+            if any(_same_grasp(p, d, q, e) for q, e in avoid):
                 continue
             key = (round(float(np.linalg.norm(p[:2] - pose.pos[:2])) / 0.01), abs(mid))
             if best_key is None or key < best_key:

@@ -38,3 +38,52 @@ def test_random_policy_rarely_succeeds(env):
     recs = [run_episode(env, pol, seed) for seed in range(600, 606)]
     assert sum(r["success"] for r in recs) <= 1
     assert all(np.isfinite(r["return"]) for r in recs)
+
+
+@pytest.mark.parametrize("obj", ["cube5", "train", "unseen_category"])
+def test_a_missed_grasp_is_not_repeated_from_the_same_state(obj):
+    """The planners are deterministic: from an unchanged state a missed grasp came back ten
+    times (a cube 1.2 cm from a bin wall; bowls). After a miss the DoubleBin oracle plans
+    another grasp, and another after that; once the object has moved, or after reset, it plans
+    from scratch again."""
+    import dataclasses
+
+    from policies.oracles import DoubleBinOracle
+    from policies.planning import GRASP, _same_grasp, grasp_of
+
+    env = SgmpEnv(
+        task="DoubleBin-v0",
+        backend="fake",
+        task_options={"object": obj},
+        camera_size=64,
+        n_object_points=200,
+        n_background_points=300,
+    )
+    try:
+        for seed in range(4):
+            obs, _ = env.reset(seed=seed)
+            view, pts = env.privileged(), obs["points"]
+            oracle = DoubleBinOracle()
+            tried = []
+            for _ in range(3):  # each act sees the same state: the grasp before it missed
+                a = oracle.act(obs, view)
+                assert a["primitive"] == GRASP
+                g = grasp_of(a, pts)
+                assert not any(_same_grasp(*g, *h) for h in tried), (obj, seed, len(tried))
+                tried.append(g)
+            moved = dataclasses.replace(
+                view,
+                object_pose=dataclasses.replace(
+                    view.object_pose, pos=view.object_pose.pos + [0.0, 0.0, 0.01]
+                ),
+            )
+            first = oracle.act(obs, moved)  # 1 cm higher: nothing missed from this pose yet
+            oracle.reset()
+            assert _same_grasp(*grasp_of(oracle.act(obs, view), pts), *tried[0])
+            fresh = DoubleBinOracle().act(obs, moved)
+            assert (first["point"], list(first["params"])) == (
+                fresh["point"],
+                list(fresh["params"]),
+            )
+    finally:
+        env.close()

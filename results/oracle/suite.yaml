@@ -33,6 +33,7 @@ train:
   torch_threads: 1
   workers: 1
   eval_seed: 1000000
+  truncation: bootstrap
 agent_options: {}
 randomize:
   object_friction: []
