@@ -1,0 +1,57 @@
+"""The analysis scripts under scripts/ on a tiny folder: they find the agent the way a user's
+folder holds it and report totals that agree with their own per-episode records."""
+
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+import yaml
+
+from sgmp_bench.experiments.training import make_agent
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
+
+
+def _results_folder(tmp_path: Path, task: str, options: dict) -> Path:
+    suite = {
+        "name": "behaviour-test",
+        "task": task,
+        "task_options": options,
+        "observation": {"camera_size": 48, "n_object_points": 32, "n_background_points": 96},
+        "backends": ["fake"],
+        "policies": ["hacman_pp"],
+        "episodes": 3,
+        "seed": 5,
+    }
+    (tmp_path / "suite.yaml").write_text(yaml.safe_dump(suite))
+    agent = make_agent("hacman_pp", 128, {"batch_size": 8}, seed=0)
+    (tmp_path / "checkpoints").mkdir()
+    torch.save(agent.state_dict(), tmp_path / "checkpoints" / "hacman_pp_seed0.pt")
+    return tmp_path
+
+
+def test_agent_behaviour_counts_agree_with_its_episodes(tmp_path):
+    import agent_behaviour
+
+    folder = _results_folder(tmp_path, "DoubleBin-v0", {"object": "cube5", "episode_length": 4})
+    out = tmp_path / "b.json"
+    r = agent_behaviour.main([str(folder), "--episodes", "3", "--out", str(out)])
+    assert out.exists() and r["episodes"] == 3 and r["backend"] == "fake"
+    assert [e["seed"] for e in r["per_episode"]] == [5, 6, 7]  # the suite's held-out seeds
+    steps = [s for e in r["per_episode"] for s in e["steps"]]
+    assert sum(r["primitive_use"].values()) == len(steps) <= 12
+    n_grasp = sum(s["primitive"] == "grasp" for s in steps)
+    assert r["grasps"] == n_grasp and 0 <= r["grasps_held"] <= n_grasp
+    assert r["success"] == sum(e["success"] for e in r["per_episode"])
+    for s in steps:
+        if "xy_error_m" in s:
+            assert s["xy_error_m"] >= 0 and 0 <= s["rotation_error_deg"] <= 180.0 + 1e-6
+
+
+def test_agent_behaviour_names_what_is_missing(tmp_path):
+    import agent_behaviour
+
+    folder = _results_folder(tmp_path, "DoubleBin-v0", {"object": "cube5", "episode_length": 4})
+    with pytest.raises(SystemExit, match="no .*hacman_pp_seed3.pt"):
+        agent_behaviour.main([str(folder), "--seed", "3"])
