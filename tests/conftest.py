@@ -92,6 +92,7 @@ FILE_COST = {
     "test_rebuild.py": 13,
     "test_parity.py": 9,
     "test_peer_success.py": 8,
+    "test_oracle.py": 8,  # session 9, with a training run on the other core: 10.8 s
     "test_env.py": 6,
     "test_object_physics.py": 6,
 }

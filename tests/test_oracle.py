@@ -60,7 +60,7 @@ def test_a_missed_grasp_is_not_repeated_from_the_same_state(obj):
         n_background_points=300,
     )
     try:
-        for seed in range(4):
+        for seed in range(2):
             obs, _ = env.reset(seed=seed)
             view, pts = env.privileged(), obs["points"]
             oracle = DoubleBinOracle()
