@@ -316,12 +316,21 @@ class SapienBackend:
             if old is None or _intrinsics(old[0]) != _intrinsics(cam):
                 if old is not None:
                     self.s.remove_entity(old[1].entity)
-                # a process-wide setting, read when a camera is made: set it each time, as
-                # another SAPIEN user in the process (ManiSkill) may have changed it
+                # a process-wide setting, read when a camera is made: set for ours and put back,
+                # so that another SAPIEN user in the process (ManiSkill) keeps its own
+                before = sapien.render.get_camera_shader_dir()
                 sapien.render.set_camera_shader_dir(CAMERA_SHADER)
-                c = self.s.add_camera(
-                    cam.name, cam.width, cam.height, math.radians(cam.fovy_deg), cam.near, cam.far
-                )
+                try:
+                    c = self.s.add_camera(
+                        cam.name,
+                        cam.width,
+                        cam.height,
+                        math.radians(cam.fovy_deg),
+                        cam.near,
+                        cam.far,
+                    )
+                finally:
+                    sapien.render.set_camera_shader_dir(before)
             else:
                 c = old[1]
             t = camera_to_world(cam)

@@ -84,3 +84,22 @@ def test_every_object_renders_alike_on_every_engine(name):
         d2 = cKDTree(clouds[backend]).query(clouds["mujoco"])[0]
         p95 = float(np.percentile(np.r_[d1, d2], 95))
         assert p95 < 0.003, f"{backend}: Chamfer p95 {p95 * 1000:.1f} mm"
+
+
+def test_sapien_cameras_leave_the_process_wide_shader_setting_as_it_was():
+    """SAPIEN's camera shader pack is one setting per process, read when a camera is made: the
+    backend makes its cameras with the `trivial` pack and puts the setting back, so another SAPIEN
+    user in the process (ManiSkill's cameras, the peer-success tests) keeps its own."""
+    import sapien
+
+    from backends.sapien import CAMERA_SHADER
+
+    before = sapien.render.get_camera_shader_dir()
+    b = make_backend("sapien", SceneSpec(cameras=(CameraSpec("c", (0.6, 0.0, 0.5), (0, 0, 0)),)))
+    try:
+        assert sapien.render.get_camera_shader_dir() == before
+        assert not before.endswith(CAMERA_SHADER)
+        depth, labels = b.render(b.scene.cameras[0])
+        assert (depth > 0).mean() > 0.5 and (labels > 0).any()  # the table, drawn
+    finally:
+        b.close()
