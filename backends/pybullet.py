@@ -106,9 +106,6 @@ class PybulletBackend:
         for box in scene.static_boxes():
             bid = self._static_box(box, ph.table_friction, ph.contact_margin)
             self._group.setdefault(scene.static_group(box.name), []).append((bid, None))
-        # the static boxes have no visual shape: `render` ray-casts them once per camera
-        self._static = [(b, scene.static_label(b.name)) for b in scene.static_boxes()]
-        self._static_pictures: dict[CameraSpec, tuple[np.ndarray, np.ndarray]] = {}
         self._objects: dict[str, int] = {}
         self._com: dict[str, np.ndarray] = {}  # object frame -> base inertial frame offset
         for o in scene.objects:
@@ -135,6 +132,10 @@ class PybulletBackend:
         self._pd_joints = [*_HAND_JOINTS, _LEFT, _RIGHT]
         self._hand_drives()
         self._cams = {c.name: self._camera_matrices(c) for c in scene.cameras}
+        # the static boxes are invisible to TinyRenderer: each camera's picture of them is
+        # ray-cast once here and composited by `render`
+        static = [(b, scene.static_label(b.name)) for b in scene.static_boxes()]
+        self._static_pictures = {c.name: static_picture(c, static) for c in scene.cameras}
         self.teleport_hand(np.asarray(scene.hand.home), scene.hand.finger_range)
 
     # ---- building ----------------------------------------------------------------------------
@@ -483,7 +484,7 @@ class PybulletBackend:
 
     def render(self, camera: CameraSpec) -> tuple[np.ndarray, np.ndarray]:
         """The moving bodies drawn by TinyRenderer, composited by depth with the static boxes'
-        ray-cast picture (`camera.static_picture`, cached per camera)."""
+        ray-cast picture (`camera.static_picture`, made once per camera)."""
         view, proj = self._cams[camera.name]
         _, _, _, zbuf, seg = self.p.getCameraImage(
             camera.width,
@@ -499,10 +500,7 @@ class PybulletBackend:
         depth = (far * near / (far - (far - near) * zbuf)).astype(np.float32)
         body = np.where(seg >= 0, seg & ((1 << 24) - 1), -1)
         labels = lookup_labels(self._labels, body)
-        static = self._static_pictures.get(camera)
-        if static is None:
-            static = self._static_pictures[camera] = static_picture(camera, self._static)
-        depth, labels = composite(depth, labels, static)
+        depth, labels = composite(depth, labels, self._static_pictures[camera.name])
         return clear_invalid_depth(depth, labels, camera), labels
 
     def save_state(self):
