@@ -47,6 +47,33 @@ def rotation_deg(q1, q2) -> float:
     return math.degrees(2 * math.acos(d))
 
 
+def _grounding(view, point) -> dict | None:
+    """Where an action's point lies on the object: its horizontal distance from the object's
+    centre and its depth below the object's top (metres)."""
+    import numpy as np
+
+    from sgmp_bench.spec import quat_to_matrix
+
+    pose = view.object_pose
+    if pose is None:
+        return None
+    top = float((view.object.local_vertices() @ quat_to_matrix(pose.quat).T)[:, 2].max())
+    return {
+        "point_from_centre_m": float(np.linalg.norm(np.asarray(point)[:2] - pose.pos[:2])),
+        "point_below_top_m": float(pose.pos[2] + top - point[2]),
+    }
+
+
+def _medians(where: list[dict]) -> dict:
+    """Median of each `_grounding` field over a list of them (and how many)."""
+    import numpy as np
+
+    out = {"n": len(where)}
+    for key in ("point_from_centre_m", "point_below_top_m"):
+        out[key] = float(np.median([w[key] for w in where])) if where else None
+    return out
+
+
 def behaviour(env, agent, seeds: list[int]) -> dict:
     """Per-episode step records and their totals for greedy `agent` on `env` at `seeds`."""
     import numpy as np
@@ -55,12 +82,14 @@ def behaviour(env, agent, seeds: list[int]) -> dict:
 
     grasp = PRIMITIVE_NAMES.index("grasp")
     uses, episodes = Counter(), []
+    held_at, missed_at = [], []  # where the grasps were grounded
     grasps = held = faults = 0
     for seed in seeds:
         obs, _ = env.reset(seed=seed)
         steps, best, info, r = [], math.inf, {}, 0.0
         for _ in range(env.spec.max_episode_steps if env.spec else 100):
             a = agent.act(obs, explore=False)[0]
+            where = _grounding(env.unwrapped.privileged(), obs["points"][int(a["point"])])
             obs, r, term, trunc, info = env.step(a)
             name = PRIMITIVE_NAMES[int(a["primitive"])]
             uses[name] += 1
@@ -68,6 +97,9 @@ def behaviour(env, agent, seeds: list[int]) -> dict:
                 grasps += 1
                 held += bool(info.get("grasped"))
             step = {"primitive": name, "grasped": bool(info.get("grasped")), "reward": float(r)}
+            if int(a["primitive"]) == grasp and where is not None:
+                step.update(where)
+                (held_at if step["grasped"] else missed_at).append(where)
             if info.get("sim_error"):
                 faults += 1
                 step["fault"] = info["sim_error"]
@@ -109,6 +141,8 @@ def behaviour(env, agent, seeds: list[int]) -> dict:
         "median_final_xy_error_m": median("final_xy_error_m"),
         "median_best_xy_error_m": median("best_xy_error_m"),
         "median_final_rotation_error_deg": median("final_rotation_error_deg"),
+        "grasps_held_at": _medians(held_at),
+        "grasps_missed_at": _medians(missed_at),
         "per_episode": episodes,
     }
 

@@ -43,6 +43,8 @@ def test_agent_behaviour_counts_agree_with_its_episodes(tmp_path):
     assert sum(r["primitive_use"].values()) == len(steps) <= 12
     n_grasp = sum(s["primitive"] == "grasp" for s in steps)
     assert r["grasps"] == n_grasp and 0 <= r["grasps_held"] <= n_grasp
+    assert r["grasps_held_at"]["n"] == r["grasps_held"]
+    assert r["grasps_held_at"]["n"] + r["grasps_missed_at"]["n"] == n_grasp
     assert r["success"] == sum(e["success"] for e in r["per_episode"])
     for s in steps:
         if "xy_error_m" in s:
