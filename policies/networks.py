@@ -6,10 +6,12 @@ observation (`compute_geometry`, no gradients) and stored with it in the replay 
 integer index tensors, so a training step is only gathers and shared MLPs. The geometry of a
 batch is the stack of its observations' geometries.
 
-Two named sizes (`NET_SIZES`): `paper` (set abstraction at ratio 0.2 / radius 0.2 m and ratio 0.25
+Three named sizes (`NET_SIZES`): `paper` (set abstraction at ratio 0.2 / radius 0.2 m and ratio 0.25
 / radius 0.4 m with 64 neighbours, a global SA, three feature-propagation levels, 128-d per point,
-heads of [128, 128, 128], as in the authors' code) and `cpu` (8 neighbours, narrower layers,
-64-d per point, heads of two hidden layers of 64; meant for clouds of a few hundred points).
+heads of [128, 128, 128], as in the authors' code), `cpu` (8 neighbours, narrower layers, 64-d
+per point, heads of two hidden layers of 64; meant for clouds of a few hundred points) and
+`small` (`cpu` at half the widths, 32-d per point, heads of two hidden layers of 32, and half the
+first level's centroids).
 
 As in the authors' code, each cloud is mean-centred and scaled to unit max-abs before the
 backbone, positions are not a per-point input feature by default (set abstraction sees each
@@ -73,6 +75,14 @@ NET_SIZES: dict[str, NetConfig] = {
         global_mlp=(64, 128),
         fp_mlps=((64,), (64, 64), (64, 64)),
         heads=(64, 64),
+    ),
+    # `cpu` at half the width everywhere and half the first level's centroids (32 of 256
+    # points): one update a third of `cpu`'s (HACMan++ and P-DQN, measured in one process)
+    "small": NetConfig(
+        sa=(SALevel(0.125, 0.2, 8, (16, 16)), SALevel(0.25, 0.4, 8, (32, 32))),
+        global_mlp=(32, 64),
+        fp_mlps=((32,), (32, 32), (32, 32)),
+        heads=(32, 32),
     ),
 }
 NORMS = ("batch", "cloud", "none")

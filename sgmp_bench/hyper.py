@@ -39,7 +39,7 @@ class Hyper:
     # backbone normalisation: "batch" (the authors' BatchNorm), "cloud" (per cloud, in the
     # set-abstraction levels only) or "none"
     norm: str = "batch"
-    net: str = "cpu"  # a key of policies.networks.NET_SIZES: "cpu" or "paper"
+    net: str = "cpu"  # a key of policies.networks.NET_SIZES: "cpu", "small" or "paper"
     # each point's (normalised) position as an input feature of the backbones; off, as in the
     # authors' configurations (their pos_in_feature). Without it a point's feature is a
     # function of its neighbourhood's shape and the global feature, so points of a flat bin
