@@ -10,8 +10,7 @@ Three named sizes (`NET_SIZES`): `paper` (set abstraction at ratio 0.2 / radius 
 / radius 0.4 m with 64 neighbours, a global SA, three feature-propagation levels, 128-d per point,
 heads of [128, 128, 128], as in the authors' code), `cpu` (8 neighbours, narrower layers, 64-d
 per point, heads of two hidden layers of 64; meant for clouds of a few hundred points) and
-`small` (`cpu` at half the widths, 32-d per point, heads of two hidden layers of 32, and half the
-first level's centroids).
+`small` (`cpu` at half the widths: 32-d per point, heads of two hidden layers of 32).
 
 As in the authors' code, each cloud is mean-centred and scaled to unit max-abs before the
 backbone, positions are not a per-point input feature by default (set abstraction sees each
@@ -76,10 +75,11 @@ NET_SIZES: dict[str, NetConfig] = {
         fp_mlps=((64,), (64, 64), (64, 64)),
         heads=(64, 64),
     ),
-    # `cpu` at half the width everywhere and half the first level's centroids (32 of 256
-    # points): one update a third of `cpu`'s (HACMan++ and P-DQN, measured in one process)
+    # `cpu` at half the width everywhere: one update about half of `cpu`'s. (Also halving the
+    # first level's centroids made it a third, but LiftCube then stalled at 0.3-0.55:
+    # results/learning-lift-small/NOTES.md)
     "small": NetConfig(
-        sa=(SALevel(0.125, 0.2, 8, (16, 16)), SALevel(0.25, 0.4, 8, (32, 32))),
+        sa=(SALevel(0.25, 0.2, 8, (16, 16)), SALevel(0.25, 0.4, 8, (32, 32))),
         global_mlp=(32, 64),
         fp_mlps=((32,), (32, 32), (32, 32)),
         heads=(32, 32),

@@ -244,14 +244,15 @@ def test_the_critic_map_softmax_carries_the_count_prior():
     assert float(v) == pytest.approx(1 / 3, abs=1e-4)
 
 
-def test_actor_map_parameters_differ_between_points():
+@pytest.mark.parametrize("net", ["cpu", "small"])
+def test_actor_map_parameters_differ_between_points(net):
     """After 1000 updates on a fixed buffer of random actions (half of them from grasped
     states, so every head is trained) the actor's move_to parameters vary across the object
     points of one observation (std > 0.03) and fewer than half of them are saturated: the
     per-point features are not one vector broadcast to every point (issue 11, section 2)."""
     torch.manual_seed(0)
-    env = ToyPointEnv(16, 32)
-    agent = make_agent("hacman_pp", env.n_points, {"batch_size": 16}, seed=0)
+    env = ToyPointEnv(32, 64)
+    agent = make_agent("hacman_pp", env.n_points, {"batch_size": 16, "net": net}, seed=0)
     buf = filled_buffer(agent, env, n=256, capacity=256)
     rng = np.random.default_rng(0)
     held = np.arange(0, 256, 2)
@@ -270,7 +271,8 @@ def test_actor_map_parameters_differ_between_points():
     obj = batch.obs.is_obj
     spread = torch.stack([move_to[r][obj[r]].std(0).mean() for r in range(len(obj))]).mean()
     saturated = (move_to[obj].abs() > 0.99).float().mean()
-    # measured 0.056 and 0% saturated (16 + 32 points, batch 16)
+    # measured (32 + 64 points, batch 16): cpu 0.060, small 0.035, none saturated (on 16 + 32
+    # points the small net's 6 first-level centroids leave 0.031)
     assert float(spread) > 0.03, f"move_to parameters barely differ across points: {spread:.4f}"
     assert float(saturated) < 0.5, f"{saturated:.0%} of the move_to parameters are saturated"
 

@@ -2,7 +2,8 @@
 at each agent's interval, on a batch of random-action transitions).
 
 `cpu` size: the four agents on 64 + 192 points (the learning suites' observation); issue 11's
-targets on one core are HACMan++ <= 50 ms, P-DQN and RAPS <= 35 ms. `paper` size: HACMan++ on
+targets on one core are HACMan++ <= 50 ms, P-DQN and RAPS <= 35 ms. `small` size: the same on
+the cheaper network. `paper` size: HACMan++ on
 400 + 1000 points. Run on one core with `make bench` (writes results/bench/latest.json)."""
 
 import numpy as np
@@ -18,6 +19,10 @@ CASES = [
     ("pdqn", "cpu", (64, 192)),
     ("raps", "cpu", (64, 192)),
     ("hacman_logit", "cpu", (64, 192)),
+    ("hacman_pp", "small", (64, 192)),
+    ("pdqn", "small", (64, 192)),
+    ("raps", "small", (64, 192)),
+    ("hacman_logit", "small", (64, 192)),
     ("hacman_pp", "paper", (400, 1000)),
 ]
 
@@ -33,7 +38,7 @@ def test_train_step(benchmark, agent_name, size, points):
     buf.store["obs_valid"][: buf.size : 2] = np.array([0, 0, 1, 1, 1], bool)
     buf.store["next_valid"][1 : buf.size : 2] = np.array([0, 0, 1, 1, 1], bool)
     batch = buf.sample(64, np.random.default_rng(0), agent.device)
-    rounds = 8 if size == "cpu" else 2
+    rounds = 2 if size == "paper" else 8
     losses = benchmark.pedantic(agent.update, args=(batch,), rounds=rounds, warmup_rounds=1)
     assert np.isfinite(losses["critic_loss"])
     assert torch.get_num_threads() >= 1
