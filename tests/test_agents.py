@@ -271,8 +271,7 @@ def test_actor_map_parameters_differ_between_points(net):
     obj = batch.obs.is_obj
     spread = torch.stack([move_to[r][obj[r]].std(0).mean() for r in range(len(obj))]).mean()
     saturated = (move_to[obj].abs() > 0.99).float().mean()
-    # measured (32 + 64 points, batch 16): cpu 0.060, small 0.035, none saturated (on 16 + 32
-    # points the small net's 6 first-level centroids leave 0.031)
+    # measured (32 + 64 points, batch 16): cpu 0.060, small 0.048, none saturated
     assert float(spread) > 0.03, f"move_to parameters barely differ across points: {spread:.4f}"
     assert float(saturated) < 0.5, f"{saturated:.0%} of the move_to parameters are saturated"
 
