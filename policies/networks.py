@@ -77,7 +77,7 @@ NET_SIZES: dict[str, NetConfig] = {
     ),
     # `cpu` at half the width everywhere: one update about half of `cpu`'s. (Also halving the
     # first level's centroids made it a third, but LiftCube then stalled at 0.3-0.55:
-    # results/learning-lift-small/NOTES.md)
+    # results/learning-lift-probes/NOTES.md)
     "small": NetConfig(
         sa=(SALevel(0.25, 0.2, 8, (16, 16)), SALevel(0.25, 0.4, 8, (32, 32))),
         global_mlp=(32, 64),
