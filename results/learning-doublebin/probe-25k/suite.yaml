@@ -1,3 +1,5 @@
+# The resolved suite as it ran: HACMan++ only, seeds 0 and 1, 25000 steps (the description was
+# inherited from suites/learning-doublebin.yaml and is not this probe's).
 name: probe-doublebin-25k
 description: HACMan++ vs P-DQN, RAPS and HACMan-logit on DoubleBin (cube, se2; MuJoCo),
   3 seeds, CPU budget

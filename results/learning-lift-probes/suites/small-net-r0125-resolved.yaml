@@ -1,3 +1,6 @@
+# The resolved suite of the first small-net probe, as it ran. `net: small` here meant the size
+# then so named: cpu at half the widths AND ratio 0.125 at the first level (NOTES.md, "A cheaper
+# network"); today's `small` keeps ratio 0.25, so re-running this file runs the other net.
 name: learning-lift-small
 description: learning-lift with the small net (HACMan++ vs P-DQN, RAPS and HACMan-logit
   on LiftCube, MuJoCo, 3 seeds)
