@@ -31,7 +31,7 @@ from policies.common import (
     uniform_pair,
     yaw_indices,
 )
-from policies.networks import PointNet2, Squash, mlp
+from policies.networks import PointNet2, Squash, min_of_heads, mlp
 from sgmp_bench.primitives import PARAM_DIM
 
 A_DIM = K * PARAM_DIM + K  # all primitives' parameters, then K logits (all in (-1, 1))
@@ -75,6 +75,9 @@ class PointCritic(nn.Module):
     def q(self, f, a, twin: int):  # f (..., D), a (..., A) -> (...)
         return self.heads[twin](torch.cat([f, a], -1))[..., 0]
 
+    def q_min(self, f, a):  # min(q(f, a, 0), q(f, a, 1))
+        return min_of_heads(list(self.heads), torch.cat([f, a], -1))
+
 
 def _point_mask(ob) -> torch.Tensor:
     """A point is selectable when some admissible primitive can use it."""
@@ -109,7 +112,7 @@ class HacmanLogit(TD3Agent):
                 sl = slices[first]
                 a = self.smoothed(actor.act(fa[rows, sl]), self.mask)
                 f = fc[rows, sl]
-                q[rows, sl] = torch.minimum(critic.q(f, a, 0), critic.q(f, a, 1))
+                q[rows, sl] = critic.q_min(f, a)
         return masked_softmax_expectation(q, _point_mask(ob), self.hp.temperature)
 
     def actor_objective(self, b):
@@ -117,7 +120,8 @@ class HacmanLogit(TD3Agent):
         rows = torch.arange(len(b.i))
         with torch.no_grad():
             fi = self.critic.features(b.obs)[rows, b.i]
-        return self.critic.q(fi, self.actor(b.obs)[rows, b.i], 0)
+        # the actor's head at the replayed points only (its loss reads nothing else)
+        return self.critic.q(fi, self.actor.act(self.actor.features(b.obs)[rows, b.i]), 0)
 
     @torch.no_grad()
     def act(self, obs, explore: bool):

@@ -39,7 +39,7 @@ from policies.common import (
     uniform_pair,
     yaw_indices,
 )
-from policies.networks import PointNet2, Squash, mlp
+from policies.networks import PointNet2, Squash, min_of_heads, mlp
 from sgmp_bench.primitives import PARAM_DIM
 
 
@@ -91,6 +91,10 @@ class CriticMap(nn.Module):
         """Q of primitive k, critic `twin`: f (..., D), a (..., 5) -> (...)."""
         return self.heads[twin][k](torch.cat([f, a], -1))[..., 0]
 
+    def q_min(self, k: int, f: torch.Tensor, a: torch.Tensor, twins=(0, 1)) -> torch.Tensor:
+        """The minimum over `twins` of primitive k's Q: f (..., D), a (..., 5) -> (...)."""
+        return min_of_heads([self.heads[t][k] for t in twins], torch.cat([f, a], -1))
+
     def q_all(self, twin: int, f: torch.Tensor, a: torch.Tensor) -> torch.Tensor:
         """Every primitive's Q at one action per row: f (..., D), a (..., 5) -> (..., K)."""
         x = torch.cat([f, a], -1)
@@ -135,10 +139,7 @@ class HacmanPP(TD3Agent):
             a = actor.head(k, fa[rows, sl])
             if smooth:
                 a = self.smoothed(a, self.param_mask[k])
-            f = fc[rows, sl]
-            qk = critic.q(twins[0], k, f, a)
-            for t in twins[1:]:
-                qk = torch.minimum(qk, critic.q(t, k, f, a))
+            qk = critic.q_min(k, fc[rows, sl], a, twins)
             q[rows, sl, k] = qk.to(q.dtype)
             params[rows, sl, k] = a.to(params.dtype)
         return q, params

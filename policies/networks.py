@@ -30,8 +30,10 @@ picks indices, and the radii are the paper's.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import partial
 
 import torch
+import torch.nn.functional as F
 from torch import nn
 
 
@@ -165,6 +167,25 @@ class Squash(nn.Module):
         return y if self.mask is None else y * self.mask
 
 
+def min_of_heads(heads: list[nn.Sequential], x: torch.Tensor) -> torch.Tensor:
+    """min over `heads` (MLPs of one shape, one output: a critic's twins) of head(x)[..., 0].
+    The same numbers as evaluating each, with the heads' first layers (and the activation after
+    them) as one matmul on the shared input."""
+    if len(heads) == 1 or len(heads[0]) == 1:  # one head, or heads without hidden layers
+        return torch.stack([h(x)[..., 0] for h in heads]).amin(0)
+    first = [h[0] for h in heads]
+    y = F.linear(x, torch.cat([m.weight for m in first]), torch.cat([m.bias for m in first]))
+    y = heads[0][1](y)  # the activation after the first layer (elementwise, no parameters)
+    width = first[0].out_features
+    q = None
+    for j, h in enumerate(heads):
+        out = y[..., j * width : (j + 1) * width]
+        for layer in h[2:]:
+            out = layer(out)
+        q = out[..., 0] if q is None else torch.minimum(q, out[..., 0])
+    return q
+
+
 # ---- geometry (positions only, computed once per observation) ---------------------------------
 def farthest_point_sample(
     pos: torch.Tensor, n: int, member: torch.Tensor | None = None
@@ -288,19 +309,65 @@ def _gather(x: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
 DENSE_INTERP_MAX = 65536  # N x S up to which interpolation is a dense batched matmul
 
 
-def _interpolate(coarse: torch.Tensor, nn_idx: torch.Tensor, w: torch.Tensor) -> torch.Tensor:
-    """Inverse-distance 3-NN interpolation of coarse features (B, S, C) to fine points (B, N, C).
+def interpolation_matrix(geom: Geometry, level: str, s: int) -> torch.Tensor:
+    """The dense (B, N, S) inverse-distance interpolation matrix of `level` ("21": level-2
+    centroids to level-1 centroids, "10": level-1 centroids to the points), built once per batch
+    and kept in `geom` (the actor and critic backbones, online and target, share a batch's)."""
+    key = "m" + level
+    m = geom.get(key)
+    if m is None:
+        nn_idx, w = geom["nn" + level], geom["w" + level]
+        m = torch.zeros(*nn_idx.shape[:2], s, dtype=w.dtype, device=w.device)
+        m.scatter_(2, nn_idx, w)
+        geom[key] = m
+    return m
 
-    For small clouds (the `cpu` size) one batched matmul with the (B, N, S) interpolation matrix:
-    16% faster forward + backward on one core than gathering (B, N, 3, C) and reducing. For large
-    ones (the `paper` size) that matrix would cost more than it saves: gather and reduce."""
+
+def _interpolate(
+    coarse: torch.Tensor,
+    nn_idx: torch.Tensor,
+    w: torch.Tensor,
+    base: torch.Tensor | None = None,
+    matrix: torch.Tensor | None = None,
+) -> torch.Tensor:
+    """Inverse-distance 3-NN interpolation of coarse features (B, S, C) to fine points (B, N, C),
+    plus `base` (B, N, C) when given.
+
+    For small clouds (the `cpu` size) one batched matmul with the (B, N, S) interpolation matrix
+    (`matrix`, or built here): 16% faster forward + backward on one core than gathering
+    (B, N, 3, C) and reducing. For large ones (the `paper` size) that matrix would cost more than
+    it saves: gather and reduce."""
     b, n, _ = nn_idx.shape
     s = coarse.shape[1]
     if n * s <= DENSE_INTERP_MAX:
-        m = torch.zeros(b, n, s, dtype=coarse.dtype, device=coarse.device)
-        m.scatter_(2, nn_idx, w.to(coarse.dtype))
-        return torch.bmm(m, coarse)
-    return (_gather(coarse, nn_idx) * w[..., None].to(coarse.dtype)).sum(2)
+        if matrix is None:
+            matrix = torch.zeros(b, n, s, dtype=w.dtype, device=w.device).scatter_(2, nn_idx, w)
+        matrix = matrix.to(coarse.dtype)
+        if base is None:
+            return torch.bmm(matrix, coarse)
+        return torch.baddbmm(base.to(coarse.dtype), matrix, coarse)
+    out = (_gather(coarse, nn_idx) * w[..., None].to(coarse.dtype)).sum(2)
+    return out if base is None else out + base
+
+
+def _propagate(fp: nn.Sequential, coarse: torch.Tensor, skip: torch.Tensor, spread) -> torch.Tensor:
+    """A feature-propagation level, fp(cat([spread(coarse), skip], -1)), with fp's first Linear
+    moved before `spread`: spread is linear in the coarse rows (an interpolation whose weights
+    sum to 1, or the global feature broadcast to every centroid), so W [spread(c), s] + b =
+    spread(W_c c) + (W_s s + b), the same numbers (to rounding) computed on the 4x fewer coarse
+    rows (measured: the finest level's first layer was the update's largest matmul).
+    spread(h, base) returns spread(h) + base."""
+    lin = fp[0]
+    c = coarse.shape[-1]
+    pre = spread(F.linear(coarse, lin.weight[:, :c]), F.linear(skip, lin.weight[:, c:], lin.bias))
+    for layer in fp[1:]:
+        pre = layer(pre)
+    return pre
+
+
+def _broadcast(h: torch.Tensor, base: torch.Tensor) -> torch.Tensor:
+    """The global feature's share (B, C) added at every centroid of base (B, S, C)."""
+    return base + h[:, None]
 
 
 def normalise_cloud(pos: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -347,6 +414,15 @@ class PointNet2(nn.Module):
             self.fp2 = mlp((f3[-1] + c1, *f2), norm=top)
             self.fp1 = mlp((f2[-1] + in_feats, *f1), norm=top)
 
+    @staticmethod
+    def _spread(geom: Geometry, level: str, h: torch.Tensor, base: torch.Tensor) -> torch.Tensor:
+        """h (B, S, C) interpolated to the finer level's points (`level` as in
+        `interpolation_matrix`), plus base."""
+        nn_idx, w = geom["nn" + level], geom["w" + level]
+        dense = nn_idx.shape[1] * h.shape[1] <= DENSE_INTERP_MAX
+        m = interpolation_matrix(geom, level, h.shape[1]) if dense else None
+        return _interpolate(h, nn_idx, w, base, m)
+
     def forward(self, pos: torch.Tensor, feats: torch.Tensor, geom: Geometry):
         pos, scale = normalise_cloud(pos)
         if self.vectors is not None:  # displacements scale with the cloud
@@ -365,9 +441,7 @@ class PointNet2(nn.Module):
         glob = self.glob(torch.cat([c2, f2], -1)).amax(dim=1)  # (B, G)
         if not self.per_point:
             return None, glob
-        up3 = self.fp3(torch.cat([glob[:, None].expand(-1, f2.shape[1], -1), f2], -1))
-        interp2 = _interpolate(up3, geom["nn21"], geom["w21"])
-        up2 = self.fp2(torch.cat([interp2, f1], -1))
-        interp1 = _interpolate(up2, geom["nn10"], geom["w10"])
-        per_point = self.fp1(torch.cat([interp1, feats], -1))
+        up3 = _propagate(self.fp3, glob, f2, _broadcast)
+        up2 = _propagate(self.fp2, up3, f1, partial(self._spread, geom, "21"))
+        per_point = _propagate(self.fp1, up2, feats, partial(self._spread, geom, "10"))
         return per_point, glob

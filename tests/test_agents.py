@@ -119,6 +119,28 @@ def test_hacman_pp_grounded_q_equals_the_full_critic_map():
     assert float(fast[free][..., 2:].abs().sum()) == 0.0  # not evaluated where invalid
 
 
+def test_fused_twin_minimum_is_the_minimum_of_the_twins():
+    """CriticMap.q_min (both twins' first layers as one matmul) gives min(q(0), q(1)) and the
+    same gradients, for every primitive, and q(t) for one twin; so does HACMan-logit's."""
+    agent = make_agent("hacman_pp", 48, {}, seed=0)
+    c = agent.critic
+    f = torch.randn(3, 7, agent.cfg.point_dim, requires_grad=True)
+    a = torch.rand(3, 7, PARAM_DIM) * 2 - 1
+    for k in range(K):
+        fused = c.q_min(k, f, a)
+        direct = torch.minimum(c.q(0, k, f, a), c.q(1, k, f, a))
+        torch.testing.assert_close(fused, direct)
+        (g,) = torch.autograd.grad(fused.sum(), f)
+        (want,) = torch.autograd.grad(direct.sum(), f)
+        torch.testing.assert_close(g, want)
+        torch.testing.assert_close(c.q_min(k, f, a, (1,)), c.q(1, k, f, a))
+    assert not torch.equal(c.q(0, 0, f, a), c.q(1, 0, f, a))  # the twins differ
+    logit = make_agent("hacman_logit", 48, {}, seed=0).critic
+    x = torch.rand(3, 7, logit.heads[0][0].in_features - agent.cfg.point_dim) * 2 - 1
+    want = torch.minimum(logit.q(f, x, 0), logit.q(f, x, 1))
+    torch.testing.assert_close(logit.q_min(f, x), want)
+
+
 def test_dense_and_gathered_interpolation_agree():
     from policies import networks
 
@@ -134,6 +156,68 @@ def test_dense_and_gathered_interpolation_agree():
     finally:
         networks.DENSE_INTERP_MAX = old
     torch.testing.assert_close(dense, gathered)
+
+
+def _concatenate_then_propagate(net, pos, feats, geom):
+    """PointNet2's per-point features computed the direct way: each feature-propagation level's
+    whole MLP on [interpolated (or broadcast) coarse features, skip features]."""
+    from policies.networks import _gather, _interpolate, normalise_cloud
+
+    pos, scale = normalise_cloud(pos)
+    feats = feats.clone()
+    feats[..., net.vectors] = feats[..., net.vectors] / scale
+    if net.cfg.pos_feature:
+        feats = torch.cat([feats, pos], -1)
+    c1 = _gather(pos, geom["fps1"])
+    g1 = _gather(torch.cat([pos, feats], -1), geom["group1"])
+    f1 = net.sa1(torch.cat([g1[..., :3] - c1[:, :, None], g1[..., 3:]], -1)).amax(2)
+    c2 = _gather(c1, geom["fps2"])
+    g2 = _gather(torch.cat([c1, f1], -1), geom["group2"])
+    f2 = net.sa2(torch.cat([g2[..., :3] - c2[:, :, None], g2[..., 3:]], -1)).amax(2)
+    glob = net.glob(torch.cat([c2, f2], -1)).amax(1)
+    up3 = net.fp3(torch.cat([glob[:, None].expand(-1, f2.shape[1], -1), f2], -1))
+    up2 = net.fp2(torch.cat([_interpolate(up3, geom["nn21"], geom["w21"]), f1], -1))
+    return net.fp1(torch.cat([_interpolate(up2, geom["nn10"], geom["w10"]), feats], -1))
+
+
+@pytest.mark.parametrize(
+    ("size", "points", "norm", "pos_feature"),
+    [
+        ("cpu", (64, 192), "batch", False),
+        ("cpu", (64, 192), "cloud", True),
+        ("small", (30, 90), "none", False),
+        ("paper", (400, 1000), "batch", False),  # gathered, not dense, interpolation
+    ],
+)
+def test_propagation_with_the_first_layer_moved_is_the_direct_one(size, points, norm, pos_feature):
+    """PointNet2 applies each propagation level's first Linear to the coarse rows before
+    interpolating (the same function, fewer rows): its features and gradients equal the direct
+    computation's, in train mode (batch statistics) and eval mode, and at a size that takes the
+    gathered interpolation."""
+    from policies.common import FLOW, N_FEATS
+    from policies.networks import NET_SIZES, PointNet2, compute_geometry
+
+    cfg = dataclasses.replace(NET_SIZES[size], pos_feature=pos_feature)
+    torch.manual_seed(0)
+    net = PointNet2(N_FEATS, cfg, norm, FLOW)
+    b, n = 3, sum(points)
+    pos = torch.rand(b, n, 3) * 0.5
+    feats = torch.randn(b, n, N_FEATS)
+    is_obj = torch.zeros(b, n, dtype=torch.bool)
+    is_obj[:, : points[0]] = True
+    geom = compute_geometry(pos, cfg, is_obj)
+    for mode in (True, False):
+        net.train(mode)
+        fast, _ = net(pos, feats, dict(geom))
+        grads = torch.autograd.grad(fast.square().sum(), list(net.parameters()))
+        direct = _concatenate_then_propagate(net, pos, feats, geom)
+        want = torch.autograd.grad(direct.square().sum(), list(net.parameters()))
+        top = float(direct.detach().abs().max())
+        torch.testing.assert_close(fast, direct, rtol=1e-4, atol=1e-5 * top)
+        scale = max(float(w.abs().max()) for w in want)
+        for g, w in zip(grads, want, strict=True):  # (a bias before a BatchNorm: 0 up to rounding)
+            torch.testing.assert_close(g, w, rtol=1e-3, atol=1e-5 * scale)
+    assert float(fast.detach().std(1).mean()) > 1e-3  # not a degenerate (constant) output
 
 
 @pytest.mark.parametrize("name", AGENTS)
