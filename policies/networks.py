@@ -4,7 +4,9 @@ The fast formulation: farthest-point sampling, ball query and the 3-NN interpola
 depend only on the point positions, never on the network's weights. They are computed once per
 observation (`compute_geometry`, no gradients) and stored with it in the replay buffer as small
 integer index tensors, so a training step is only gathers and shared MLPs. The geometry of a
-batch is the stack of its observations' geometries.
+batch is the stack of its observations' geometries. Each feature-propagation level applies its
+first Linear to the coarse rows before interpolating them (interpolation is linear), the same
+function on a quarter of the rows.
 
 Three named sizes (`NET_SIZES`): `paper` (set abstraction at ratio 0.2 / radius 0.2 m and ratio 0.25
 / radius 0.4 m with 64 neighbours, a global SA, three feature-propagation levels, 128-d per point,
