@@ -80,7 +80,7 @@ def filled_buffer(agent, env, n: int = 96, seed: int = 0, capacity: int = 256):
 # the per-test `cost` marks it replaced, summed, were off by up to 20x per file and left one
 # worker idle for 17 s.
 FILE_COST = {
-    "test_agents.py": 84,  # session 10: the actor-map spread test for two net sizes (scaled)
+    "test_agents.py": 88,  # session 11: + the propagation-equivalence and fused-twin tests
     "test_train.py": 31,
     "test_tasks.py": 26,
     "test_faults.py": 26,
