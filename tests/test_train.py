@@ -81,6 +81,9 @@ def test_interrupt_and_resume_continue_the_same_run(tmp_path):
         steps=60, random_steps=10, eval_every=20, eval_episodes=3, checkpoint_every=20
     )
     hyper = {"batch_size": 8}
+    # what the run must restore (the default handler, or SIG_IGN when pytest itself was started
+    # with SIGINT ignored, e.g. under nohup)
+    before = signal.getsignal(signal.SIGINT)
     ref = train_agent(
         "pdqn", lambda: InterruptingToy(None), cfg, tmp_path / "ref", hyper, progress=False
     )
@@ -89,7 +92,7 @@ def test_interrupt_and_resume_continue_the_same_run(tmp_path):
             "pdqn", lambda: InterruptingToy(35), cfg, tmp_path / "run", hyper, progress=False
         )
     assert not (tmp_path / "run" / "done.json").exists()
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # handler restored
+    assert signal.getsignal(signal.SIGINT) is before  # handler restored
     resumed = train_agent(
         "pdqn",
         lambda: InterruptingToy(None),
