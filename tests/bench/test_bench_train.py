@@ -4,11 +4,14 @@ at each agent's interval, on a batch of random-action transitions).
 `cpu` size: the four agents on 64 + 192 points (the learning suites' observation); issue 11's
 targets on one core are HACMan++ <= 50 ms, P-DQN and RAPS <= 35 ms. `small` size: the same on
 the cheaper network. `paper` size: HACMan++ on
-400 + 1000 points. Run on one core with `make bench` (writes results/bench/latest.json)."""
+400 + 1000 points. Run on one core with `make bench` (writes results/bench/latest.json). Each
+`cpu` and `small` case also records its matmul GFLOP per update (`extra_info`), which does not
+depend on how busy the machine is."""
 
 import numpy as np
 import pytest
 import torch
+from torch.utils.flop_counter import FlopCounterMode
 
 from sgmp_bench.experiments.training import make_agent
 from sgmp_bench.toy import ToyPointEnv
@@ -41,4 +44,12 @@ def test_train_step(benchmark, agent_name, size, points):
     rounds = 2 if size == "paper" else 8
     losses = benchmark.pedantic(agent.update, args=(batch,), rounds=rounds, warmup_rounds=1)
     assert np.isfinite(losses["critic_loss"])
+    if size != "paper":  # the work per update, machine-independent: matmul FLOPs over one
+        # actor-update interval (a `paper` update takes ~30 s: not counted)
+        n = agent.hp.actor_update_interval
+        with FlopCounterMode(display=False) as flops:
+            for _ in range(n):
+                agent.update(batch)
+        benchmark.extra_info["gflop_per_update"] = round(flops.get_total_flops() / n / 1e9, 3)
+        assert benchmark.extra_info["gflop_per_update"] > 0
     assert torch.get_num_threads() >= 1
