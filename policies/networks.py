@@ -33,6 +33,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import partial
+from itertools import islice
 
 import torch
 import torch.nn.functional as F
@@ -311,18 +312,20 @@ def _gather(x: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
 DENSE_INTERP_MAX = 65536  # N x S up to which interpolation is a dense batched matmul
 
 
+def _dense_matrix(nn_idx: torch.Tensor, w: torch.Tensor, s: int) -> torch.Tensor:
+    """The (B, N, S) matrix with each fine point's three inverse-distance weights in its row."""
+    m = torch.zeros(*nn_idx.shape[:2], s, dtype=w.dtype, device=w.device)
+    return m.scatter_(2, nn_idx, w)
+
+
 def interpolation_matrix(geom: Geometry, level: str, s: int) -> torch.Tensor:
     """The dense (B, N, S) inverse-distance interpolation matrix of `level` ("21": level-2
     centroids to level-1 centroids, "10": level-1 centroids to the points), built once per batch
     and kept in `geom` (the actor and critic backbones, online and target, share a batch's)."""
     key = "m" + level
-    m = geom.get(key)
-    if m is None:
-        nn_idx, w = geom["nn" + level], geom["w" + level]
-        m = torch.zeros(*nn_idx.shape[:2], s, dtype=w.dtype, device=w.device)
-        m.scatter_(2, nn_idx, w)
-        geom[key] = m
-    return m
+    if key not in geom:
+        geom[key] = _dense_matrix(geom["nn" + level], geom["w" + level], s)
+    return geom[key]
 
 
 def _interpolate(
@@ -330,24 +333,23 @@ def _interpolate(
     nn_idx: torch.Tensor,
     w: torch.Tensor,
     base: torch.Tensor | None = None,
-    matrix: torch.Tensor | None = None,
+    geom: Geometry | None = None,
+    level: str = "",
 ) -> torch.Tensor:
     """Inverse-distance 3-NN interpolation of coarse features (B, S, C) to fine points (B, N, C),
     plus `base` (B, N, C) when given.
 
     For small clouds (the `cpu` size) one batched matmul with the (B, N, S) interpolation matrix
-    (`matrix`, or built here): 16% faster forward + backward on one core than gathering
-    (B, N, 3, C) and reducing. For large ones (the `paper` size) that matrix would cost more than
-    it saves: gather and reduce."""
-    b, n, _ = nn_idx.shape
-    s = coarse.shape[1]
+    (`geom`'s cached one of `level` when given): 16% faster forward + backward on one core than
+    gathering (B, N, 3, C) and reducing. For large ones (the `paper` size) that matrix would cost
+    more than it saves: gather and reduce."""
+    n, s = nn_idx.shape[1], coarse.shape[1]
     if n * s <= DENSE_INTERP_MAX:
-        if matrix is None:
-            matrix = torch.zeros(b, n, s, dtype=w.dtype, device=w.device).scatter_(2, nn_idx, w)
-        matrix = matrix.to(coarse.dtype)
+        m = _dense_matrix(nn_idx, w, s) if geom is None else interpolation_matrix(geom, level, s)
+        m = m.to(coarse.dtype)
         if base is None:
-            return torch.bmm(matrix, coarse)
-        return torch.baddbmm(base.to(coarse.dtype), matrix, coarse)
+            return torch.bmm(m, coarse)
+        return torch.baddbmm(base.to(coarse.dtype), m, coarse)
     out = (_gather(coarse, nn_idx) * w[..., None].to(coarse.dtype)).sum(2)
     return out if base is None else out + base
 
@@ -362,7 +364,7 @@ def _propagate(fp: nn.Sequential, coarse: torch.Tensor, skip: torch.Tensor, spre
     lin = fp[0]
     c = coarse.shape[-1]
     pre = spread(F.linear(coarse, lin.weight[:, :c]), F.linear(skip, lin.weight[:, c:], lin.bias))
-    for layer in fp[1:]:
+    for layer in islice(fp, 1, None):  # (fp[1:] would build a new Sequential per call)
         pre = layer(pre)
     return pre
 
@@ -420,10 +422,7 @@ class PointNet2(nn.Module):
     def _spread(geom: Geometry, level: str, h: torch.Tensor, base: torch.Tensor) -> torch.Tensor:
         """h (B, S, C) interpolated to the finer level's points (`level` as in
         `interpolation_matrix`), plus base."""
-        nn_idx, w = geom["nn" + level], geom["w" + level]
-        dense = nn_idx.shape[1] * h.shape[1] <= DENSE_INTERP_MAX
-        m = interpolation_matrix(geom, level, h.shape[1]) if dense else None
-        return _interpolate(h, nn_idx, w, base, m)
+        return _interpolate(h, geom["nn" + level], geom["w" + level], base, geom, level)
 
     def forward(self, pos: torch.Tensor, feats: torch.Tensor, geom: Geometry):
         pos, scale = normalise_cloud(pos)
