@@ -165,6 +165,7 @@ def top_grasp(view: PrivilegedView, pts, mask, avoid: tuple = ()) -> dict:
 
 
 N_DIRS = 12  # closing directions tried, over 180 degrees
+LANDING_MAX_OFFSET = 0.01  # metres off the TCP of the material a landing grasp closes on
 
 
 def grasp_of(action: dict, pts) -> tuple[np.ndarray, np.ndarray]:
@@ -239,13 +240,17 @@ def model_grasp(
 ) -> dict | None:
     """A top grasp planned on the object's shape (its convex parts, in its true pose): over
     observed object points (the grasp's grounding, up to `n_points` of the highest) and
-    closing directions, keep those where the open fingers descend beside the object, not onto
-    it (the columns they travel through are free down to the pads' lowest point) and where the
-    pads, at the height the grasp takes them to, close on material that fits between them;
-    choose the one nearest the object's centre (to 1 cm), then with its material most centred
-    between the pads. None when no grasp passes (e.g. an object wider than the opening
-    everywhere). `avoid`: grasps (point (3,), closing direction (3,)) already tried and missed;
-    a candidate within 1 cm and 10 degrees of one of them is not chosen."""
+    closing directions, keep those where the pads, at the height the grasp takes them to,
+    close on material that fits between them. The fingers descend beside the object (the
+    columns they travel through are free down to their tips) or land on it: the guarded
+    descent then stops with the fingertips on the highest material under them, and the pads
+    close at that height, on material within LANDING_MAX_OFFSET of the TCP (a bowl wider than
+    the open hand: upside down, both fingers land on its dome; upright, one lands on its floor
+    and the pads pinch the wall). Choose the one nearest the object's centre (to 1 cm), then
+    one that does not land, then with its material most centred between the pads. None when
+    no grasp passes (e.g. an object wider than the opening everywhere). `avoid`: grasps
+    (point (3,), closing direction (3,)) already tried and missed; a candidate within 1 cm
+    and 10 degrees of one of them is not chosen."""
     h, cfg = view.scene.hand, MOTION
     pose = view.object_pose
     obj_idx = np.flatnonzero(mask)
@@ -260,7 +265,8 @@ def model_grasp(
     outer = gap + h.pad_size[1] + h.finger_size[1]
     t_in = np.arange(-gap + 0.002, gap - 0.0019, 0.002)  # between the open pads
     t_out = np.r_[np.arange(-outer, -gap, 0.003), np.arange(gap + 0.001, outer + 1e-9, 0.003)]
-    lateral = np.array([-0.4, 0.0, 0.4]) * h.pad_size[0]
+    lateral = np.array([-0.4, 0.0, 0.4]) * h.pad_size[0]  # across the pads
+    width = np.array([-0.45, 0.0, 0.45]) * h.finger_size[0]  # across the fingers
     top = float(_world_vertices(view)[:, 2].max())
     best, best_key = None, None
     for i in cand:
@@ -274,32 +280,41 @@ def model_grasp(
             xy = (
                 p[None, None, None, :2]
                 + t_out[:, None, None, None] * d[:2]
-                + lateral[None, :, None, None] * side[:2]
+                + width[None, :, None, None] * side[:2]
             )
-            shape = (len(t_out), len(lateral), len(col_z))
+            shape = (len(t_out), len(width), len(col_z))
             cols = np.concatenate(
                 [np.broadcast_to(xy, shape + (2,)), np.broadcast_to(col_z[:, None], shape + (1,))],
                 -1,
             )
-            if _solid(view, cols).any():
-                continue
+            hit = _solid(view, cols).any(axis=(0, 1))
+            landing = bool(hit.any())
+            if landing:
+                # a finger lands on the object: the guarded descent stops there, fingertips on
+                # the highest material under them, and the pads close at that height
+                z = float(col_z[hit].max()) + h.finger_bottom
+                zs = z + np.array([-0.4, 0.0, 0.4]) * h.pad_size[2]
+            else:
+                z, zs = tcp_z, pad_z
             line = (
                 np.r_[p[:2], 0.0][None, None, None]
                 + t_in[:, None, None, None] * d
                 + lateral[None, :, None, None] * side
-                + np.c_[np.zeros((len(pad_z), 2)), pad_z][None, None]
+                + np.c_[np.zeros((len(zs), 2)), zs][None, None]
             )
             solid = _solid(view, line).any(axis=(1, 2))
             if solid.sum() < 3:  # less than ~5 mm of material between the pads
                 continue
             t_mat = t_in[solid]
             mid = 0.5 * (t_mat.min() + t_mat.max())
-            clear = finger_clearance(view, np.r_[p[:2], tcp_z], d)
+            if landing and abs(mid) > LANDING_MAX_OFFSET:
+                continue  # one pad would drag the object, pressed down by a finger, to the other
+            clear = finger_clearance(view, np.r_[p[:2], z], d)
             if clear < 0.005:
                 continue
             if any(_same_grasp(p, d, q, e) for q, e in avoid):
                 continue
-            key = (round(float(np.linalg.norm(p[:2] - pose.pos[:2])) / 0.01), abs(mid))
+            key = (round(float(np.linalg.norm(p[:2] - pose.pos[:2])) / 0.01), landing, abs(mid))
             if best_key is None or key < best_key:
                 best, best_key = (i, d), key
     if best is None:

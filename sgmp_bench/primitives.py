@@ -13,7 +13,9 @@ largest dimension; every yaw is theta = atan2(theta_x, theta_y) about world z):
 
 poke and grasp are valid only while nothing is grasped; the other three only while grasped.
 Whenever a primitive ends with nothing grasped the hand opens and returns home, which is outside
-every camera's view, so the next observation sees the scene unoccluded.
+every camera's view, so the next observation sees the scene unoccluded. The grasped state a
+primitive reports is estimated when it has ended, after that return (an object that hangs on the
+open hand and came home with it is grasped by the height rule of `sgmp_bench.grasp`).
 
 Choices the paper leaves open, made here and kept in `MotionConfig`: the hand moves by linearly
 interpolated servo targets (speed limits below); approaches come from above at `approach_z`; the
@@ -101,6 +103,7 @@ class MotionConfig:
     guard_below: float = -0.5  # z of the unit direction at or below which a segment is guarded
     guard_speed: float = 0.4  # m/s of the target on guarded segments
     gripper_time: float = 0.24  # for the fingers to close or open
+    finger_ramp: float = 0.75  # the fraction of it over which their target moves
     workspace_lo: tuple[float, float, float] = (-0.35, -0.35, 0.0)
     workspace_hi: tuple[float, float, float] = (0.35, 0.35, 0.6)
 
@@ -240,12 +243,20 @@ class PrimitiveExecutor:
             before = now
 
     def set_fingers(self, width: float) -> None:
-        """Command the fingers and wait for them (no wait when they are already commanded so)."""
-        if abs(float(width) - self._width) < 1e-9:
+        """Move the fingers to `width` and wait for them (no wait when they are already
+        commanded so): the target ramps there over the first `finger_ramp` of gripper_time, then
+        holds. A step target drove each finger at its force limit (0.7-0.9 m/s after 10 ms)
+        into what it met, and MuJoCo's soft contacts let it 13 mm into a bowl's 6 mm wall,
+        where it jammed."""
+        w0, w1 = self._width, float(width)
+        if abs(w1 - w0) < 1e-9:
             return
-        self._width = float(width)
-        self.backend.set_hand_target(self._target, self._width)
-        self._run(self._gripper_steps)
+        n = max(1, round(self.cfg.finger_ramp * self._gripper_steps / self._control_steps))
+        for i in range(1, n + 1):
+            self._width = w0 + (w1 - w0) * i / n
+            self.backend.set_hand_target(self._target, self._width)
+            self._run(self._control_steps)
+        self._run(max(0, self._gripper_steps - n * self._control_steps))
 
     def yaw_target(self, theta: float, symmetric: bool) -> float:
         """The joint angle closest to the current one that realises yaw `theta` (mod 2 pi, or mod
@@ -285,6 +296,11 @@ class PrimitiveExecutor:
             # left where the grasp was lost instead of being carried home
             self.set_fingers(self.hand.finger_range)
             self.go_home()
+            # ... unless it hangs on the open hand (a bowl on the finger that was inside it):
+            # the grasped state is the one the next observation sees, estimated here
+            res.grasped = is_grasped(self.backend, obj)
+            if res.grasped:
+                res.notes.append("object carried home on the open hand")
         res.physics_steps = self._steps - start
         return res
 

@@ -85,7 +85,7 @@ FILE_COST = {
     "test_tasks.py": 26,
     "test_faults.py": 26,
     "test_transfer.py": 26,
-    "test_grasp_planner.py": 20,
+    "test_grasp_planner.py": 110,
     "test_suite.py": 16,
     "test_render_parity.py": 16,
     "test_penetration.py": 14,

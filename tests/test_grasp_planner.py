@@ -17,9 +17,22 @@ from policies.scripted import ScriptedPolicy
 from sgmp_bench.backend import SimulationError
 from sgmp_bench.env import SgmpEnv
 from sgmp_bench.objects import SPLITS, split_objects
+from sgmp_bench.spec import quat_to_matrix
 from tests.conftest import BACKENDS
 
 ALL = [n for s in SPLITS for n in split_objects(s)]
+
+
+def _env(engine: int, name: str) -> SgmpEnv:
+    """DoubleBin with one object of the set, on BACKENDS[engine], at a small observation."""
+    return SgmpEnv(
+        task="DoubleBin-v0",
+        backend=BACKENDS[engine],
+        task_options={"object": name},
+        camera_size=96,
+        n_object_points=200,
+        n_background_points=400,
+    )
 
 
 @pytest.mark.parametrize("engine", range(len(BACKENDS)))
@@ -29,14 +42,7 @@ def test_planned_grasps_hold_the_objects(engine):
     names = ALL[engine :: len(BACKENDS)]
     for name in names:
         k = ALL.index(name)
-        env = SgmpEnv(
-            task="DoubleBin-v0",
-            backend=BACKENDS[engine],
-            task_options={"object": name},
-            camera_size=96,
-            n_object_points=200,
-            n_background_points=400,
-        )
+        env = _env(engine, name)
         try:
             try:
                 obs, _ = env.reset(seed=k)
@@ -71,3 +77,35 @@ def test_planned_grasps_hold_the_objects(engine):
     assert len(resets) <= 1, f"start poses that did not settle: {resets}"
     assert len(unplanned) <= 0.05 * tried, f"no grasp planned for {unplanned}"
     assert held >= 0.8 * tried, f"held {held}/{tried}; missed {failed}"
+
+
+BOWLS = [n for n in ALL if n.startswith("bowl_")]
+
+
+@pytest.mark.parametrize("engine", range(len(BACKENDS)))
+def test_bowls_are_grasped_upright_and_upside_down(engine):
+    """A bowl (10 cm across, the open hand 8 cm) has no grasp whose fingers descend beside it:
+    upright, one finger must go inside and land on its floor while the pads pinch the wall;
+    upside down, both fingers land on the dome and the pads close across its top. The planner
+    models where the guarded descent stops on such a landing. Every bowl of the set, seeds 0-7
+    (10 of the 40 starts upside down), the first planned grasp: held 38 / 39 / 36 of 40 on
+    MuJoCo / PyBullet / SAPIEN and 10 of 10 upside down on each, against 31 / 3 / 15 (6 / 0 / 5
+    upside down) while every finger had to descend clear of the object."""
+    held, down, down_held = 0, 0, 0
+    for name in BOWLS:
+        env = _env(engine, name)
+        try:
+            for seed in range(8):
+                obs, _ = env.reset(seed=seed)
+                view = env.privileged()
+                upside_down = quat_to_matrix(view.object_pose.quat)[2, 2] < 0
+                a = top_grasp(view, obs["points"], obs["mask"] > 0.5)
+                _, _, _, _, info = env.step(a)
+                held += info["grasped"]
+                down += upside_down
+                down_held += upside_down and info["grasped"]
+        finally:
+            env.close()
+    assert down >= 5, f"only {down} of the starts were upside down"
+    assert held >= 0.85 * 8 * len(BOWLS), f"held {held} of {8 * len(BOWLS)}"
+    assert down_held >= 0.9 * down, f"held {down_held} of {down} upside down"

@@ -47,6 +47,57 @@ def test_open_releases(sim, scene):
     assert np.allclose(hand[:3], scene.hand.home[:3], atol=0.01), "the hand returned home"
 
 
+def test_the_fingers_close_along_a_ramp_not_at_their_force_limit(sim, scene):
+    """`set_fingers` moves the fingers' target over `finger_ramp` of gripper_time: the fingers
+    close at about finger_range / (0.75 * 0.24 s) = 0.22 m/s on every engine and are shut when
+    it ends. A step target drove them at their force limit (0.7-0.9 m/s in the first 10 ms)
+    into what they met; on MuJoCo a finger went 13 mm into a bowl's 6 mm wall and jammed
+    there."""
+    backend, ex = sim
+    widths = []
+    run = ex._run
+
+    def sampled(n):
+        run(n)
+        widths.append(backend.hand_state()[1])
+
+    ex._run = sampled
+    ex.set_fingers(0.0)
+    period = backend.timestep * ex._control_steps
+    speed = np.abs(np.diff(np.r_[scene.hand.finger_range, widths[:-1]])) / period
+    assert speed.max() < 0.35, f"fingers closed at up to {speed.max():.2f} m/s"
+    assert widths[-1] < 0.003, f"still {widths[-1] * 1000:.1f} mm open"
+
+
+def test_an_object_that_comes_home_on_the_open_hand_is_grasped(sim, scene):
+    """The grasped state a primitive reports is the one after it has ended: an object that
+    hangs on the open hand after a missed grasp (a bowl on the finger that was inside it) and
+    rides home with it is grasped by the height rule, and the next primitive may move it; it
+    was reported 'not grasped', so every later step of the episode was an invalid grasp of an
+    object out of view."""
+    backend, ex = sim
+    obj = scene.objects[0]
+    backend.set_object_pose("object", np.array([0.1, -0.13, 0.036]), np.array([1.0, 0, 0, 0]))
+    settle(backend, "object")
+    closed = []
+
+    def hang_on_the_hand():
+        tcp, width = backend.hand_state()
+        if width < 0.01:
+            closed.append(True)
+        elif closed:  # open again after the miss: the object hangs under the hand
+            backend.set_object_pose("object", np.asarray(tcp[:3]) - [0, 0, 0.06], [1.0, 0, 0, 0])
+
+    ex.frame_hook = hang_on_the_hand
+    res = top_grasp(ex, scene, np.array([-0.1, 0.15, 0.036]), 0.0)  # in the air: misses
+    assert "grasp missed" in res.notes and closed
+    hand, _ = backend.hand_state()
+    assert np.allclose(hand[:3], scene.hand.home[:3], atol=0.01), "the hand returned home"
+    assert backend.get_object_pose("object")[0][2] > 2 * obj.max_dimension
+    assert res.grasped and is_grasped(backend, obj)
+    assert "object carried home on the open hand" in res.notes
+
+
 @pytest.mark.parametrize("direction", [(1.0, 0.0), (0.0, -1.0), (-0.7071, 0.7071)])
 def test_poke_moves_the_object_in_the_commanded_direction(sim, scene, direction):
     backend, ex = sim
