@@ -223,7 +223,10 @@ class DoorOracle:
     def act(self, obs, view: PrivilegedView) -> dict:
         pts, normals = obs["points"], obs["normals"]
         on_door = obs["mask"] > 0.5
-        face = on_door & (normals[:, 0] > 0.7)
+        # the face itself: a point of the top edge or the handle (normal 40-45 deg up, SAPIEN
+        # seed 5) puts the poke's pre-contact point above it, the approach lands on the door's
+        # top and the hand stays caught there, every later poke invalid while "grasped"
+        face = on_door & (normals[:, 0] > 0.95)
         if not face.any():
             face = on_door
         hinge_x, hinge_y = view.task.cfg.hinge_xy

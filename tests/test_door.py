@@ -79,3 +79,24 @@ def test_state_snapshot_includes_the_joints(env):
     b.set_joint_position("door", 0.9)
     b.restore_state(snap)
     assert b.joint_position("door") == pytest.approx(0.2, abs=1e-5)
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_the_oracle_pokes_the_face_and_opens_the_door_at_once(backend):
+    """The oracle's poke point lies on the panel's face (normal along +x), so its approach is
+    horizontal and the door opens at the first poke. With points whose normal was only 0.7 along
+    x, SAPIEN's seed 5 chose one on the top edge (normal 42 deg up): the approach came down onto
+    the door, the hand stayed caught on it, and every later poke was invalid while grasped."""
+    env = SgmpEnv("Door-v0", backend)  # the tasks suite's observation: 400 + 1000 points
+    pol = ScriptedPolicy()
+    try:
+        for seed in range(8):
+            obs, _ = env.reset(seed=seed)
+            pol.reset(seed)
+            a = pol.act(obs, env)
+            assert obs["normals"][a["point"]][0] > 0.95, seed
+            _, _, _, _, info = env.step(a)
+            assert "poke blocked on the way in" not in info["notes"], seed
+            assert info["success"], f"seed {seed}: the door did not open at the first poke"
+    finally:
+        env.close()
