@@ -266,17 +266,17 @@ def model_grasp(
     t_in = np.arange(-gap + 0.002, gap - 0.0019, 0.002)  # between the open pads
     t_out = np.r_[np.arange(-outer, -gap, 0.003), np.arange(gap + 0.001, outer + 1e-9, 0.003)]
     lateral = np.array([-0.4, 0.0, 0.4]) * h.pad_size[0]  # across the pads
+    pad_heights = np.array([-0.4, 0.0, 0.4]) * h.pad_size[2]  # up the pads, from the TCP
     width = np.array([-0.45, 0.0, 0.45]) * h.finger_size[0]  # across the fingers
     top = float(_world_vertices(view)[:, 2].max())
     best, best_key = None, None
     for i in cand:
         p = pts[i]
         tcp_z = max(p[2] - cfg.grasp_depth, min_tcp)
-        pad_z = tcp_z + np.array([-0.4, 0.0, 0.4]) * h.pad_size[2]
         col_z = np.arange(tcp_z - h.finger_bottom + 0.002, top + 0.003, 0.005)
         for d in dirs:
             side = np.array([-d[1], d[0], 0.0])
-            # the fingers' columns, from above the object down to the pads' lowest point
+            # the fingers' columns, from above the object down to their tips
             xy = (
                 p[None, None, None, :2]
                 + t_out[:, None, None, None] * d[:2]
@@ -289,13 +289,10 @@ def model_grasp(
             )
             hit = _solid(view, cols).any(axis=(0, 1))
             landing = bool(hit.any())
-            if landing:
-                # a finger lands on the object: the guarded descent stops there, fingertips on
-                # the highest material under them, and the pads close at that height
-                z = float(col_z[hit].max()) + h.finger_bottom
-                zs = z + np.array([-0.4, 0.0, 0.4]) * h.pad_size[2]
-            else:
-                z, zs = tcp_z, pad_z
+            # the TCP's height when the pads close: where the guarded descent stops, with the
+            # fingertips on the highest material under them, when a finger lands on the object
+            z = float(col_z[hit].max()) + h.finger_bottom if landing else tcp_z
+            zs = z + pad_heights
             line = (
                 np.r_[p[:2], 0.0][None, None, None]
                 + t_in[:, None, None, None] * d
