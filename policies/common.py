@@ -51,9 +51,67 @@ def yaw_indices(block: int, offset: int = 0, ks=range(K)) -> tuple[int, ...]:
     )
 
 
+# the primitives whose yaw is a parallel gripper's (yaw and yaw + pi act alike: the executor
+# takes the one closest to the hand's present joint angle, home's 0 for these); move_to's and
+# move_delta's yaw turn a held object and are not symmetric
+SYMMETRIC_YAW = frozenset({"poke", "grasp"})
+YAW_RADIUS = 0.95  # demonstration yaws are stored inside the actors' squashed unit disk
+
+
+def canonical_params(k: int, params: np.ndarray) -> np.ndarray:
+    """A demonstrated primitive's parameters as an actor would output them: unused dimensions 0,
+    the (theta_x, theta_y) pair scaled onto radius YAW_RADIUS (the actors' radial squash never
+    reaches the unit circle; atan2 ignores the radius) and, for a symmetric yaw, turned by pi
+    into theta in [-pi/2, pi/2] -- the yaw the executor runs from home -- so that one grasp is
+    one target, not two opposite ones."""
+    p = np.asarray(params, np.float64) * PARAM_MASK[k]
+    at = PRIMITIVES[k].yaw_at
+    if at is not None:
+        v = p[at : at + 2]
+        r = np.linalg.norm(v)
+        v = np.array([0.0, YAW_RADIUS]) if r < 1e-9 else v * (YAW_RADIUS / r)
+        if PRIMITIVES[k].name in SYMMETRIC_YAW and v[1] < 0:
+            v = -v
+        p[at : at + 2] = v
+    return p.astype(np.float32)
+
+
+def take_rows(ob: ObsBatch, rows) -> ObsBatch:
+    """The rows `rows` (an index or a slice) of an observation batch."""
+    return ObsBatch(
+        pos=ob.pos[rows],
+        feats=ob.feats[rows],
+        is_obj=ob.is_obj[rows],
+        valid=ob.valid[rows],
+        geom={k: v[rows] for k, v in ob.geom.items()},
+    )
+
+
+def masked_mse(pred: torch.Tensor, target: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    """Mean over rows of the mean squared error over each row's masked dimensions."""
+    m = mask.to(pred.dtype)
+    return ((((pred - target) ** 2) * m).sum(-1) / m.sum(-1).clamp(min=1)).mean()
+
+
+def margin_gap(
+    q: torch.Tensor, others: torch.Tensor, q_demo: torch.Tensor, margin: float
+) -> torch.Tensor:
+    """DQfD's large-margin term, averaged over rows: max over the `others` entries of q (B, ...)
+    plus `margin`, minus q_demo (B,), floored at 0; 0 for a row with no other entry."""
+    best = torch.where(others, q, torch.full_like(q, -torch.inf)).flatten(1).amax(1)
+    gap = (best + margin - q_demo).clamp(min=0)
+    return torch.where(others.flatten(1).any(1), gap, torch.zeros_like(gap)).mean()
+
+
+def far_from(pos: torch.Tensor, i: torch.Tensor, radius: float) -> torch.Tensor:
+    """(B, N) True where a point lies more than `radius` metres from row's point i (B,)."""
+    here = pos[torch.arange(len(i)), i][:, None]
+    return (pos - here).norm(dim=-1) > radius
+
+
 class ObsBatch(NamedTuple):
     pos: torch.Tensor  # (B, N, 3)
-    feats: torch.Tensor  # (B, N, 4): mask, goal flow
+    feats: torch.Tensor  # (B, N, 4 or 5): mask, goal flow (, hand flag: NetConfig.hand_feature)
     is_obj: torch.Tensor  # (B, N) bool
     valid: torch.Tensor  # (B, K) bool
     geom: dict[str, torch.Tensor]
@@ -67,15 +125,19 @@ class Batch(NamedTuple):
     reward: torch.Tensor  # (B,)
     done: torch.Tensor  # (B,) 1 where the episode terminated (not truncated)
     next_obs: ObsBatch
+    demo: torch.Tensor | None = None  # (B,) bool, True at demonstration rows; None: none
 
 
 def obs_arrays(obs: dict[str, np.ndarray], cfg: NetConfig) -> dict[str, np.ndarray]:
     """The compact stored form of one observation, geometry included."""
     pos = torch.as_tensor(obs["points"], dtype=torch.float32)[None]
     geom = compute_geometry(pos, cfg, torch.as_tensor(obs["mask"] > 0.5)[None])
+    channels = [obs["mask"][:, None], obs["goal_flow"]]
+    if cfg.hand_feature:
+        channels.append(obs["hand_mask"][:, None])
     out = {
         "pos": obs["points"].astype(np.float16),
-        "feats": np.concatenate([obs["mask"][:, None], obs["goal_flow"]], 1).astype(np.float16),
+        "feats": np.concatenate(channels, 1).astype(np.float16),
         "is_obj": obs["mask"] > 0.5,
         "valid": obs["valid_primitives"].astype(bool),
     }
@@ -247,6 +309,25 @@ def snap_location(loc: np.ndarray, k: int, obs: dict[str, np.ndarray]) -> int:
     return int(pool[np.argmin(np.linalg.norm(pts[pool] - target, axis=1))])
 
 
+def unsnap_location(point: int, k: int, obs: dict[str, np.ndarray]) -> np.ndarray:
+    """The location in (-1, 1)^3 that `snap_location` maps onto observed point `point` (a
+    demonstration's, for the baselines that regress locations), kept inside [-0.95, 0.95] as a
+    tanh output is."""
+    mask = obs["mask"] > 0.5
+    pts = obs["points"]
+    pool = np.flatnonzero(mask if GROUNDING[k] == "object" else ~mask)
+    lo, hi = pts[pool].min(0), pts[pool].max(0)
+    loc = 2 * (pts[point] - lo) / np.maximum(hi - lo, 1e-9) - 1
+    return np.clip(loc, -0.95, 0.95).astype(np.float32)
+
+
+def logit_target(k: int) -> np.ndarray:
+    """The logits (K,) that a demonstration of primitive k teaches: high for k, low elsewhere."""
+    out = np.full(K, -0.95, np.float32)
+    out[k] = 0.95
+    return out
+
+
 class TD3Agent:
     """Twin critics, targets, target smoothing and delayed actor updates for any agent.
 
@@ -268,7 +349,11 @@ class TD3Agent:
         self.hp = hyper or Hyper()
         if self.hp.net not in NET_SIZES:
             raise ValueError(f"unknown net size {self.hp.net!r}; have {sorted(NET_SIZES)}")
-        self.cfg = dataclasses.replace(NET_SIZES[self.hp.net], pos_feature=self.hp.pos_feature)
+        self.cfg = dataclasses.replace(
+            NET_SIZES[self.hp.net],
+            pos_feature=self.hp.pos_feature,
+            hand_feature=self.hp.hand_feature,
+        )
         self.n_points = n_points
         self.device = torch.device(device)
         torch.manual_seed(seed)
@@ -317,6 +402,23 @@ class TD3Agent:
         raise NotImplementedError
 
     def random_action(self, obs: dict[str, np.ndarray]) -> tuple[dict, np.ndarray]:
+        raise NotImplementedError
+
+    # ---- learning from demonstrations (train.demos) ------------------------------------------
+    def encode_action(self, obs: dict[str, np.ndarray], action: dict) -> np.ndarray:
+        """The continuous action this agent would have stored for the env action `action` (a
+        demonstration's), in its own layout (`cont_dim`)."""
+        raise NotImplementedError
+
+    def bc_loss(self, b: Batch, n_demo: int) -> torch.Tensor:
+        """Behaviour cloning at the first n_demo rows of `b` (the demonstrations): the actor's
+        output for the demonstrated primitive (and point) against the stored one."""
+        raise NotImplementedError
+
+    def margin_loss(self, b: Batch, n_demo: int) -> torch.Tensor:
+        """DQfD's large-margin loss at the first n_demo rows of `b`: max over the agent's other
+        choices of Q + demo_margin, minus Q of the demonstrated action, floored at 0 (both
+        critics of the twin)."""
         raise NotImplementedError
 
     # ---- shared ------------------------------------------------------------------------------
@@ -379,16 +481,26 @@ class TD3Agent:
         loss = self.td_loss(b)
         if not torch.isfinite(loss):
             raise FloatingPointError(f"{self.name}: non-finite TD loss at update {self.updates}")
+        out = {"critic_loss": float(loss.detach()), "q_mean": self._last_q}
+        n_demo = 0 if b.demo is None else int(b.demo.sum())
+        if n_demo and self.hp.margin_weight:
+            with self._autocast():
+                margin = self.margin_loss(b, n_demo).float()
+            out["margin_loss"] = float(margin.detach())
+            loss = loss + self.hp.margin_weight * margin
         self.critic_opt.zero_grad(set_to_none=True)
         loss.backward()
         self.critic_opt.step()
         self.updates += 1
-        out = {"critic_loss": float(loss.detach()), "q_mean": self._last_q}
         if self.updates % self.hp.actor_update_interval == 0:
             with self._autocast():
                 actor_loss = -self.actor_objective(b).float().mean()
                 if self.hp.action_l2 or self.hp.preact_l2:
                     actor_loss = actor_loss + self._action_penalty()
+                if n_demo and self.hp.bc_weight:
+                    bc = self.bc_loss(b, n_demo).float()
+                    out["bc_loss"] = float(bc.detach())
+                    actor_loss = actor_loss + self.hp.bc_weight * bc
             self.actor_opt.zero_grad(set_to_none=True)
             actor_loss.backward()
             self.actor_opt.step()
@@ -450,6 +562,42 @@ class TD3Agent:
         return self.act(obs, explore=False)[0]
 
 
+def batch_of(rows: dict[str, np.ndarray], device, demo: np.ndarray | None = None) -> Batch:
+    """A Batch of stored transitions (`ReplayBuffer.rows`); `demo` flags demonstration rows."""
+    obs = {k[4:]: v for k, v in rows.items() if k.startswith("obs_")}
+    nxt = {k[5:]: v for k, v in rows.items() if k.startswith("next_")}
+    t = lambda a, dt=torch.float32: torch.as_tensor(a, dtype=dt, device=device)  # noqa: E731
+    return Batch(
+        obs=to_obs_batch(obs, device),
+        k=t(rows["k"], torch.long),
+        i=t(rows["i"], torch.long),
+        cont=t(rows["cont"]),
+        reward=t(rows["reward"]),
+        done=t(rows["done"]),
+        next_obs=to_obs_batch(nxt, device),
+        demo=None if demo is None else t(demo, torch.bool),
+    )
+
+
+def mixed_sample(
+    online: ReplayBuffer | None,
+    demos: ReplayBuffer,
+    n: int,
+    ratio: float,
+    rng: np.random.Generator,
+    device,
+) -> Batch:
+    """A batch of n rows, round(n x ratio) of them from the demonstrations (RLPD's symmetric
+    sampling at ratio 0.5), the rest from `online`; all from the demonstrations when `online`
+    is None or empty. Demonstration rows come first, flagged in `Batch.demo`."""
+    n_demo = n if online is None or online.size == 0 else int(round(n * ratio))
+    parts = [demos.rows(n_demo, rng)] if n_demo else []
+    if n - n_demo:
+        parts.append(online.rows(n - n_demo, rng))
+    rows = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+    return batch_of(rows, device, np.arange(n) < n_demo)
+
+
 class ReplayBuffer:
     """Fixed-capacity ring buffer of transitions in their compact stored form (float16 points,
     int16 geometry indices). Saved and loaded with numpy (`save`/`load`)."""
@@ -485,21 +633,13 @@ class ReplayBuffer:
         self.pos = (j + 1) % self.capacity
         self.size = min(self.size + 1, self.capacity)
 
-    def sample(self, n: int, rng: np.random.Generator, device) -> Batch:
+    def rows(self, n: int, rng: np.random.Generator) -> dict[str, np.ndarray]:
+        """n transitions drawn uniformly with replacement, as stored arrays."""
         idx = rng.integers(0, self.size, size=n)
-        s = self.store
-        obs = {k[4:]: v[idx] for k, v in s.items() if k.startswith("obs_")}
-        nxt = {k[5:]: v[idx] for k, v in s.items() if k.startswith("next_")}
-        t = lambda a, dt=torch.float32: torch.as_tensor(a[idx], dtype=dt, device=device)  # noqa: E731
-        return Batch(
-            obs=to_obs_batch(obs, device),
-            k=t(s["k"], torch.long),
-            i=t(s["i"], torch.long),
-            cont=t(s["cont"]),
-            reward=t(s["reward"]),
-            done=t(s["done"]),
-            next_obs=to_obs_batch(nxt, device),
-        )
+        return {k: v[idx] for k, v in self.store.items()}
+
+    def sample(self, n: int, rng: np.random.Generator, device) -> Batch:
+        return batch_of(self.rows(n, rng), device)
 
     def save(self, path) -> None:
         with open(path, "wb") as f:  # a file object: np.savez would append ".npz" to a name

@@ -20,7 +20,12 @@ from policies.common import (
     PARAM_MASK,
     K,
     TD3Agent,
+    canonical_params,
+    far_from,
     grounded_slices,
+    logit_target,
+    margin_gap,
+    masked_mse,
     masked_softmax_expectation,
     n_object_points,
     pair_mask,
@@ -28,6 +33,7 @@ from policies.common import (
     sample_logits,
     sample_masked,
     single,
+    take_rows,
     uniform_pair,
     yaw_indices,
 )
@@ -37,6 +43,14 @@ from sgmp_bench.primitives import PARAM_DIM
 A_DIM = K * PARAM_DIM + K  # all primitives' parameters, then K logits (all in (-1, 1))
 A_MASK = np.concatenate([PARAM_MASK.reshape(-1), np.ones(K)])  # unused parameters held at 0
 LOGIT_SCALE = 3.0
+# (K, A_DIM): what a demonstration of primitive k teaches the actor at its point: k's
+# parameters and the logits
+BC_MASK = np.stack(
+    [
+        np.r_[PARAM_MASK.reshape(-1) * (np.arange(K * PARAM_DIM) // PARAM_DIM == k), np.ones(K)]
+        for k in range(K)
+    ]
+).astype(np.float32)
 # the primitives of each grounding (a mask over K) and the first of them, whose points they share
 _GROUNDING_GROUPS = tuple(
     (torch.as_tensor(GROUNDING == g), int(np.flatnonzero(GROUNDING == g)[0]))
@@ -93,6 +107,7 @@ class HacmanLogit(TD3Agent):
         self.actor = PointActor(self.cfg, self.hp.norm)
         self.critic = PointCritic(self.cfg, self.hp.norm)
         self.mask = torch.tensor(A_MASK, dtype=torch.float32, device=self.device)
+        self.bc_mask = torch.tensor(BC_MASK, dtype=torch.float32, device=self.device)
 
     def q_taken(self, ob, k, i, cont):
         fi = self.critic.features(ob)[torch.arange(len(i)), i]
@@ -155,6 +170,38 @@ class HacmanLogit(TD3Agent):
     def _env_action(k: int, i: int, ai: np.ndarray) -> dict:
         params = ai[k * PARAM_DIM : (k + 1) * PARAM_DIM].astype(np.float32)
         return {"primitive": int(k), "point": int(i), "params": params}
+
+    # ---- demonstrations ----------------------------------------------------------------------
+    @torch.no_grad()
+    def encode_action(self, obs, action):
+        """The actor's own output at the demonstrated point with the demonstrated primitive's
+        parameters and the logits replaced (the critic scores the point's whole vector)."""
+        k, i = int(action["primitive"]), int(action["point"])
+        a = self.actor(single(obs, self.cfg, self.device))[0, i].cpu().numpy()
+        a[k * PARAM_DIM : (k + 1) * PARAM_DIM] = canonical_params(k, action["params"])
+        a[K * PARAM_DIM :] = logit_target(k)
+        return a.astype(np.float32)
+
+    def bc_loss(self, b, n_demo: int):
+        ob = take_rows(b.obs, slice(0, n_demo))
+        rows = torch.arange(n_demo)
+        a = self.actor.act(self.actor.features(ob)[rows, b.i[:n_demo]])
+        return masked_mse(a, b.cont[:n_demo], self.bc_mask[b.k[:n_demo]])
+
+    def margin_loss(self, b, n_demo: int):
+        ob = take_rows(b.obs, slice(0, n_demo))
+        i = b.i[:n_demo]
+        rows = torch.arange(n_demo)
+        fc = self.critic.features(ob)
+        with torch.no_grad():
+            a = self.actor(ob)  # (B, N, A)
+        others = _point_mask(ob) & far_from(ob.pos, i, self.hp.demo_radius)
+        loss = fc.new_zeros(())
+        for twin in (0, 1):
+            q_demo = self.critic.q(fc[rows, i], b.cont[:n_demo], twin)
+            q = self.critic.q(fc, a, twin)
+            loss = loss + margin_gap(q, others, q_demo, self.hp.demo_margin)
+        return loss
 
     def random_action(self, obs):
         """Primitive-first: an admissible primitive uniformly, then one of its points."""

@@ -24,18 +24,24 @@ from torch import nn
 from policies.common import (
     FLOW,
     N_FEATS,
+    NOWHERE,
     PARAM_MASK,
     K,
     ObsBatch,
     TD3Agent,
+    canonical_params,
     count_prior,
+    far_from,
     grounded_slices,
+    margin_gap,
+    masked_mse,
     masked_softmax_expectation,
     n_object_points,
     pair_mask,
     pair_mask_np,
     sample_masked,
     single,
+    take_rows,
     uniform_pair,
     yaw_indices,
 )
@@ -200,6 +206,41 @@ class HacmanPP(TD3Agent):
             params = self.explore_noise(params, PARAM_MASK[k])
         params = params.astype(np.float32)
         return {"primitive": k, "point": i, "params": params}, params
+
+    # ---- demonstrations ----------------------------------------------------------------------
+    def encode_action(self, obs, action):
+        return canonical_params(int(action["primitive"]), action["params"])
+
+    def bc_loss(self, b, n_demo: int):
+        ob = take_rows(b.obs, slice(0, n_demo))
+        k, i = b.k[:n_demo], b.i[:n_demo]
+        rows = torch.arange(n_demo)
+        fa = self.actor.features(ob)[rows, i]
+        a = torch.stack([self.actor.head(kk, fa) for kk in range(K)], 1)[rows, k]
+        return masked_mse(a, b.cont[:n_demo], self.param_mask[k])
+
+    def margin_loss(self, b, n_demo: int):
+        ob = take_rows(b.obs, slice(0, n_demo))
+        k, i, cont = b.k[:n_demo], b.i[:n_demo], b.cont[:n_demo]
+        rows = torch.arange(n_demo)
+        fc = self.critic.features(ob)
+        with torch.no_grad():  # the actor's parameters at every pair: what the critic ranks
+            _, params = self._grounded(
+                self.actor, self.critic, ob, self.actor.features(ob), fc.detach(), False, (0,)
+            )
+        # the same choice: the demonstrated primitive near the demonstrated point (anywhere for
+        # the primitives grounded nowhere)
+        same_k = torch.arange(K, device=k.device)[None] == k[:, None]  # (B, K)
+        near = ~far_from(ob.pos, i, self.hp.demo_radius)
+        nowhere = torch.as_tensor(NOWHERE, device=k.device)[None]
+        same = same_k[:, None, :] & (near[..., None] | nowhere[:, None, :])
+        others = pair_mask(ob) & ~same
+        loss = fc.new_zeros(())
+        for twin in (0, 1):
+            q_demo = self.critic.q_all(twin, fc[rows, i], cont).gather(1, k[:, None])[:, 0]
+            q = self.critic.q_map(fc, params, twin)
+            loss = loss + margin_gap(q, others, q_demo, self.hp.demo_margin)
+        return loss
 
     def random_action(self, obs):
         i, k = uniform_pair(pair_mask_np(obs), self.rng)

@@ -57,6 +57,9 @@ class NetConfig:
     # each point's normalised position as three more input features (the authors'
     # `pos_in_feature`, off in their configurations; `Hyper.pos_feature`)
     pos_feature: bool = False
+    # one more input feature, 1 on the hand's points (`Hyper.hand_feature`; the observation's
+    # `hand_mask`): the hand as a third class beside object and background
+    hand_feature: bool = False
 
     @property
     def point_dim(self) -> int:
@@ -407,7 +410,7 @@ class PointNet2(nn.Module):
         # "cloud" normalises the local encoders only: below the global feature a per-cloud
         # normalisation would subtract what is common to the cloud, the global state itself
         top = "none" if norm == "cloud" else norm
-        in_feats += 3 if cfg.pos_feature else 0
+        in_feats += (3 if cfg.pos_feature else 0) + (1 if cfg.hand_feature else 0)
         self.sa1 = mlp((in_feats + 3, *sa1.mlp), norm=norm)
         self.sa2 = mlp((sa1.mlp[-1] + 3, *sa2.mlp), norm=norm)
         self.glob = mlp((sa2.mlp[-1] + 3, *cfg.global_mlp), norm=top)

@@ -20,9 +20,14 @@ from policies.common import (
     PARAM_MASK,
     K,
     TD3Agent,
+    canonical_params,
+    margin_gap,
+    masked_mse,
     sample_masked,
     single,
     snap_location,
+    take_rows,
+    unsnap_location,
     yaw_indices,
 )
 from policies.networks import PointNet2, Squash, mlp
@@ -34,6 +39,22 @@ X_DIM = PARAM_DIM + 3  # parameters + regressed location, per primitive
 X_MASK = np.concatenate(
     [np.concatenate([PARAM_MASK[k], np.full(3, float(GROUNDING[k] != "none"))]) for k in range(K)]
 )
+
+
+# (K, K * X_DIM): per primitive, the dimensions of its own block that matter
+BLOCK_MASK = np.stack([X_MASK * (np.arange(K * X_DIM) // X_DIM == k) for k in range(K)]).astype(
+    np.float32
+)
+
+
+def demo_block(obs, action) -> np.ndarray:
+    """A demonstration's (X_DIM,) block: its parameters and the location of its point."""
+    k = int(action["primitive"])
+    out = np.zeros(X_DIM, np.float32)
+    out[:PARAM_DIM] = canonical_params(k, action["params"])
+    if GROUNDING[k] != "none":
+        out[PARAM_DIM:] = unsnap_location(int(action["point"]), k, obs)
+    return out
 
 
 class GlobalActor(nn.Module):
@@ -84,6 +105,7 @@ class PDQN(TD3Agent):
         self.actor = GlobalActor(self.cfg, K * X_DIM, X_MASK, self.hp.norm, yaw_indices(X_DIM))
         self.critic = GlobalCritic(self.cfg, K * X_DIM, K, self.hp.norm)
         self.mask = torch.tensor(X_MASK, dtype=torch.float32, device=self.device)
+        self.block_mask = torch.tensor(BLOCK_MASK, dtype=torch.float32, device=self.device)
 
     def q_taken(self, ob, k, i, cont):
         return tuple(q.gather(1, k[:, None])[:, 0] for q in self.critic(ob, cont))
@@ -115,6 +137,34 @@ class PDQN(TD3Agent):
         xk = x.reshape(K, X_DIM)[k]
         i = snap_location(xk[PARAM_DIM:], k, obs)
         return {"primitive": int(k), "point": i, "params": xk[:PARAM_DIM].astype(np.float32)}
+
+    # ---- demonstrations ----------------------------------------------------------------------
+    @torch.no_grad()
+    def encode_action(self, obs, action):
+        """The actor's own output with the demonstrated primitive's block replaced: the critic
+        scores all primitives' parameters together, so the other blocks are what it would see."""
+        k = int(action["primitive"])
+        x = self.actor(single(obs, self.cfg, self.device))[0].cpu().numpy().reshape(K, X_DIM)
+        x[k] = demo_block(obs, action)
+        return x.reshape(-1).astype(np.float32)
+
+    def bc_loss(self, b, n_demo: int):
+        ob = take_rows(b.obs, slice(0, n_demo))
+        return masked_mse(self.actor(ob), b.cont[:n_demo], self.block_mask[b.k[:n_demo]])
+
+    def margin_loss(self, b, n_demo: int):
+        ob = take_rows(b.obs, slice(0, n_demo))
+        k = b.k[:n_demo]
+        g = self.critic.features(ob)
+        with torch.no_grad():
+            x = self.actor(ob)
+        others = ob.valid & (torch.arange(K, device=k.device)[None] != k[:, None])
+        loss = g.new_zeros(())
+        for twin in (0, 1):
+            q_demo = self.critic.q(g, b.cont[:n_demo], twin).gather(1, k[:, None])[:, 0]
+            q = self.critic.q(g, x, twin)
+            loss = loss + margin_gap(q, others, q_demo, self.hp.demo_margin)
+        return loss
 
     def random_action(self, obs):
         valid = np.flatnonzero(obs["valid_primitives"])

@@ -4,7 +4,7 @@ suite.yaml gives the task, observation and held-out episodes (seeds suite.seed, 
 ...: the suite's own final evaluation). Re-running it where the run was made reproduces the
 run's summary; after a change of physics it says what the change did to the trained agents.
 Usage: python scripts/score_checkpoints.py results/learning-lift --agent hacman_pp
-           [--backends mujoco,pybullet,sapien] [--out scores.json]
+           [--backends mujoco,pybullet,sapien] [--seed N] [--out scores.json]
 """
 
 from __future__ import annotations
@@ -26,6 +26,13 @@ def main() -> None:
     ap.add_argument("--agent", default="hacman_pp")
     ap.add_argument("--backends", default="mujoco,pybullet,sapien")
     ap.add_argument("--out", type=Path, default=None, help="write the scores as JSON here")
+    ap.add_argument(
+        "--seed",
+        type=int,
+        default=None,
+        help="the first final-evaluation seed (default: the suite's); pick one past every seed "
+        "the checkpoints were trained on",
+    )
     args = ap.parse_args()
     import torch
 
@@ -46,7 +53,9 @@ def main() -> None:
             seed = int(path.stem.rsplit("seed", 1)[1])
             agent = make_agent(args.agent, env.n_points, state["hyper"], seed=seed)
             agent.load_state_dict(state)
-            r = evaluate_agent(agent, env, suite.episodes, seed0=suite.seed)
+            seed0 = suite.seed if args.seed is None else args.seed
+            r = evaluate_agent(agent, env, suite.episodes, seed0=seed0)
+            r["seeds"] = [seed0, seed0 + suite.episodes - 1]
             scores[f"{backend}/seed{seed}"] = r
             print(
                 f"{backend} seed {seed}: success {r['success_rate']:.2f} "

@@ -15,7 +15,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sgmp_bench.spec import SEG_BIN, SEG_OBJECT, SEG_TABLE, BoxSpec, CameraSpec, quat_to_matrix
+from sgmp_bench.spec import (
+    SEG_BIN,
+    SEG_HAND,
+    SEG_OBJECT,
+    SEG_TABLE,
+    BoxSpec,
+    CameraSpec,
+    quat_to_matrix,
+)
 
 # colours by segmentation label: none, table, bin/fixture, hand, object, second object / fixture
 PALETTE = np.array(
@@ -188,6 +196,9 @@ class PointCloudConfig:
     workspace_lo: tuple[float, float, float] = (-0.4, -0.4, -0.01)
     workspace_hi: tuple[float, float, float] = (0.4, 0.4, 0.45)
     normal_radius: float = 0.025
+    # the hand's points: dropped, or kept among the background points (and flagged in
+    # PointCloud.is_hand), as the authors' DoubleBin configuration keeps the gripper's points
+    keep_hand: bool = False
 
 
 @dataclass(frozen=True)
@@ -198,6 +209,7 @@ class PointCloud:
     normals: np.ndarray  # (N, 3) unit; object normals point outwards
     is_object: np.ndarray  # (N,) bool
     n_object_observed: int  # object points before sampling (0 = object not visible)
+    is_hand: np.ndarray | None = None  # (N,) bool, background points on the hand; None: dropped
 
 
 def crop(points: np.ndarray, lo, hi) -> np.ndarray:
@@ -231,9 +243,10 @@ def make_point_cloud(
     """Segment, crop, downsample and sample the fused cloud into the fixed-size observation.
 
     Object = points labelled `object_label`; background = table, bins, fixtures and every other
-    object or articulation (SEG_OBJECT + k for another k, e.g. StackCube's green cube). Hand
-    points and anything unlabelled are dropped. Object normals are oriented away from the
-    object's centroid; background normals upwards (z >= 0).
+    object or articulation (SEG_OBJECT + k for another k, e.g. StackCube's green cube), and the
+    hand when `cfg.keep_hand` (downsampled on its own, so no voxel mixes hand and bin; flagged
+    in `is_hand`). Anything unlabelled, and otherwise the hand, is dropped. Object normals are
+    oriented away from the object's centroid; background normals upwards (z >= 0).
     """
     keep = crop(points, cfg.workspace_lo, cfg.workspace_hi)
     obj = points[keep & (labels == object_label)]
@@ -241,6 +254,13 @@ def make_point_cloud(
     bg = points[keep & ((labels == SEG_TABLE) | (labels == SEG_BIN) | other)]
     obj_p, obj_n = voxel_down(obj, cfg.object_voxel, cfg.normal_radius)
     bg_p, bg_n = voxel_down(bg, cfg.background_voxel, 2 * cfg.normal_radius)
+    hand_flag = np.zeros(len(bg_p), bool)
+    if cfg.keep_hand:
+        hand_p, hand_n = voxel_down(
+            points[keep & (labels == SEG_HAND)], cfg.background_voxel, cfg.normal_radius
+        )
+        bg_p, bg_n = np.concatenate([bg_p, hand_p]), np.concatenate([bg_n, hand_n])
+        hand_flag = np.r_[hand_flag, np.ones(len(hand_p), bool)]
     if len(obj_p):
         flip = np.einsum("ij,ij->i", obj_n, obj_p - obj_p.mean(axis=0)) < 0
         obj_n[flip] *= -1
@@ -260,4 +280,5 @@ def make_point_cloud(
         normals=np.concatenate([obj_n, bg_n[bi]]).astype(np.float32),
         is_object=np.concatenate([np.ones(cfg.n_object, bool), np.zeros(cfg.n_background, bool)]),
         n_object_observed=int(len(obj)),
+        is_hand=np.r_[np.zeros(cfg.n_object, bool), hand_flag[bi]] if cfg.keep_hand else None,
     )

@@ -5,7 +5,15 @@ Observation (a dict, N = n_object + n_background points, object points first):
   normals (N, 3) float32     unit normals (object normals point outwards)
   mask (N,) float32          1 for object points, 0 for background
   goal_flow (N, 3) float32   goal flow of object points, 0 for background
+  hand_mask (N,) float32     1 for background points on the hand (`hand="points"`), else 0
   valid_primitives (K,) int8 1 where the primitive is allowed in the grasped state
+
+The hand leaves the cameras' view after every primitive that ends with nothing grasped; while it
+holds the object it stays where the primitive left it, in view. `hand="points"` (the default, as
+the authors' DoubleBin configuration: their `exclude_gripper_pcd: false`) keeps its points in
+the cloud, among the background points and flagged in `hand_mask`, so that how the object sits
+in the hand -- and so what an absolute move_to yaw will do to it -- can be read from one
+observation; `hand="hidden"` drops them.
 
 Action (a dict, or a tuple in this order):
   primitive int in [0, K)    poke, grasp, move_to, move_delta, open_gripper
@@ -63,6 +71,7 @@ def observation_space(n: int) -> spaces.Dict:
             "normals": spaces.Box(-1.0, 1.0, (n, 3), np.float32),
             "mask": spaces.Box(0.0, 1.0, (n,), np.float32),
             "goal_flow": spaces.Box(-4.0, 4.0, (n, 3), np.float32),
+            "hand_mask": spaces.Box(0.0, 1.0, (n,), np.float32),
             "valid_primitives": spaces.MultiBinary(K),
         }
     )
@@ -100,6 +109,7 @@ class SgmpEnv(gym.Env):
         randomize: RandomizeOptions | None = None,
         goal_flow: str = "ground_truth",
         render_mode: str | None = None,
+        hand: str = "points",
     ):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(
@@ -126,6 +136,9 @@ class SgmpEnv(gym.Env):
                 f"goal_flow must be 'ground_truth' or 'registration', got {goal_flow!r}"
             )
         self.goal_flow_mode = goal_flow
+        if hand not in ("points", "hidden"):
+            raise ValueError(f"hand must be 'points' or 'hidden', got {hand!r}")
+        self.hand = hand
         self.last_registration: dict[str, float] | None = None
         self.randomizer = Randomizer(randomize) if randomize and randomize.enabled else None
         self.episode_randomization: dict[str, Any] | None = None  # this episode's draw
@@ -151,6 +164,7 @@ class SgmpEnv(gym.Env):
         self.pc_cfg = PointCloudConfig(
             n_object=self._n_points[0],
             n_background=self._n_points[1],
+            keep_hand=self.hand == "points",
             **({"workspace_lo": crop[0], "workspace_hi": crop[1]} if crop else {}),
         )
         self._marker_model = None  # the goal marker's points, of this object
@@ -201,6 +215,11 @@ class SgmpEnv(gym.Env):
             "normals": cloud.normals,
             "mask": obj.astype(np.float32),
             "goal_flow": flow.astype(np.float32),
+            "hand_mask": (
+                np.zeros(len(obj), np.float32)
+                if cloud.is_hand is None
+                else cloud.is_hand.astype(np.float32)
+            ),
             "valid_primitives": valid_primitives(self.grasped).astype(np.int8),
         }
 
@@ -437,15 +456,13 @@ def make_env(
     render_mode: str | None = None,
 ) -> SgmpEnv:
     """The env of `task` on `backend` as an experiment describes it: `observation` any object
-    with camera_size, n_object_points, n_background_points and goal_flow (a suite's
-    `observation:` block; the env's defaults without one), `randomize` the randomisation to
-    apply (None: none)."""
+    with camera_size, n_object_points, n_background_points, goal_flow and hand (a suite's
+    `observation:` block; the env's defaults without one, and for what it lacks), `randomize`
+    the randomisation to apply (None: none)."""
     obs = {}
     if observation is not None:
-        obs = {
-            k: getattr(observation, k)
-            for k in ("camera_size", "n_object_points", "n_background_points", "goal_flow")
-        }
+        keys = ("camera_size", "n_object_points", "n_background_points", "goal_flow", "hand")
+        obs = {k: getattr(observation, k) for k in keys if hasattr(observation, k)}
     return SgmpEnv(
         task=task,
         backend=backend,

@@ -45,7 +45,18 @@ class Hyper:
     # function of its neighbourhood's shape and the global feature, so points of a flat bin
     # floor look alike wherever they are
     pos_feature: bool = False
+    # the observation's hand_mask as one more input feature (the hand a third class); off by
+    # default: the authors' clouds hold the hand's points as plain background points
+    hand_feature: bool = False
     bf16: bool = False
+    # demonstrations (train.demos): behaviour cloning on the actor at demonstration rows, and
+    # DQfD's large-margin loss on the critic there (Hester et al. 2018): alternatives to the
+    # demonstrated action must score at least demo_margin below it; a primitive grounded within
+    # demo_radius metres of the demonstrated point counts as the same choice
+    bc_weight: float = 0.0
+    margin_weight: float = 0.0
+    demo_margin: float = 0.2
+    demo_radius: float = 0.02
 
     def __post_init__(self) -> None:
         if self.actor_weighting not in ("replayed", "mean", "policy"):

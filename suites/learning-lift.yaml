@@ -15,7 +15,8 @@
 name: learning-lift
 description: HACMan++ vs P-DQN, RAPS and HACMan-logit on LiftCube (MuJoCo), 3 seeds, CPU budget
 task: LiftCube-v0
-observation: {camera_size: 128, n_object_points: 64, n_background_points: 192}
+# the hand hidden: the committed LiftCube checkpoints and results were made without its points
+observation: {camera_size: 128, n_object_points: 64, n_background_points: 192, hand: hidden}
 backends: [mujoco]
 policies: [hacman_pp, pdqn, raps, hacman_logit]
 agent_options:

@@ -9,7 +9,8 @@
 name: transfer-lift-baseline
 description: HACMan++ and HACMan-logit, plain vs randomised on MuJoCo, scored on three engines (LiftCube)
 task: LiftCube-v0
-observation: {camera_size: 128, n_object_points: 64, n_background_points: 192}
+# the hand hidden: the committed LiftCube checkpoints and results were made without its points
+observation: {camera_size: 128, n_object_points: 64, n_background_points: 192, hand: hidden}
 backends: [mujoco, pybullet, sapien]
 policies: [hacman_pp, hacman_logit, scripted, random]
 agent_options:

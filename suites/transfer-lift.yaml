@@ -7,7 +7,8 @@
 name: transfer-lift
 description: HACMan++ randomised on each engine, scored on MuJoCo, PyBullet and SAPIEN (LiftCube)
 task: LiftCube-v0
-observation: {camera_size: 128, n_object_points: 64, n_background_points: 192}
+# the hand hidden: the committed LiftCube checkpoints and results were made without its points
+observation: {camera_size: 128, n_object_points: 64, n_background_points: 192, hand: hidden}
 backends: [mujoco, pybullet, sapien]
 policies: [hacman_pp, scripted, random]
 agent_options:

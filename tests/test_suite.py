@@ -4,6 +4,7 @@ import json
 from pathlib import Path
 
 import pytest
+import yaml
 
 from sgmp_bench import registry
 from sgmp_bench.cli import main
@@ -19,9 +20,14 @@ def _write(tmp_path, text):
 
 
 @pytest.mark.parametrize("name", sorted(p.name for p in SUITES.glob("*.yaml")))
-def test_every_committed_suite_validates(name):
+def test_every_committed_suite_validates_and_its_full_copy_reloads(name, tmp_path):
+    """A run folder keeps the suite with every default written out (`Suite.to_dict`) and reads
+    it back on resume: each default must pass the same checks as a value a user writes."""
     suite = load_suite(SUITES / name)
     assert suite.episodes >= 1
+    copy = tmp_path / name
+    copy.write_text(yaml.safe_dump(suite.to_dict(), sort_keys=False))
+    assert load_suite(copy) == suite
 
 
 def test_unknown_key_names_file_line_and_allowed(tmp_path):

@@ -12,6 +12,7 @@ observation:
   n_object_points: 100
   n_background_points: 300
   goal_flow: ground_truth
+  hand: hidden
 backends:
 - mujoco
 policies:

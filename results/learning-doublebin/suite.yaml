@@ -11,6 +11,7 @@ observation:
   n_object_points: 64
   n_background_points: 192
   goal_flow: ground_truth
+  hand: hidden
 backends:
 - mujoco
 policies:

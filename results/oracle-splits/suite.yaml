@@ -21,6 +21,7 @@ observation:
   n_object_points: 400
   n_background_points: 1000
   goal_flow: ground_truth
+  hand: hidden
 backends:
 - mujoco
 - pybullet

@@ -56,6 +56,8 @@ from sgmp_bench.experiments.rundir import (
     write_text_atomic,
 )
 from sgmp_bench.experiments.suite import Suite, TaskEntry
+from sgmp_bench.seeds import SCHEME as SEED_SCHEME
+from sgmp_bench.seeds import episode_seed
 
 RUN_VARIANT = "suite"  # the one variant of `run`: the suite's own `randomize`
 
@@ -141,6 +143,11 @@ def trial_suite(suite: Suite, t: Trial, transfer: bool) -> Suite:
     )
 
 
+def evaluation_seeds(suite: Suite) -> list[int]:
+    """The final evaluation's reset seeds: suite.seed, suite.seed + 1, ... (sgmp_bench.seeds)."""
+    return [episode_seed("evaluation", suite.seed + ep) for ep in range(suite.episodes)]
+
+
 def trial_folder(out: Path, suite: Suite, t: Trial) -> Path:
     given = suite.transfer.checkpoints.get(f"{t.agent}/{t.train_backend}/{t.variant}/seed{t.seed}")
     if given:
@@ -165,6 +172,7 @@ def trial_config(suite: Suite, pname: str, seed: int) -> dict[str, Any]:
                 "task": dataclasses.asdict(suite.entries[0]),
                 "observation": dataclasses.asdict(suite.observation),
                 "randomize": dataclasses.asdict(suite.randomize),
+                "seeding": SEED_SCHEME,
             },
             default=str,
         )
@@ -315,7 +323,7 @@ def evaluate_job(
     path = out / "eval" / f"{fp}.jsonl"
     path.parent.mkdir(exist_ok=True)
     done = {r["seed"]: r for r in read_jsonl(path)}
-    seeds = [suite.seed + ep for ep in range(suite.episodes)]
+    seeds = evaluation_seeds(suite)
     if all(s in done for s in seeds):
         return [done[s] for s in seeds]
     if stage_of is not None:
@@ -423,7 +431,7 @@ def _finished(suite: Suite, job: EvalJob, out: Path) -> bool:
     if not path.exists():
         return False
     have = {r.get("seed") for r in read_jsonl(path)}
-    return all(suite.seed + ep in have for ep in range(suite.episodes))
+    return all(s in have for s in evaluation_seeds(suite))
 
 
 def write_learning_curves(

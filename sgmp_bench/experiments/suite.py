@@ -46,6 +46,21 @@ class ObservationOptions:
     n_object_points: int = 400
     n_background_points: int = 1000
     goal_flow: Literal["ground_truth", "registration"] = "ground_truth"
+    # the hand's points in the cloud ("points", as the authors' DoubleBin) or dropped ("hidden")
+    hand: Literal["points", "hidden"] = "points"
+
+
+@dataclass(frozen=True)
+class DemoOptions:
+    """Demonstrations from the task's scripted oracle (`train.demos`), collected on the training
+    engine before the first step (RLPD-style: a buffer of their own, a share of every batch).
+    The agents' `bc_weight` and `margin_weight` options say what the demonstration rows teach
+    besides the TD loss."""
+
+    episodes: int = 0  # 0: no demonstrations
+    ratio: float = 0.5  # the share of every batch drawn from the demonstrations
+    seed: int = 0  # their stream of demonstration seeds (sgmp_bench.seeds)
+    pretrain: int = 0  # updates on the demonstrations alone before the first environment step
 
 
 @dataclass(frozen=True)
@@ -64,10 +79,13 @@ class TrainOptions:
     device: Literal["auto", "cpu", "cuda"] = "auto"
     torch_threads: int = 1
     workers: int = 1  # trials (agent x seed) trained in parallel processes
-    eval_seed: int = 1_000_000  # held-out evaluation seeds: eval_seed, eval_seed + 1, ...
+    # the learning curve's episodes: validation seeds eval_seed, eval_seed + 1, ... (a block of
+    # their own, disjoint from training and the final evaluation: sgmp_bench.seeds)
+    eval_seed: int = 0
     # the TD target at the episode-length limit: "bootstrap" from the next state (the limit is
     # not part of the MDP; SB3's timeout handling) or "terminal" (a fixed-horizon task)
     truncation: Literal["bootstrap", "terminal"] = "bootstrap"
+    demos: DemoOptions = field(default_factory=DemoOptions)
 
 
 @dataclass(frozen=True)
@@ -115,7 +133,10 @@ class Suite:
                 return {k: plain(x) for k, x in v.items()}
             return list(v) if isinstance(v, tuple) else v
 
-        return plain(dataclasses.asdict(self))
+        out = plain(dataclasses.asdict(self))
+        if self.tasks:  # `task` is then only a default that the loader refuses beside `tasks`
+            del out["task"], out["task_options"]
+        return out
 
 
 # (lowest, highest) allowed for numeric keys, by key name wherever they appear; None: unbounded
@@ -124,7 +145,7 @@ _BOUNDS: dict[str, tuple[float | None, float | None]] = {
     "camera_size": (16, 2048),
     "n_object_points": (1, 100_000),
     "n_background_points": (1, 100_000),
-    "steps": (1, 100_000_000),
+    "steps": (0, 100_000_000),  # 0: demonstrations alone (train.demos.pretrain)
     "random_steps": (0, 100_000_000),
     "updates_per_step": (1e-3, 1_000),
     "buffer_size": (1, 100_000_000),
@@ -138,6 +159,9 @@ _BOUNDS: dict[str, tuple[float | None, float | None]] = {
     "seed": (0, 2**32 - 1),  # numpy seeds are non-negative
     "seeds": (0, 2**32 - 1),
     "eval_seed": (0, 2**32 - 1),
+    "ratio": (0.0, 1.0),
+    "pretrain": (0, 100_000_000),
+    "train.demos.episodes": (0, 2**32),  # 0: no demonstrations
 }
 # lists whose entries must be distinct
 _DISTINCT = {"backends", "policies", "train.seeds", "transfer.train_backends"}
@@ -147,8 +171,10 @@ MAX_NODES = 100_000  # YAML nodes after alias expansion (a "billion laughs" file
 
 
 def _bound_key(path: str) -> str:
-    """The key a path's bounds are looked up by: 'train.seeds[1]' -> 'seeds'."""
-    return re.sub(r"\[\d+\]$", "", path.split(".")[-1])
+    """The key a path's bounds are looked up by: its whole path where _BOUNDS names it
+    ('train.demos.episodes'), else its last key ('train.seeds[1]' -> 'seeds')."""
+    path = re.sub(r"\[\d+\]$", "", path)
+    return path if path in _BOUNDS else path.split(".")[-1]
 
 
 # ---- YAML with line numbers ------------------------------------------------------------------
@@ -181,9 +207,7 @@ def _plain(
             out[key] = _plain(v, sub, lines, budget, scalars)
         return out
     if isinstance(node, yaml.SequenceNode):
-        return [
-            _plain(v, f"{path}[{i}]", lines, budget, scalars) for i, v in enumerate(node.value)
-        ]
+        return [_plain(v, f"{path}[{i}]", lines, budget, scalars) for i, v in enumerate(node.value)]
     return scalars.construct_object(node)
 
 
@@ -414,6 +438,7 @@ def _check_names(suite: Suite, source: str, lines: dict[str, int]) -> None:
         path = f"randomize.{key}"
         raise SuiteError(f"{_where(source, lines, path)}: {path!r} {problem}")
     _check_transfer(suite, source, lines)
+    _check_seeds(suite, source, lines)
     if suite.randomize.object_scale:
         for entry in suite.entries:
             cls = registry.resolve("task", entry.task)
@@ -427,6 +452,41 @@ def _check_names(suite: Suite, source: str, lines: dict[str, int]) -> None:
             _check_task_options(entry, f"tasks[{i}].", source, lines)
     else:
         _check_task_options(TaskEntry(suite.task, suite.task_options), "", source, lines)
+
+
+def _check_seeds(suite: Suite, source: str, lines: dict[str, int]) -> None:
+    """Every episode seed the suite implies must exist (sgmp_bench.seeds: indices below 2**32);
+    demonstrations need a task with an oracle and something to learn from."""
+    from sgmp_bench.seeds import LIMIT
+
+    t, d = suite.train, suite.train.demos
+    spans = [
+        ("seed", suite.seed, suite.episodes, "episodes"),
+        ("train.eval_seed", t.eval_seed, t.eval_episodes, "train.eval_episodes"),
+    ]
+    for key, start, count, what in spans:
+        if start + count > LIMIT:
+            raise SuiteError(
+                f"{_where(source, lines, key)}: {key!r} + {what} is {start + count}, past the "
+                f"{LIMIT} episode seeds of one stream; lower {key!r}"
+            )
+    if d.episodes == 0 and (d.pretrain or d.ratio != DemoOptions.ratio):
+        raise SuiteError(
+            f"{_where(source, lines, 'train.demos')}: 'pretrain' and 'ratio' need "
+            "demonstrations: set 'train.demos.episodes' (e.g. 200)"
+        )
+    if d.episodes and any(registry.is_learning(p) for p in suite.policies):
+        for entry in suite.entries:
+            if registry.TASKS[entry.task].oracle is None:
+                raise SuiteError(
+                    f"{_where(source, lines, 'train.demos')}: {entry.task} has no scripted "
+                    "oracle to demonstrate it; remove 'train.demos'"
+                )
+    if t.steps == 0 and not d.pretrain:
+        raise SuiteError(
+            f"{_where(source, lines, 'train.steps')}: 0 environment steps learn only from "
+            "demonstrations: set 'train.demos.pretrain' (updates on them), or steps >= 1"
+        )
 
 
 def load_suite(path: str | Path, overrides: typing.Sequence[str] = ()) -> Suite:

@@ -41,6 +41,7 @@ from sgmp_bench.experiments.rundir import (
 from sgmp_bench.experiments.stats import wilson_interval
 from sgmp_bench.experiments.suite import TrainOptions
 from sgmp_bench.primitives import PRIMITIVE_NAMES
+from sgmp_bench.seeds import Purpose, episode_seed
 
 CURVE_FIELDS = ("step", "episodes", "success_rate", "ci_lo", "ci_hi", "mean_return", "wall_s")
 
@@ -81,17 +82,25 @@ def make_agent(
 
 
 def evaluate_agent(
-    agent, env, episodes: int, seed0: int, desc: str = "evaluate", progress: str = "off"
+    agent,
+    env,
+    episodes: int,
+    seed0: int,
+    desc: str = "evaluate",
+    progress: str = "off",
+    purpose: Purpose = "evaluation",
 ) -> dict[str, float]:
-    """Success (with its Wilson interval) and mean return over held-out seeds seed0, seed0+1, ...;
-    `progress` a mode of sgmp_bench.experiments.progress, the bar labelled `desc`."""
+    """Success (with its Wilson interval) and mean return over the held-out episodes seed0,
+    seed0 + 1, ... of `purpose` (sgmp_bench.seeds: "evaluation", the final one, or "validation",
+    the learning curve's); `progress` a mode of sgmp_bench.experiments.progress, the bar
+    labelled `desc`."""
     from sgmp_bench.experiments.evaluation import run_episode
 
     pol = AgentPolicy(agent)
     bar = progress_bar(episodes, desc, progress, parts=1)  # as lines: one when done
     recs = []
     for j in range(episodes):
-        recs.append(run_episode(env, pol, seed0 + j))
+        recs.append(run_episode(env, pol, episode_seed(purpose, seed0 + j)))
         bar.update(1)
     bar.close()
     s = sum(r["success"] for r in recs)
@@ -233,7 +242,7 @@ def train_agent(
     import torch
     from torch.utils.tensorboard import SummaryWriter
 
-    from policies.common import ReplayBuffer, obs_arrays
+    from policies.common import ReplayBuffer, mixed_sample, obs_arrays
 
     run_dir.mkdir(parents=True, exist_ok=True)
     check_trial(run_dir, config)
@@ -255,9 +264,14 @@ def train_agent(
         torch.set_rng_state(state["torch_rng"])
     elif resume:
         buffer = ReplayBuffer(buffer.capacity, agent.cont_dim)  # nothing to resume: start over
+    demos, demo_opts = None, cfg.demos
+    if demo_opts.episodes:
+        from sgmp_bench.experiments.demos import load_or_collect
+
+        demos, _ = load_or_collect(run_dir, make_env, agent, demo_opts, cfg.truncation)
     # what was written after the checkpoint is cut: it is done again from there
     read_jsonl(run_dir / "train_episodes.jsonl", keep=lambda r: r.get("episode", 0) < episodes)
-    curve = _read_curve(curve_path, upto=step)
+    curve = _read_curve(curve_path, upto=step) if state is not None else []
     writer = SummaryWriter(str(run_dir / "tb"), purge_step=step if step else None)
     if not step:  # the resolved configuration, once per run
         config = {
@@ -277,6 +291,30 @@ def train_agent(
     for s in previous:
         signal.signal(s, on_signal)
 
+    def evaluate_row() -> None:
+        """The learning curve's point at this step: held-out validation episodes."""
+        nonlocal eval_env
+        eval_env = eval_env or make_env()
+        row = evaluate_agent(
+            agent,
+            eval_env,
+            cfg.eval_episodes,
+            cfg.eval_seed,
+            desc=f"evaluate {agent_name} s{seed} at step {step}",
+            progress=mode,
+            purpose="validation",
+        )
+        row.update(step=step, episodes=episodes, wall_s=wall0 + time.perf_counter() - t_start)
+        curve.append(row)
+        _write_curve(curve_path, curve)
+        writer.add_scalar("eval/success_rate", row["success_rate"], step)
+        writer.add_scalar("eval/mean_return", row["mean_return"], step)
+        total = sum(usage.values()) or 1
+        for name in PRIMITIVE_NAMES:
+            writer.add_scalar(f"usage/{name}", usage[name] / total, step)
+        usage.clear()
+        bar.set_postfix(held_out_success=f"{row['success_rate']:.2f}")
+
     def checkpoint() -> None:
         nonlocal saved_at
         state = {
@@ -293,6 +331,16 @@ def train_agent(
         save_checkpoint(run_dir, step, state, buffer)
         saved_at = step
 
+    def sample():
+        if demos is None:
+            return buffer.sample(agent.hp.batch_size, rng, agent.device)
+        return mixed_sample(buffer, demos, agent.hp.batch_size, demo_opts.ratio, rng, agent.device)
+
+    def log_losses(losses: dict[str, float]) -> None:
+        if agent.updates % 50 == 0:
+            for k, v in losses.items():
+                writer.add_scalar("q/mean_taken" if k == "q_mean" else f"loss/{k}", v, step)
+
     t_start = time.perf_counter()
     checkpoint_due = False
     saved_at = step
@@ -301,9 +349,28 @@ def train_agent(
     obs = None
     ep_log = open(run_dir / "train_episodes.jsonl", "a")  # one line per training episode
     try:
+        if demos is not None and state is None and demo_opts.pretrain:
+            # updates on the demonstrations alone, before the first step (no checkpoint falls
+            # inside: an interrupted pretraining starts again, from the same random state)
+            pre = progress_bar(demo_opts.pretrain, f"pretrain {agent_name} s{seed}", mode)
+            for _ in range(demo_opts.pretrain):
+                log_losses(
+                    agent.update(
+                        mixed_sample(None, demos, agent.hp.batch_size, 1.0, rng, agent.device)
+                    )
+                )
+                pre.update(1)
+                if stop["signal"] is not None:
+                    pre.close()
+                    raise TrainingInterrupted(
+                        f"stopped by signal {stop['signal']} while pretraining on the "
+                        "demonstrations (it starts again); resume with --resume"
+                    )
+            pre.close()
+            evaluate_row()
         while step < cfg.steps:
             if obs is None:
-                ep_seed = seed * 1_000_003 + episodes
+                ep_seed = episode_seed("training", episodes, stream=seed)
                 obs, reset_info = env.reset(seed=ep_seed)
                 obs_a = obs_arrays(obs, agent.cfg)
                 ep = {"episode": episodes, "seed": ep_seed, "start_step": step, "return": 0.0}
@@ -334,33 +401,9 @@ def train_agent(
                 pending_updates += cfg.updates_per_step
                 while pending_updates >= 1.0:
                     pending_updates -= 1.0
-                    losses = agent.update(buffer.sample(agent.hp.batch_size, rng, agent.device))
-                    if agent.updates % 50 == 0:
-                        for k, v in losses.items():
-                            tag = "q/mean_taken" if k == "q_mean" else f"loss/{k}"
-                            writer.add_scalar(tag, v, step)
+                    log_losses(agent.update(sample()))
             if step % cfg.eval_every == 0 or step == cfg.steps:
-                eval_env = eval_env or make_env()
-                row = evaluate_agent(
-                    agent,
-                    eval_env,
-                    cfg.eval_episodes,
-                    cfg.eval_seed,
-                    desc=f"evaluate {agent_name} s{seed} at step {step}",
-                    progress=mode,
-                )
-                row.update(
-                    step=step, episodes=episodes, wall_s=wall0 + time.perf_counter() - t_start
-                )
-                curve.append(row)
-                _write_curve(curve_path, curve)
-                writer.add_scalar("eval/success_rate", row["success_rate"], step)
-                writer.add_scalar("eval/mean_return", row["mean_return"], step)
-                total = sum(usage.values()) or 1
-                for name in PRIMITIVE_NAMES:
-                    writer.add_scalar(f"usage/{name}", usage[name] / total, step)
-                usage.clear()
-                bar.set_postfix(held_out_success=f"{row['success_rate']:.2f}")
+                evaluate_row()
             # checkpoints fall on episode ends: a resumed run then starts the episode an
             # uninterrupted one would (an engine's state mid-episode cannot be saved)
             checkpoint_due = checkpoint_due or step % cfg.checkpoint_every == 0

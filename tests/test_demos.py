@@ -1,0 +1,234 @@
+"""Demonstrations (`train.demos`): the oracle's episodes stored in each agent's own action
+layout, the losses that learn from them, and the training loop that collects, pretrains on and
+resumes with them."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from policies.common import PARAM_MASK, K, canonical_params, mixed_sample
+from policies.scripted import ScriptedPolicy
+from sgmp_bench.env import SgmpEnv
+from sgmp_bench.experiments.demos import collect
+from sgmp_bench.experiments.suite import DemoOptions, TrainOptions
+from sgmp_bench.experiments.training import TrainingInterrupted, make_agent, train_agent
+from sgmp_bench.primitives import PRIMITIVE_NAMES
+from sgmp_bench.seeds import purpose_of
+
+AGENTS = ["hacman_pp", "pdqn", "raps", "hacman_logit"]
+POINTS = dict(camera_size=64, n_object_points=32, n_background_points=64)
+FAST = {"batch_size": 8, "net": "small"}
+GRASP, MOVE_TO = PRIMITIVE_NAMES.index("grasp"), PRIMITIVE_NAMES.index("move_to")
+
+
+def _yaw(p, at):
+    return math.atan2(p[at], p[at + 1])
+
+
+def test_a_symmetric_yaw_is_stored_as_the_one_the_executor_turns_to():
+    # grasp at theta = 170 degrees: executed from home as -10 degrees (a parallel gripper)
+    t = math.radians(170)
+    g = canonical_params(GRASP, np.array([math.sin(t), math.cos(t), 0.7, 0.1, 0.3]))
+    assert np.allclose(g[2:], 0)  # grasp reads two parameters
+    assert math.isclose(math.degrees(_yaw(g, 0)), -10, abs_tol=1e-4)
+    assert math.isclose(float(np.hypot(*g[:2])), 0.95, rel_tol=1e-6)
+    # move_to's yaw turns a held object: 170 stays 170
+    m = canonical_params(MOVE_TO, np.array([0.1, -0.2, 0.3, math.sin(t), math.cos(t)]))
+    assert np.allclose(m[:3], [0.1, -0.2, 0.3])
+    assert math.isclose(math.degrees(_yaw(m, 3)), 170, abs_tol=1e-4)
+
+
+@pytest.fixture(scope="module")
+def demo_steps():
+    """Oracle (obs, action) pairs of three DoubleBin episodes on the fake engine."""
+    env = SgmpEnv(backend="fake", **POINTS)
+    out = []
+    for seed in range(3):
+        obs, _ = env.reset(seed=seed)
+        policy = ScriptedPolicy()
+        policy.reset(seed)
+        done = False
+        while not done:
+            action = policy.act(obs, env)
+            out.append((obs, action))
+            obs, _, term, trunc, _ = env.step(action)
+            done = term or trunc
+    env.close()
+    assert {a["primitive"] for _, a in out} >= {GRASP, MOVE_TO}
+    return out
+
+
+def _decoded(agent, obs, cont, k):
+    """The primitive and env action an agent's stored continuous action stands for (its own
+    decoder; P-DQN's primitive is its critic's choice, so the demonstrated one, k)."""
+    name = agent.name
+    if name == "pdqn":
+        return k, agent._env_action(obs, k, cont)
+    if name == "raps":
+        valid = np.flatnonzero(obs["valid_primitives"])
+        k = int(valid[np.argmax(cont[:K][valid])])
+        return k, agent._env_action(obs, k, cont)
+    if name == "hacman_logit":
+        k = int(np.argmax(cont[-K:]))
+        return k, None
+    return None, None
+
+
+@pytest.mark.parametrize("name", AGENTS)
+def test_a_demonstration_is_stored_as_the_agent_would_have_acted(name, demo_steps):
+    agent = make_agent(name, 96, FAST, seed=0)
+    for obs, action in demo_steps:
+        cont = agent.encode_action(obs, action)
+        assert cont.shape == (agent.cont_dim,) and np.all(np.abs(cont) <= 1)
+        k, i = action["primitive"], action["point"]
+        want = canonical_params(k, action["params"])
+        if name == "hacman_pp":
+            got = cont
+        else:
+            decoded_k, env_action = _decoded(agent, obs, cont, k)
+            assert decoded_k == k
+            if name == "hacman_logit":
+                got = agent._env_action(k, i, cont)["params"]
+            else:
+                got = env_action["params"]
+                # the regressed location snaps back onto the demonstrated point's position
+                if env_action["point"] != i:
+                    assert np.allclose(obs["points"][env_action["point"]], obs["points"][i])
+        assert np.allclose(got * PARAM_MASK[k], want, atol=1e-6)
+
+
+def _demo_buffer(agent, demo_steps):
+    from policies.common import ReplayBuffer, obs_arrays
+
+    buf = ReplayBuffer(len(demo_steps), agent.cont_dim)
+    for obs, action in demo_steps:
+        a = obs_arrays(obs, agent.cfg)
+        buf.add(
+            a,
+            action["primitive"],
+            action["point"],
+            agent.encode_action(obs, action),
+            -0.1,
+            False,
+            a,
+        )
+    return buf
+
+
+@pytest.mark.parametrize("name", AGENTS)
+def test_behaviour_cloning_and_the_margin_fit_the_demonstrations(name, demo_steps):
+    torch.manual_seed(0)
+    hyper = {**FAST, "bc_weight": 1.0, "margin_weight": 1.0, "actor_update_interval": 1, "lr": 1e-3}
+    agent = make_agent(name, 96, hyper, seed=0)
+    buf = _demo_buffer(agent, demo_steps)
+    rng = np.random.default_rng(0)
+    history = [agent.update(mixed_sample(None, buf, 8, 1.0, rng, "cpu")) for _ in range(60)]
+    first = {k: np.mean([h[k] for h in history[:5]]) for k in ("bc_loss", "margin_loss")}
+    last = {k: np.mean([h[k] for h in history[-5:]]) for k in ("bc_loss", "margin_loss")}
+    assert last["bc_loss"] < 0.5 * first["bc_loss"], (first, last)
+    assert last["margin_loss"] < first["margin_loss"], (first, last)
+
+
+def test_mixed_batches_put_the_demonstrations_first(demo_steps):
+    from policies.common import ReplayBuffer, obs_arrays
+
+    agent = make_agent("hacman_pp", 96, FAST, seed=0)
+    a = obs_arrays(demo_steps[0][0], agent.cfg)
+
+    def buf(value, n):
+        b = ReplayBuffer(n, agent.cont_dim)
+        for _ in range(n):
+            b.add(a, 0, 0, np.zeros(agent.cont_dim, np.float32), value, False, a)
+        return b
+
+    online, demos = buf(1.0, 5), buf(-1.0, 5)
+    b = mixed_sample(online, demos, 8, 0.25, np.random.default_rng(0), "cpu")
+    assert b.demo.tolist() == [True] * 2 + [False] * 6
+    assert b.reward.tolist() == [-1.0] * 2 + [1.0] * 6
+    # nothing online yet: every row is a demonstration
+    empty = ReplayBuffer(5, agent.cont_dim)
+    assert mixed_sample(empty, demos, 4, 0.25, np.random.default_rng(0), "cpu").demo.all()
+
+
+class SeedLog(SgmpEnv):
+    """The fake-engine DoubleBin env remembering its reset seeds (class-wide)."""
+
+    seeds: list[int] = []
+
+    def reset(self, *, seed=None, options=None):
+        SeedLog.seeds.append(seed)
+        return super().reset(seed=seed, options=options)
+
+
+def _cfg(**kw):
+    base = dict(
+        steps=16,
+        random_steps=4,
+        eval_every=8,
+        eval_episodes=2,
+        checkpoint_every=8,
+        demos=DemoOptions(episodes=3, ratio=0.5, seed=1, pretrain=6),
+    )
+    return TrainOptions(**{**base, **kw})
+
+
+def test_collect_keeps_successful_oracle_episodes_from_the_demonstration_block():
+    SeedLog.seeds = []
+    env = SeedLog(backend="fake", **POINTS)
+    agent = make_agent("hacman_pp", 96, FAST, seed=0)
+    buffer, stats = collect(env, agent, DemoOptions(episodes=3, seed=1))
+    env.close()
+    assert [purpose_of(s) for s in SeedLog.seeds] == [("demonstration", 1, j) for j in range(3)]
+    assert stats["successful"] == 3 and buffer.size == stats["transitions"] >= 6
+
+
+def test_a_demonstration_run_pretrains_and_resumes_as_one(tmp_path):
+    hyper = {**FAST, "bc_weight": 1.0, "margin_weight": 1.0}
+    make = lambda: SeedLog(backend="fake", **POINTS)  # noqa: E731
+    ref = train_agent("hacman_pp", make, _cfg(), tmp_path / "ref", hyper, progress=False)
+    rows = [line.split(",")[0] for line in open(tmp_path / "ref" / "curve.csv")][1:]
+    assert rows == ["0", "8", "16"]  # the first point: after pretraining, before any step
+    stats = json.loads((tmp_path / "ref" / "demos.json").read_text())
+    assert stats["episodes"] == 3 and stats["transitions"] > 0
+
+    class Interrupting(SeedLog):
+        def step(self, action):
+            Interrupting.calls += 1
+            if Interrupting.calls == 11:
+                import os
+                import signal
+
+                os.kill(os.getpid(), signal.SIGINT)
+            return super().step(action)
+
+    Interrupting.calls = 0
+    run = tmp_path / "run"
+    with pytest.raises(TrainingInterrupted):
+        train_agent(
+            "hacman_pp",
+            lambda: Interrupting(backend="fake", **POINTS),
+            _cfg(),
+            run,
+            hyper,
+            progress=False,
+        )
+    SeedLog.seeds = []
+    resumed = train_agent("hacman_pp", make, _cfg(), run, hyper, resume=True, progress=False)
+    # the demonstrations are read back, not collected again
+    assert not any(purpose_of(s)[0] == "demonstration" for s in SeedLog.seeds)
+    assert resumed.updates == ref.updates
+    for a, b in zip(ref.actor.parameters(), resumed.actor.parameters(), strict=True):
+        assert torch.equal(a, b)
+
+
+def test_demonstrations_alone_train_an_agent_without_a_step(tmp_path):
+    cfg = _cfg(steps=0, demos=DemoOptions(episodes=2, pretrain=5))
+    agent = train_agent(
+        "pdqn", lambda: SgmpEnv(backend="fake", **POINTS), cfg, tmp_path, FAST, progress=False
+    )
+    assert agent.updates == 5
+    assert json.loads((tmp_path / "done.json").read_text())["step"] == 0
+    assert [line.split(",")[0] for line in open(tmp_path / "curve.csv")][1:] == ["0"]
