@@ -162,8 +162,10 @@ def to_obs_batch(arrs: dict[str, np.ndarray], device: torch.device) -> ObsBatch:
     )
 
 
-def single(obs: dict[str, np.ndarray], cfg: NetConfig, device) -> ObsBatch:
-    a = obs_arrays(obs, cfg)
+def single(obs: dict[str, np.ndarray], cfg: NetConfig, device, arrays=None) -> ObsBatch:
+    """One observation as a batch of one; `arrays`, its `obs_arrays` where the caller has them
+    already (the training loop computes them once per observation, for the buffer)."""
+    a = obs_arrays(obs, cfg) if arrays is None else arrays
     return to_obs_batch({k: v[None] for k, v in a.items()}, device)
 
 
@@ -398,7 +400,11 @@ class TD3Agent:
         gradients: the actor's loss does not train the critic)."""
         raise NotImplementedError
 
-    def act(self, obs: dict[str, np.ndarray], explore: bool) -> tuple[dict, np.ndarray]:
+    def act(
+        self, obs: dict[str, np.ndarray], explore: bool, arrays=None
+    ) -> tuple[dict, np.ndarray]:
+        """(env action, stored continuous action) for `obs`; `arrays` its `obs_arrays` when
+        already computed (they are then not computed again)."""
         raise NotImplementedError
 
     def random_action(self, obs: dict[str, np.ndarray]) -> tuple[dict, np.ndarray]:

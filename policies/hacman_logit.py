@@ -139,8 +139,8 @@ class HacmanLogit(TD3Agent):
         return self.critic.q(fi, self.actor.act(self.actor.features(b.obs)[rows, b.i]), 0)
 
     @torch.no_grad()
-    def act(self, obs, explore: bool):
-        ob = single(obs, self.cfg, self.device)
+    def act(self, obs, explore: bool, arrays=None):
+        ob = single(obs, self.cfg, self.device, arrays)
         a = self.actor(ob)
         if explore and self.rng.random() < self.hp.epsilon:  # primitive-first, as random_action
             i, k = uniform_pair(pair_mask_np(obs), self.rng)

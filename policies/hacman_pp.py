@@ -181,15 +181,17 @@ class HacmanPP(TD3Agent):
 
     # ---- acting ------------------------------------------------------------------------------
     @torch.no_grad()
-    def critic_map(self, obs: dict[str, np.ndarray]) -> tuple[torch.Tensor, torch.Tensor, ObsBatch]:
+    def critic_map(
+        self, obs: dict[str, np.ndarray], arrays=None
+    ) -> tuple[torch.Tensor, torch.Tensor, ObsBatch]:
         """Q (N, K), parameters (N, K, 5) and the batch of one observation (zero where a
         primitive cannot be grounded)."""
-        ob = single(obs, self.cfg, self.device)
+        ob = single(obs, self.cfg, self.device, arrays)
         q, a = self.grounded_q(self.actor, self.critic, ob, False)
         return q[0], a[0], ob
 
-    def act(self, obs, explore: bool):
-        q, a, ob = self.critic_map(obs)
+    def act(self, obs, explore: bool, arrays=None):
+        q, a, ob = self.critic_map(obs, arrays)
         mask = pair_mask(ob)
         flat = sample_masked(
             q,

@@ -121,8 +121,8 @@ class PDQN(TD3Agent):
         return (q * b.obs.valid.float()).sum(1)
 
     @torch.no_grad()
-    def act(self, obs, explore: bool):
-        ob = single(obs, self.cfg, self.device)
+    def act(self, obs, explore: bool, arrays=None):
+        ob = single(obs, self.cfg, self.device, arrays)
         x = self.actor(ob)
         q = self.critic.q(self.critic.features(ob), x, 0)[0]
         x = x[0].cpu().numpy()

@@ -57,8 +57,8 @@ class RAPS(TD3Agent):
         )
 
     @torch.no_grad()
-    def act(self, obs, explore: bool):
-        a = self.actor(single(obs, self.cfg, self.device))[0].cpu().numpy()
+    def act(self, obs, explore: bool, arrays=None):
+        a = self.actor(single(obs, self.cfg, self.device, arrays))[0].cpu().numpy()
         if explore:
             a = self.explore_noise(a, A_MASK)
         k = self._primitive(a[:K], obs["valid_primitives"].astype(bool), explore)

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from policies.common import K, ReplayBuffer, pair_mask_np
+from policies.common import K, ReplayBuffer, obs_arrays, pair_mask_np
 from sgmp_bench.experiments.training import make_agent
 from sgmp_bench.primitives import PARAM_DIM, PRIMITIVES
 from sgmp_bench.toy import ToyPointEnv
@@ -45,6 +45,31 @@ def test_actions_are_well_formed_and_admissible(agent_env):
                 assert cont.shape == (agent.cont_dim,) and np.all(np.isfinite(cont))
         action, cont = agent.random_action(o)
         assert o["valid_primitives"][action["primitive"]] == 1
+
+
+def test_acting_on_precomputed_arrays_is_acting_on_the_observation(agent_env, monkeypatch):
+    """The training loop hands `act` the observation's stored arrays (computed once, for the
+    buffer): the actions must be those `act` computes from the observation itself."""
+    agent, env = agent_env
+    obs, _ = env.reset(seed=3)
+    for o in (obs, _grasped_obs(obs)):
+        arrays = obs_arrays(o, agent.cfg)
+        for explore in (True, False):
+            agent.rng = np.random.default_rng(5)
+            plain = agent.act(o, explore=explore)
+            agent.rng = np.random.default_rng(5)
+            given = agent.act(o, explore=explore, arrays=arrays)
+            assert plain[0]["primitive"] == given[0]["primitive"]
+            assert plain[0]["point"] == given[0]["point"]
+            np.testing.assert_array_equal(plain[1], given[1])
+    # and given arrays, the geometry is not computed again
+    import policies.common  # noqa: PLC0415
+
+    def refuse(*a, **k):
+        raise AssertionError("obs_arrays computed again")
+
+    monkeypatch.setattr(policies.common, "obs_arrays", refuse)
+    agent.act(obs, explore=True, arrays=obs_arrays(obs, agent.cfg))
 
 
 def test_save_load_round_trip_gives_identical_actions(agent_env):

@@ -379,7 +379,7 @@ def train_agent(
             if step < cfg.random_steps:
                 action, cont = agent.random_action(obs)
             else:
-                action, cont = agent.act(obs, explore=True)
+                action, cont = agent.act(obs, explore=True, arrays=obs_a)
             next_obs, reward, terminated, truncated, info = env.step(action)
             next_a = obs_arrays(next_obs, agent.cfg)
             done = terminated or (truncated and cfg.truncation == "terminal")
