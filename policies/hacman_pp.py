@@ -119,6 +119,9 @@ class HacmanPP(TD3Agent):
         self.actor = ActorMap(self.cfg, self.hp.norm)
         self.critic = CriticMap(self.cfg, self.hp.norm)
         self.param_mask = torch.tensor(PARAM_MASK, dtype=torch.float32, device=self.device)
+        # what this update's TD loss and actor objective computed, for the demonstration terms
+        self._taken: tuple | None = None
+        self._acted: tuple | None = None
 
     # ---- the grounded critic map -------------------------------------------------------------
     def grounded_q(
@@ -132,7 +135,8 @@ class HacmanPP(TD3Agent):
         )
 
     def _grounded(self, actor, critic, ob, fa, fc, smooth: bool, twins):
-        """`grounded_q` from given actor and critic features (B, N, D)."""
+        """`grounded_q` from given actor and critic features (B, N, D); with critic None, the
+        parameters alone (Q stays zero)."""
         b, n, _ = fa.shape
         q = fa.new_zeros(b, n, K)
         params = fa.new_zeros(b, n, K, PARAM_DIM)
@@ -145,14 +149,30 @@ class HacmanPP(TD3Agent):
             a = actor.head(k, fa[rows, sl])
             if smooth:
                 a = self.smoothed(a, self.param_mask[k])
-            qk = critic.q_min(k, fc[rows, sl], a, twins)
-            q[rows, sl, k] = qk.to(q.dtype)
+            if critic is not None:
+                q[rows, sl, k] = critic.q_min(k, fc[rows, sl], a, twins).to(q.dtype)
             params[rows, sl, k] = a.to(params.dtype)
         return q, params
 
+    def _grounded_map(self, fc, params, ob, twin: int) -> torch.Tensor:
+        """Critic `twin`'s Q (B, N, K) of given parameters (B, N, K, 5), on each primitive's
+        grounded points and valid rows only (zero elsewhere: `pair_mask` excludes those)."""
+        b, n, _ = fc.shape
+        q = fc.new_zeros(b, n, K)
+        for k, sl in enumerate(grounded_slices(n_object_points(ob), n)):
+            rows = torch.nonzero(ob.valid[:, k]).flatten()
+            if len(rows):
+                q[rows, sl, k] = self.critic.q(twin, k, fc[rows, sl], params[rows, sl, k]).to(
+                    q.dtype
+                )
+        return q
+
     def q_taken(self, ob, k, i, cont):
-        fi = self.critic.features(ob)[torch.arange(len(k)), i]  # (B, D)
-        return tuple(self.critic.q_all(t, fi, cont).gather(1, k[:, None])[:, 0] for t in (0, 1))
+        fc = self.critic.features(ob)
+        fi = fc[torch.arange(len(k)), i]  # (B, D)
+        q = tuple(self.critic.q_all(t, fi, cont).gather(1, k[:, None])[:, 0] for t in (0, 1))
+        self._taken = (ob, fc, q)  # the same update's margin loss reads them (with their graph)
+        return q
 
     def target_value(self, ob) -> torch.Tensor:
         q, _ = self.grounded_q(self.actor_target, self.critic_target, ob, True, (0, 1))
@@ -167,6 +187,7 @@ class HacmanPP(TD3Agent):
                 fc = self.critic.features(ob)[rows, b.i]
             fa = self.actor.features(ob)[rows, b.i]  # (B, D)
             a = torch.stack([self.actor.head(k, fa) for k in range(K)], 1)[rows, b.k]
+            self._acted = (ob, a)  # the same update's behaviour cloning reads it (with its graph)
             return self.critic.q_all(0, fc, a).gather(1, b.k[:, None])[:, 0]
         with torch.no_grad():
             fc = self.critic.features(ob)
@@ -214,21 +235,27 @@ class HacmanPP(TD3Agent):
         return canonical_params(int(action["primitive"]), action["params"])
 
     def bc_loss(self, b, n_demo: int):
-        ob = take_rows(b.obs, slice(0, n_demo))
-        k, i = b.k[:n_demo], b.i[:n_demo]
-        rows = torch.arange(n_demo)
-        fa = self.actor.features(ob)[rows, i]
-        a = torch.stack([self.actor.head(kk, fa) for kk in range(K)], 1)[rows, k]
-        return masked_mse(a, b.cont[:n_demo], self.param_mask[k])
+        k = b.k[:n_demo]
+        acted, self._acted = self._acted, None
+        if acted is not None and acted[0] is b.obs:  # actor_objective's, at the replayed points
+            a = acted[1][:n_demo]
+        else:
+            rows = torch.arange(n_demo)  # features of the whole batch, as actor_objective's
+            fa = self.actor.features(b.obs)[rows, b.i[:n_demo]]
+            a = torch.stack([self.actor.head(kk, fa) for kk in range(K)], 1)[rows, k]
+        return masked_mse(a[:n_demo], b.cont[:n_demo], self.param_mask[k])
 
     def margin_loss(self, b, n_demo: int):
         ob = take_rows(b.obs, slice(0, n_demo))
-        k, i, cont = b.k[:n_demo], b.i[:n_demo], b.cont[:n_demo]
-        rows = torch.arange(n_demo)
-        fc = self.critic.features(ob)
+        k, i = b.k[:n_demo], b.i[:n_demo]
+        if self._taken is None or self._taken[0] is not b.obs:  # not after this batch's TD loss
+            self.q_taken(b.obs, b.k, b.i, b.cont)
+        _, fc, q = self._taken
+        self._taken = None
+        fc, q_demo = fc[:n_demo], [v[:n_demo] for v in q]
         with torch.no_grad():  # the actor's parameters at every pair: what the critic ranks
             _, params = self._grounded(
-                self.actor, self.critic, ob, self.actor.features(ob), fc.detach(), False, (0,)
+                self.actor, None, ob, self.actor.features(ob), None, False, ()
             )
         # the same choice: the demonstrated primitive near the demonstrated point (anywhere for
         # the primitives grounded nowhere)
@@ -239,9 +266,8 @@ class HacmanPP(TD3Agent):
         others = pair_mask(ob) & ~same
         loss = fc.new_zeros(())
         for twin in (0, 1):
-            q_demo = self.critic.q_all(twin, fc[rows, i], cont).gather(1, k[:, None])[:, 0]
-            q = self.critic.q_map(fc, params, twin)
-            loss = loss + margin_gap(q, others, q_demo, self.hp.demo_margin)
+            q = self._grounded_map(fc, params, ob, twin)
+            loss = loss + margin_gap(q, others, q_demo[twin], self.hp.demo_margin)
         return loss
 
     def random_action(self, obs):

@@ -132,6 +132,55 @@ def test_behaviour_cloning_and_the_margin_fit_the_demonstrations(name, demo_step
     assert last["margin_loss"] < first["margin_loss"], (first, last)
 
 
+def test_hacman_pp_demonstration_terms_reuse_the_update_s_forward_passes(demo_steps):
+    """HACMan++'s margin and BC terms read the critic features and taken Q of the TD loss, and
+    the actor output of the actor objective, of the same batch: they must equal the terms
+    computed afresh from the whole batch (DQfD's margin over the full critic map)."""
+    from policies.common import NOWHERE, far_from, margin_gap, masked_mse, pair_mask, take_rows
+
+    torch.manual_seed(0)
+    agent = make_agent("hacman_pp", 96, {**FAST, "bc_weight": 1.0, "margin_weight": 1.0}, seed=0)
+    buf = _demo_buffer(agent, demo_steps)
+    online = _demo_buffer(agent, demo_steps[::-1])
+    b = mixed_sample(online, buf, 8, 0.5, np.random.default_rng(1), "cpu")
+    n = int(b.demo.sum())
+    assert 0 < n < len(b.k)
+    agent._set_train(True)
+    with torch.no_grad():
+        fc = agent.critic.features(b.obs)
+        fa = agent.actor.features(b.obs)
+        # the actor's proposals, from the demonstration rows alone (what the margin ranks)
+        _, params = agent.grounded_q(
+            agent.actor, agent.critic, take_rows(b.obs, slice(0, n)), False
+        )
+        rows, k, i = torch.arange(n), b.k[:n], b.i[:n]
+        same = (torch.arange(K)[None] == k[:, None])[:, None, :] & (
+            ~far_from(b.obs.pos[:n], i, agent.hp.demo_radius)[..., None]
+            | torch.as_tensor(NOWHERE)[None, None, :]
+        )
+        others = pair_mask(b.obs)[:n] & ~same
+        want_margin = sum(
+            margin_gap(
+                agent.critic.q_map(fc[:n], params, t),
+                others,
+                agent.critic.q_all(t, fc[rows, i], b.cont[:n]).gather(1, k[:, None])[:, 0],
+                agent.hp.demo_margin,
+            )
+            for t in (0, 1)
+        )
+        heads = torch.stack([agent.actor.head(kk, fa[rows, i]) for kk in range(K)], 1)
+        want_bc = masked_mse(heads[rows, k], b.cont[:n], agent.param_mask[k])
+    with torch.no_grad():
+        fresh = agent.margin_loss(b, n), agent.bc_loss(b, n)  # nothing to reuse: computed here
+        agent.td_loss(b)
+        agent.actor_objective(b)
+        reused = agent.margin_loss(b, n), agent.bc_loss(b, n)
+    for margin, bc in (fresh, reused):
+        assert float(margin) == pytest.approx(float(want_margin), rel=1e-5, abs=1e-6)
+        assert float(bc) == pytest.approx(float(want_bc), rel=1e-5, abs=1e-7)
+    assert float(want_margin) > 0 and float(want_bc) > 0
+
+
 def test_mixed_batches_put_the_demonstrations_first(demo_steps):
     from policies.common import ReplayBuffer, obs_arrays
 
