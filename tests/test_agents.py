@@ -224,10 +224,13 @@ def test_propagation_with_the_first_layer_moved_is_the_direct_one(size, points, 
 
     cfg = dataclasses.replace(NET_SIZES[size], pos_feature=pos_feature)
     torch.manual_seed(0)
-    net = PointNet2(N_FEATS, cfg, norm, FLOW)
+    # in float64: in float32 the two orders of summation can break a near-tie of a max-pool
+    # the other way, which sends a gradient to another point (a 1.35 difference, seen at the
+    # paper size when the file ran alone)
+    net = PointNet2(N_FEATS, cfg, norm, FLOW).double()
     b, n = 3, sum(points)
-    pos = torch.rand(b, n, 3) * 0.5
-    feats = torch.randn(b, n, N_FEATS)
+    pos = torch.rand(b, n, 3, dtype=torch.float64) * 0.5
+    feats = torch.randn(b, n, N_FEATS, dtype=torch.float64)
     is_obj = torch.zeros(b, n, dtype=torch.bool)
     is_obj[:, : points[0]] = True
     geom = compute_geometry(pos, cfg, is_obj)
@@ -238,10 +241,10 @@ def test_propagation_with_the_first_layer_moved_is_the_direct_one(size, points, 
         direct = _concatenate_then_propagate(net, pos, feats, geom)
         want = torch.autograd.grad(direct.square().sum(), list(net.parameters()))
         top = float(direct.detach().abs().max())
-        torch.testing.assert_close(fast, direct, rtol=1e-4, atol=1e-5 * top)
+        torch.testing.assert_close(fast, direct, rtol=1e-9, atol=1e-10 * top)
         scale = max(float(w.abs().max()) for w in want)
         for g, w in zip(grads, want, strict=True):  # (a bias before a BatchNorm: 0 up to rounding)
-            torch.testing.assert_close(g, w, rtol=1e-3, atol=1e-5 * scale)
+            torch.testing.assert_close(g, w, rtol=1e-8, atol=1e-10 * scale)
     assert float(fast.detach().std(1).mean()) > 1e-3  # not a degenerate (constant) output
 
 
