@@ -4,6 +4,7 @@ resumes with them."""
 
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -20,6 +21,7 @@ from sgmp_bench.seeds import purpose_of
 
 AGENTS = ["hacman_pp", "pdqn", "raps", "hacman_logit"]
 POINTS = dict(camera_size=64, n_object_points=32, n_background_points=64)
+SUITES = Path(__file__).resolve().parents[1] / "suites"
 FAST = {"batch_size": 8, "net": "small"}
 GRASP, MOVE_TO = PRIMITIVE_NAMES.index("grasp"), PRIMITIVE_NAMES.index("move_to")
 
@@ -273,6 +275,36 @@ def test_a_demonstration_run_pretrains_and_resumes_as_one(tmp_path):
         assert torch.equal(a, b)
 
 
+def test_trials_share_one_play_of_the_demonstrations(tmp_path):
+    """Two agents' trials given one demonstration folder: the oracle plays its episodes once,
+    and each trial's buffer equals the one it would have collected alone."""
+    from sgmp_bench.experiments.demos import encode, load_or_collect, play
+
+    opts = DemoOptions(episodes=2, seed=3)
+    shared = tmp_path / "demos" / "key"
+    make = lambda: SeedLog(backend="fake", **POINTS)  # noqa: E731
+    SeedLog.seeds = []
+    for name in ("hacman_pp", "pdqn"):
+        agent = make_agent(name, 96, FAST, seed=0)
+        (tmp_path / name).mkdir()
+        buf, stats = load_or_collect(tmp_path / name, make, agent, opts, "bootstrap", shared)
+        env = make()
+        alone, alone_stats = collect(env, agent, opts)
+        env.close()
+        assert stats == alone_stats
+        for key, v in alone.store.items():
+            np.testing.assert_array_equal(buf.store[key][: buf.size], v[: alone.size], key)
+    # played once into the shared folder, then once more by each collect() above
+    demo = [s for s in SeedLog.seeds if purpose_of(s)[0] == "demonstration"]
+    assert len(demo) == 3 * opts.episodes
+    assert (shared / "raw.npz").exists() and (shared / "raw.json").exists()
+    env = make()
+    arrays, _ = play(env, opts)
+    env.close()
+    agent = make_agent("hacman_pp", 96, FAST, seed=0)
+    assert encode(arrays, agent).size == len(arrays["reward"])
+
+
 def test_demonstrations_alone_train_an_agent_without_a_step(tmp_path):
     cfg = _cfg(steps=0, demos=DemoOptions(episodes=2, pretrain=5))
     agent = train_agent(
@@ -281,3 +313,25 @@ def test_demonstrations_alone_train_an_agent_without_a_step(tmp_path):
     assert agent.updates == 5
     assert json.loads((tmp_path / "done.json").read_text())["step"] == 0
     assert [line.split(",")[0] for line in open(tmp_path / "curve.csv")][1:] == ["0"]
+
+
+def test_a_run_plays_the_demonstrations_once_for_all_its_agents(tmp_path):
+    from sgmp_bench.cli import main
+
+    out = tmp_path / "run"
+    sets = [
+        "policies=[hacman_pp, pdqn]",
+        "agent_options={hacman_pp: {batch_size: 8}, pdqn: {batch_size: 8}}",
+        "train.demos.episodes=2",
+        "train.demos.pretrain=2",
+        "train.workers=1",
+    ]
+    args = ["run", str(SUITES / "smoke-train.yaml"), "--out", str(out), "--quiet"]
+    assert main(args + [a for s in sets for a in ("--set", s)]) == 0
+    played = list((out / "demos").iterdir())
+    assert len(played) == 1 and (played[0] / "raw.npz").exists()
+    raw = json.loads((played[0] / "raw.json").read_text())
+    for agent in ("hacman_pp", "pdqn"):
+        trial = out / "train" / agent / "mujoco" / "suite" / "seed0"
+        assert json.loads((trial / "demos.json").read_text()) == raw
+        assert (trial / "done.json").exists()

@@ -5,16 +5,22 @@ agent's own action layout (`TD3Agent.encode_action`), in a replay buffer of thei
 The oracle acts through the same primitive interface as the agents (a primitive, a point of the
 observation, five parameters), so a demonstration is a transition the agent could have made.
 Episodes are seeded from the demonstration block of `sgmp_bench.seeds`, disjoint from training
-and from both evaluations. The buffer is written to the trial's folder once (demos.npz, with
-demos.json saying what it holds) and read back on resume: collecting is deterministic, but not
-free.
+and from both evaluations. They depend on the env and the demonstration options, not on the
+agent: they are played once per run into a shared folder (`play`; raw.npz with raw.json; a
+trial that needs them while another plays them waits for it) and encoded for each agent
+(`encode`).
+Each trial's encoded buffer is written to its folder (demos.npz, with demos.json saying what it
+holds) and read back on resume: playing is deterministic, but not free.
 """
 
 from __future__ import annotations
 
+import fcntl
 from collections import Counter
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from sgmp_bench import registry
 from sgmp_bench.experiments.rundir import RunError, guarded_write, read_json, write_json_atomic
@@ -22,15 +28,16 @@ from sgmp_bench.experiments.suite import DemoOptions
 from sgmp_bench.primitives import PRIMITIVE_NAMES
 from sgmp_bench.seeds import episode_seed
 
+# the observation entries the agents read (obs_arrays, encode_action)
+OBS_KEYS = ("points", "mask", "goal_flow", "hand_mask", "valid_primitives")
 
-def collect(env, agent, opts: DemoOptions, truncation: str = "bootstrap"):
-    """(buffer, stats): the successful episodes among `opts.episodes` oracle episodes on `env`,
-    as transitions for `agent`. `truncation` as the training loop's (a time-limit end stored as
-    terminal only for "terminal")."""
-    from policies.common import ReplayBuffer, obs_arrays
 
+def play(env, opts: DemoOptions) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+    """(transitions, stats): the successful episodes among `opts.episodes` oracle episodes on
+    `env`, as flat arrays (obs_<key>, next_<key>, primitive, point, params, reward, terminated,
+    truncated), one row a step."""
     policy = registry.resolve("policy", "scripted")(seed=opts.seed)
-    kept: list[tuple] = []
+    rows: list[dict[str, Any]] = []
     usage: Counter[str] = Counter()
     successes, faults = 0, 0
     for j in range(opts.episodes):
@@ -38,44 +45,117 @@ def collect(env, agent, opts: DemoOptions, truncation: str = "bootstrap"):
         obs, _ = env.reset(seed=seed)
         policy.reset(seed)
         episode, done, info = [], False, {}
-        obs_a = obs_arrays(obs, agent.cfg)
         while not done:
             action = policy.act(obs, env)
-            cont = agent.encode_action(obs, action)
             next_obs, reward, terminated, truncated, info = env.step(action)
-            next_a = obs_arrays(next_obs, agent.cfg)
-            stored_done = terminated or (truncated and truncation == "terminal")
-            k, i = int(action["primitive"]), int(action["point"])
-            episode.append((obs_a, k, i, cont, float(reward), stored_done, next_a))
-            obs, obs_a = next_obs, next_a
+            row = {f"obs_{k}": obs[k] for k in OBS_KEYS}
+            row.update({f"next_{k}": next_obs[k] for k in OBS_KEYS})
+            row.update(
+                primitive=int(action["primitive"]),
+                point=int(action["point"]),
+                params=np.asarray(action["params"], np.float32),
+                reward=float(reward),
+                terminated=bool(terminated),
+                truncated=bool(truncated),
+            )
+            episode.append(row)
+            obs = next_obs
             done = terminated or truncated
         faults += info.get("sim_error") is not None
         if info.get("success"):
             successes += 1
-            kept += episode
-            usage.update(PRIMITIVE_NAMES[t[1]] for t in episode)
-    if not kept:
+            rows += episode
+            usage.update(PRIMITIVE_NAMES[r["primitive"]] for r in episode)
+    if not rows:
         raise RunError(
             f"the oracle solved none of {opts.episodes} demonstration episodes: nothing to "
             "learn from (raise train.demos.episodes, or check the task on this engine)"
         )
-    buffer = ReplayBuffer(len(kept), agent.cont_dim)
-    for t in kept:
-        buffer.add(*t)
+    arrays = {k: np.stack([np.asarray(r[k]) for r in rows]) for k in rows[0]}
     stats = {
         "episodes": opts.episodes,
         "successful": successes,
-        "transitions": len(kept),
+        "transitions": len(rows),
         "sim_errors": faults,
         "primitives": dict(usage),
         "seed": opts.seed,
     }
-    return buffer, stats
+    return arrays, stats
 
 
-def load_or_collect(run_dir: Path, make_env, agent, opts: DemoOptions, truncation: str):
+def encode(arrays: dict[str, np.ndarray], agent, truncation: str = "bootstrap"):
+    """The played transitions as a replay buffer for `agent`, in its own action layout
+    (`encode_action`). `truncation` as the training loop's (a time-limit end is stored as
+    terminal only for "terminal")."""
+    from policies.common import ReplayBuffer, obs_arrays
+
+    n = len(arrays["reward"])
+    buffer = ReplayBuffer(n, agent.cont_dim)
+    for t in range(n):
+        obs = {k: arrays[f"obs_{k}"][t] for k in OBS_KEYS}
+        nxt = {k: arrays[f"next_{k}"][t] for k in OBS_KEYS}
+        k, i = int(arrays["primitive"][t]), int(arrays["point"][t])
+        action = {"primitive": k, "point": i, "params": arrays["params"][t]}
+        done = bool(arrays["terminated"][t]) or (
+            bool(arrays["truncated"][t]) and truncation == "terminal"
+        )
+        cont = agent.encode_action(obs, action)
+        buffer.add(
+            obs_arrays(obs, agent.cfg),
+            k,
+            i,
+            cont,
+            float(arrays["reward"][t]),
+            done,
+            obs_arrays(nxt, agent.cfg),
+        )
+    return buffer
+
+
+def collect(env, agent, opts: DemoOptions, truncation: str = "bootstrap"):
+    """(buffer, stats): `play` then `encode`, for one agent."""
+    arrays, stats = play(env, opts)
+    return encode(arrays, agent, truncation), stats
+
+
+def _played(shared: Path, make_env, opts: DemoOptions) -> tuple[dict[str, np.ndarray], dict]:
+    """The raw oracle episodes in `shared` (raw.npz, raw.json), played there first when no
+    trial has: a lock file makes a second trial wait for the first rather than play again."""
+    shared.mkdir(parents=True, exist_ok=True)
+    path, meta = shared / "raw.npz", shared / "raw.json"
+    with open(shared / ".lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)  # released when the file closes (or the process dies)
+        if not (path.exists() and meta.exists()):
+            env = make_env()
+            try:
+                arrays, stats = play(env, opts)
+            finally:
+                env.close()
+
+            def write(tmp: Path) -> None:
+                with open(tmp, "wb") as f:
+                    np.savez(f, **arrays)
+
+            guarded_write(path, write)
+            write_json_atomic(meta, stats)
+    stats = read_json(meta, "demonstration record")
+    try:
+        with np.load(path) as z:
+            arrays = {k: z[k] for k in z.files}
+    except Exception as exc:  # numpy raises BadZipFile, ValueError, KeyError, ...
+        raise RunError(
+            f"{path} is damaged ({type(exc).__name__}: {exc}); delete {shared} to play the "
+            "demonstrations again"
+        ) from None
+    return arrays, stats
+
+
+def load_or_collect(
+    run_dir: Path, make_env, agent, opts: DemoOptions, truncation: str, shared: Path | None = None
+):
     """The trial's demonstration buffer: read from run_dir/demos.npz when an earlier attempt
-    wrote it, else collected (`collect`) and written there."""
+    wrote it, else encoded from the raw episodes in `shared` (played there once per run; None:
+    played for this trial alone) and written there."""
     from policies.common import ReplayBuffer
 
     path, meta = run_dir / "demos.npz", run_dir / "demos.json"
@@ -90,11 +170,15 @@ def load_or_collect(run_dir: Path, make_env, agent, opts: DemoOptions, truncatio
                 "to collect the demonstrations again"
             ) from None
         return buffer, stats
-    env = make_env()
-    try:
-        buffer, stats = collect(env, agent, opts, truncation)
-    finally:
-        env.close()
+    if shared is None:
+        env = make_env()
+        try:
+            arrays, stats = play(env, opts)
+        finally:
+            env.close()
+    else:
+        arrays, stats = _played(shared, make_env, opts)
+    buffer = encode(arrays, agent, truncation)
     guarded_write(path, buffer.save)
     write_json_atomic(meta, stats)
     return buffer, stats

@@ -12,6 +12,7 @@ Evaluation is randomised when the suite's top-level `randomize.evaluate` says so
 One run-folder layout:
   suite.yaml                 the resolved suite
   train/<agent>/<train backend>/<variant>/seed<k>/   a trial (sgmp_bench.experiments.training)
+  demos/<fingerprint>/       the oracle's demonstration episodes, shared by the trials of one env
   eval/<job fingerprint>.jsonl                       a job's episodes, appended as they finish
   episodes.jsonl             every job's episodes, in plan order (rewritten at the end)
   summary.json               aggregate(records, by=(task, backend, policy, train backend))
@@ -245,9 +246,11 @@ def train_trial(
     transfer: bool,
     progress: bool | str,
     stage_of: tuple[int, int] | None = None,
+    out: Path | None = None,
 ) -> None:
     """One trial, resumed from its checkpoint when it has one; the body of a worker process.
-    `stage_of` (i, n) prints the run's stage line when it starts."""
+    `stage_of` (i, n) prints the run's stage line when it starts; `out`, the run folder (its
+    demos/ holds the oracle's episodes that the trials share)."""
     import torch
 
     from sgmp_bench.experiments.training import train_agent
@@ -271,7 +274,26 @@ def train_trial(
         resume=True,
         progress=progress,
         config=trial_config(ts, t.agent, t.seed),
+        demo_cache=None if out is None else demo_folder(out, ts, t),
     )
+
+
+def demo_folder(out: Path, suite: Suite, t: Trial) -> Path | None:
+    """Where a run keeps the oracle's demonstration episodes of a trial (None: it has none):
+    one folder per env and demonstration stream, so trials of other agents share them."""
+    d = suite.train.demos
+    if not d.episodes:
+        return None
+    key = {
+        "task": dataclasses.asdict(suite.entries[0]),
+        "observation": dataclasses.asdict(suite.observation),
+        "randomize": dataclasses.asdict(suite.randomize),
+        "backend": t.train_backend,
+        "episodes": d.episodes,
+        "seed": d.seed,
+        "seeding": SEED_SCHEME,
+    }
+    return out / "demos" / fingerprint(json.loads(json.dumps(key, default=str)))
 
 
 def check_trained(suite: Suite, t: Trial, folder: Path, transfer: bool) -> None:
@@ -396,7 +418,7 @@ def run_experiment(
     run_jobs(
         train_trial,
         [
-            (suite, tr, folders[tr], transfer, mode, (i + 1, n_stages) if progress else None)
+            (suite, tr, folders[tr], transfer, mode, (i + 1, n_stages) if progress else None, out)
             for i, tr in enumerate(todo)
         ],
         suite.executor,

@@ -233,12 +233,15 @@ def train_agent(
     resume: bool = False,
     progress: bool | str = True,
     config: dict[str, Any] | None = None,
+    demo_cache: Path | None = None,
 ):
     """Train one agent with one seed on the env `make_env` builds; returns the trained agent.
     `cfg` is a suite's `train:` block (its backend, seeds, device, threads and workers are the
     caller's business). `progress`: True (a bar on a terminal, lines elsewhere), False, or a
     mode of sgmp_bench.experiments.progress ("lines" in parallel workers). `config`: the trial's
-    resolved configuration; a run folder trained with another one is refused (RunError)."""
+    resolved configuration; a run folder trained with another one is refused (RunError).
+    `demo_cache`: a folder where the oracle's demonstration episodes are played once and shared
+    with other trials (None: played for this one)."""
     import torch
     from torch.utils.tensorboard import SummaryWriter
 
@@ -268,7 +271,9 @@ def train_agent(
     if demo_opts.episodes:
         from sgmp_bench.experiments.demos import load_or_collect
 
-        demos, _ = load_or_collect(run_dir, make_env, agent, demo_opts, cfg.truncation)
+        demos, _ = load_or_collect(
+            run_dir, make_env, agent, demo_opts, cfg.truncation, shared=demo_cache
+        )
     # what was written after the checkpoint is cut: it is done again from there
     read_jsonl(run_dir / "train_episodes.jsonl", keep=lambda r: r.get("episode", 0) < episodes)
     curve = _read_curve(curve_path, upto=step) if state is not None else []
