@@ -57,3 +57,48 @@ def test_agent_behaviour_names_what_is_missing(tmp_path):
     folder = _results_folder(tmp_path, "DoubleBin-v0", {"object": "cube5", "episode_length": 4})
     with pytest.raises(SystemExit, match="no .*hacman_pp_seed3.pt"):
         agent_behaviour.main([str(folder), "--seed", "3"])
+
+
+def test_imitation_check_finds_no_difference_between_the_oracle_and_itself():
+    """compare() on the oracle against a second copy of the oracle: every primitive matches and
+    every distance and yaw difference is 0 (the metric has no offset of its own)."""
+    import imitation_check
+
+    from policies.scripted import ScriptedPolicy
+    from sgmp_bench.env import SgmpEnv
+    from sgmp_bench.seeds import episode_seed
+
+    class OracleAgent:  # the agent interface: act(obs, explore) -> (action, continuous)
+        def __init__(self, env):
+            self.env, self.policy = env, ScriptedPolicy(seed=0)
+
+        def act(self, obs, explore=False):
+            return self.policy.act(obs, self.env), None
+
+    env = SgmpEnv(
+        task="DoubleBin-v0",
+        backend="fake",
+        task_options={"object": "cube5"},
+        camera_size=48,
+        n_object_points=32,
+        n_background_points=96,
+    )
+    seeds = [episode_seed("demonstration", j, stream=7) for j in range(2)]
+    agent = OracleAgent(env)
+    oracle = ScriptedPolicy(seed=0)
+
+    class Both:  # both oracles must see every reset
+        def reset(self, seed):
+            oracle.reset(seed)
+            agent.policy.reset(seed)
+
+        def act(self, obs, e):
+            return oracle.act(obs, e)
+
+    out = imitation_check.compare(env, agent, Both(), seeds)
+    env.close()
+    assert out["primitive_match"] and all(m == 1.0 for m in out["primitive_match"])
+    assert "grasp_point_cm" in out and "move_to_target_xy_cm" in out
+    for key, values in out.items():
+        if key != "primitive_match":
+            assert max(values) < 1e-6, key
