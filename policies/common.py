@@ -128,6 +128,36 @@ class Batch(NamedTuple):
     demo: torch.Tensor | None = None  # (B,) bool, True at demonstration rows; None: none
 
 
+def goal_rotation(p: np.ndarray, q: np.ndarray) -> float:
+    """The yaw (radians) of the 2D rotation that best takes points p (M, >=2) onto q about
+    their centroids (least squares: Procrustes in the plane)."""
+    a = p[:, :2] - p[:, :2].mean(0)
+    b = q[:, :2] - q[:, :2].mean(0)
+    return float(np.arctan2((a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]).sum(), (a * b).sum()))
+
+
+def goal_channels(obs: dict[str, np.ndarray]) -> np.ndarray:
+    """(N, 10) per-point features derived from one observation (`Hyper.goal_features`): the
+    offset to the object's goal centroid (the mean of its points plus their goal flow), the
+    offset to the hand's TCP, cos and sin of the goal's yaw relative to the object's, and cos
+    and sin of the hand yaw that turns the object, held rigidly, to its goal yaw. Zero where
+    the observation has no object point."""
+    pts = obs["points"].astype(np.float64)
+    obj = obs["mask"] > 0.5
+    out = np.zeros((len(pts), 10), np.float64)
+    hand = np.asarray(obs.get("hand_pose", np.array([0, 0, 0, 1, 0])), np.float64)
+    if "hand_pose" in obs:
+        out[:, 3:6] = hand[:3] - pts
+    if obj.any():
+        p = pts[obj]
+        q = p + obs["goal_flow"][obj]
+        out[:, 0:3] = q.mean(0) - pts
+        d = goal_rotation(p, q) if obj.sum() >= 2 else 0.0
+        psi = np.arctan2(hand[4], hand[3]) + d
+        out[:, 6:10] = [np.cos(d), np.sin(d), np.cos(psi), np.sin(psi)]
+    return out.astype(np.float32)
+
+
 def obs_arrays(obs: dict[str, np.ndarray], cfg: NetConfig) -> dict[str, np.ndarray]:
     """The compact stored form of one observation, geometry included."""
     pos = torch.as_tensor(obs["points"], dtype=torch.float32)[None]
@@ -135,6 +165,8 @@ def obs_arrays(obs: dict[str, np.ndarray], cfg: NetConfig) -> dict[str, np.ndarr
     channels = [obs["mask"][:, None], obs["goal_flow"]]
     if cfg.hand_feature:
         channels.append(obs["hand_mask"][:, None])
+    if cfg.goal_features:
+        channels.append(goal_channels(obs))
     out = {
         "pos": obs["points"].astype(np.float16),
         "feats": np.concatenate(channels, 1).astype(np.float16),
@@ -355,6 +387,7 @@ class TD3Agent:
             NET_SIZES[self.hp.net],
             pos_feature=self.hp.pos_feature,
             hand_feature=self.hp.hand_feature,
+            goal_features=self.hp.goal_features,
         )
         self.n_points = n_points
         self.device = torch.device(device)

@@ -39,6 +39,8 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+GOAL_FEATS = 10  # NetConfig.goal_features: goal offset, hand offset, two (cos, sin) pairs
+
 
 @dataclass(frozen=True)
 class SALevel:
@@ -60,6 +62,9 @@ class NetConfig:
     # one more input feature, 1 on the hand's points (`Hyper.hand_feature`; the observation's
     # `hand_mask`): the hand as a third class beside object and background
     hand_feature: bool = False
+    # ten more input features (`Hyper.goal_features`, policies.common.goal_channels), six of
+    # them displacements that scale with the cloud
+    goal_features: bool = False
 
     @property
     def point_dim(self) -> int:
@@ -405,12 +410,19 @@ class PointNet2(nn.Module):
         super().__init__()
         self.cfg = cfg
         self.per_point = per_point  # False: global feature only, no propagation levels built
-        self.vectors = vectors  # input channels that are displacements in metres (goal flow)
+        # input channels that are displacements in metres (the goal flow; the goal and hand
+        # offsets of goal_features, which follow the mask, the flow and the hand flag)
+        self.vectors = vectors
+        if cfg.goal_features and vectors is not None:
+            first = in_feats + (1 if cfg.hand_feature else 0)
+            flow = list(range(in_feats))[vectors]
+            self.vectors = flow + list(range(first, first + 6))
         sa1, sa2 = cfg.sa
         # "cloud" normalises the local encoders only: below the global feature a per-cloud
         # normalisation would subtract what is common to the cloud, the global state itself
         top = "none" if norm == "cloud" else norm
         in_feats += (3 if cfg.pos_feature else 0) + (1 if cfg.hand_feature else 0)
+        in_feats += GOAL_FEATS if cfg.goal_features else 0
         self.sa1 = mlp((in_feats + 3, *sa1.mlp), norm=norm)
         self.sa2 = mlp((sa1.mlp[-1] + 3, *sa2.mlp), norm=norm)
         self.glob = mlp((sa2.mlp[-1] + 3, *cfg.global_mlp), norm=top)

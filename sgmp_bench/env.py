@@ -6,6 +6,7 @@ Observation (a dict, N = n_object + n_background points, object points first):
   mask (N,) float32          1 for object points, 0 for background
   goal_flow (N, 3) float32   goal flow of object points, 0 for background
   hand_mask (N,) float32     1 for background points on the hand (`hand="points"`), else 0
+  hand_pose (5,) float32     the hand's measured TCP: x, y, z (m), cos and sin of its yaw
   valid_primitives (K,) int8 1 where the primitive is allowed in the grasped state
 
 The hand leaves the cameras' view after every primitive that ends with nothing grasped; while it
@@ -72,6 +73,7 @@ def observation_space(n: int) -> spaces.Dict:
             "mask": spaces.Box(0.0, 1.0, (n,), np.float32),
             "goal_flow": spaces.Box(-4.0, 4.0, (n, 3), np.float32),
             "hand_mask": spaces.Box(0.0, 1.0, (n,), np.float32),
+            "hand_pose": spaces.Box(-4.0, 4.0, (5,), np.float32),
             "valid_primitives": spaces.MultiBinary(K),
         }
     )
@@ -220,8 +222,15 @@ class SgmpEnv(gym.Env):
                 if cloud.is_hand is None
                 else cloud.is_hand.astype(np.float32)
             ),
+            "hand_pose": self._hand_pose(),
             "valid_primitives": valid_primitives(self.grasped).astype(np.int8),
         }
+
+    def _hand_pose(self) -> np.ndarray:
+        """Proprioception: the measured TCP position and the cos and sin of its yaw."""
+        tcp, _ = self.backend.hand_state()
+        tcp = np.asarray(tcp, np.float64)
+        return np.array([*tcp[:3], np.cos(tcp[3]), np.sin(tcp[3])], np.float32)
 
     def _registered_flow(self, raw, pts_obj, pose, goal) -> np.ndarray:
         """Goal flow from registering the observed object (all its fused points) to the goal

@@ -48,6 +48,11 @@ class Hyper:
     # the observation's hand_mask as one more input feature (the hand a third class); off by
     # default: the authors' clouds hold the hand's points as plain background points
     hand_feature: bool = False
+    # ten more input features per point, derived from the observation (beyond the paper): its
+    # offset to the object's goal centroid and to the hand (metres, scaled with the cloud), the
+    # goal's yaw relative to the object's (a 2D Procrustes fit of the goal flow) and the hand yaw
+    # that turns the held object to it, each as cos and sin (policies.common.goal_channels)
+    goal_features: bool = False
     bf16: bool = False
     # demonstrations (train.demos): behaviour cloning on the actor at demonstration rows, and
     # DQfD's large-margin loss on the critic there (Hester et al. 2018): alternatives to the
