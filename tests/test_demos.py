@@ -335,3 +335,47 @@ def test_a_run_plays_the_demonstrations_once_for_all_its_agents(tmp_path):
         trial = out / "train" / agent / "mujoco" / "suite" / "seed0"
         assert json.loads((trial / "demos.json").read_text()) == raw
         assert (trial / "done.json").exists()
+
+
+@pytest.mark.parametrize("name", AGENTS)
+def test_encoded_demonstrations_hold_what_the_agent_reads_from_a_live_observation(name):
+    """Whatever an agent's options read from an observation (here the hand flag, positions and
+    the goal features, which need hand_pose), a played and encoded demonstration row must
+    hold exactly what obs_arrays gives for the live observation it came from."""
+    from policies.common import obs_arrays
+    from sgmp_bench.experiments.demos import encode, play
+
+    class Recording(SgmpEnv):
+        seen: list = []
+
+        def reset(self, *, seed=None, options=None):
+            obs, info = super().reset(seed=seed, options=options)
+            Recording.seen.append(obs)
+            return obs, info
+
+        def step(self, action):
+            out = super().step(action)
+            Recording.seen.append(out[0])
+            return out
+
+    env = Recording(backend="fake", **POINTS)
+    try:
+        arrays, _ = play(env, DemoOptions(episodes=2, seed=0))
+    finally:
+        env.close()
+    hyper = {**FAST, "hand_feature": True, "pos_feature": True, "goal_features": True}
+    agent = make_agent(name, 96, hyper, seed=0)
+    buf = encode(arrays, agent)
+    # every episode succeeded (the fake engine's oracle): rows are the live steps in order,
+    # each episode's observations one longer than its steps
+    live, rows = Recording.seen, []
+    j = 0
+    for t in range(buf.size):
+        rows.append((live[j], live[j + 1]))
+        j += 2 if arrays["terminated"][t] or arrays["truncated"][t] else 1
+    for t, (obs, nxt) in enumerate(rows):
+        for prefix, o in (("obs_", obs), ("next_", nxt)):
+            want = obs_arrays(o, agent.cfg)
+            for key, v in want.items():
+                np.testing.assert_array_equal(buf.store[prefix + key][t], v, f"{prefix}{key}")
+    assert np.abs(buf.store["obs_feats"][: buf.size, :, 8:11].astype(float)).max() > 0  # hand

@@ -28,9 +28,6 @@ from sgmp_bench.experiments.suite import DemoOptions
 from sgmp_bench.primitives import PRIMITIVE_NAMES
 from sgmp_bench.seeds import episode_seed
 
-# the observation entries the agents read (obs_arrays, encode_action)
-OBS_KEYS = ("points", "mask", "goal_flow", "hand_mask", "valid_primitives")
-
 
 def play(env, opts: DemoOptions) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
     """(transitions, stats): the successful episodes among `opts.episodes` oracle episodes on
@@ -48,8 +45,10 @@ def play(env, opts: DemoOptions) -> tuple[dict[str, np.ndarray], dict[str, Any]]
         while not done:
             action = policy.act(obs, env)
             next_obs, reward, terminated, truncated, info = env.step(action)
-            row = {f"obs_{k}": obs[k] for k in OBS_KEYS}
-            row.update({f"next_{k}": next_obs[k] for k in OBS_KEYS})
+            # every entry of the observation: an agent reads what its options say (a subset
+            # stored here once dropped hand_pose, and goal_features read zeros at demo rows)
+            row = {f"obs_{k}": v for k, v in obs.items()}
+            row.update({f"next_{k}": v for k, v in next_obs.items()})
             row.update(
                 primitive=int(action["primitive"]),
                 point=int(action["point"]),
@@ -92,8 +91,8 @@ def encode(arrays: dict[str, np.ndarray], agent, truncation: str = "bootstrap"):
     n = len(arrays["reward"])
     buffer = ReplayBuffer(n, agent.cont_dim)
     for t in range(n):
-        obs = {k: arrays[f"obs_{k}"][t] for k in OBS_KEYS}
-        nxt = {k: arrays[f"next_{k}"][t] for k in OBS_KEYS}
+        obs = {k[4:]: v[t] for k, v in arrays.items() if k.startswith("obs_")}
+        nxt = {k[5:]: v[t] for k, v in arrays.items() if k.startswith("next_")}
         k, i = int(arrays["primitive"][t]), int(arrays["point"][t])
         action = {"primitive": k, "point": i, "params": arrays["params"][t]}
         done = bool(arrays["terminated"][t]) or (
