@@ -381,6 +381,11 @@ class TD3Agent:
         device: str | torch.device = "cpu",
     ):
         self.hp = hyper or Hyper()
+        if self.hp.choice_weight and type(self).choice_loss is TD3Agent.choice_loss:
+            raise ValueError(
+                f"{self.name} has no choice loss: choice_weight is a HACMan++ option; "
+                "remove it from this agent's options"
+            )
         if self.hp.net not in NET_SIZES:
             raise ValueError(f"unknown net size {self.hp.net!r}; have {sorted(NET_SIZES)}")
         self.cfg = dataclasses.replace(
@@ -460,6 +465,12 @@ class TD3Agent:
         critics of the twin)."""
         raise NotImplementedError
 
+    def choice_loss(self, b: Batch, n_demo: int) -> torch.Tensor:
+        """Cross-entropy of the agent's policy over its discrete choices toward the demonstrated
+        one at the first n_demo rows (`choice_weight`); called after `margin_loss` on the same
+        batch. Only agents that sample from a critic map have one."""
+        raise NotImplementedError
+
     # ---- shared ------------------------------------------------------------------------------
     def _autocast(self):
         return torch.autocast(self.device.type, dtype=torch.bfloat16, enabled=self.hp.bf16)
@@ -522,11 +533,15 @@ class TD3Agent:
             raise FloatingPointError(f"{self.name}: non-finite TD loss at update {self.updates}")
         out = {"critic_loss": float(loss.detach()), "q_mean": self._last_q}
         n_demo = 0 if b.demo is None else int(b.demo.sum())
-        if n_demo and self.hp.margin_weight:
+        if n_demo and (self.hp.margin_weight or self.hp.choice_weight):
             with self._autocast():
                 margin = self.margin_loss(b, n_demo).float()
+                choice = self.choice_loss(b, n_demo).float() if self.hp.choice_weight else None
             out["margin_loss"] = float(margin.detach())
             loss = loss + self.hp.margin_weight * margin
+            if choice is not None:
+                out["choice_loss"] = float(choice.detach())
+                loss = loss + self.hp.choice_weight * choice
         self.critic_opt.zero_grad(set_to_none=True)
         loss.backward()
         self.critic_opt.step()

@@ -268,7 +268,31 @@ class HacmanPP(TD3Agent):
         for twin in (0, 1):
             q = self._grounded_map(fc, params, ob, twin)
             loss = loss + margin_gap(q, others, q_demo[twin], self.hp.demo_margin)
+            if twin == 0:  # the map the agent acts on: choice_loss reads it
+                self._demo_map = (b.obs, q, same)
         return loss
+
+    def choice_loss(self, b, n_demo: int):
+        """-log of the probability the sampling policy (softmax of Q / temperature over the
+        admissible pairs, primitive-first) puts on the demonstrated choice: the demonstrated
+        primitive within demo_radius of the demonstrated point, on critic 0's map at the
+        actor's parameters (as `margin_loss` builds it)."""
+        cached, self._demo_map = getattr(self, "_demo_map", None), None
+        if cached is None or cached[0] is not b.obs:
+            raise RuntimeError("choice_loss reads the map of margin_loss on the same batch")
+        _, q, same = cached
+        ob = take_rows(b.obs, slice(0, n_demo))
+        mask = pair_mask(ob)
+        logits = (q.float() / self.hp.temperature + count_prior(mask)).flatten(1)
+        ninf = torch.full_like(logits, -torch.inf)
+        allowed = mask.flatten(1)
+        hit = (same & mask).flatten(1)
+        ok = hit.any(1)  # a demonstrated choice the mask admits (always, for recorded demos)
+        if not ok.any():
+            return logits.new_zeros(())
+        all_ = torch.logsumexp(torch.where(allowed, logits, ninf), 1)
+        demo = torch.logsumexp(torch.where(hit, logits, ninf), 1)
+        return (all_ - demo)[ok].mean()
 
     def random_action(self, obs):
         i, k = uniform_pair(pair_mask_np(obs), self.rng)

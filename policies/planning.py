@@ -121,6 +121,26 @@ def finger_clearance(view: PrivilegedView, centre: np.ndarray, axis: np.ndarray)
     return best
 
 
+AMPLE_CLEARANCE = 0.02  # metres: fingers this far from walls and other objects are clear
+
+
+def clearest_dir(view: PrivilegedView, centre: np.ndarray, dirs) -> np.ndarray:
+    """Among equivalent horizontal closing directions, one whose fingers clear walls and other
+    objects by AMPLE_CLEARANCE (the clearest when none does) and, between those, the one whose
+    closing yaw turns the hand least from yaw 0 (modulo pi): away from walls the choice is then
+    a function of the object's observed yaw, not of which body axis is which (a cube's are
+    indistinguishable in a cloud), so demonstrations teach one grasp yaw, not two."""
+    dirs = [np.asarray(d, dtype=float) for d in dirs]
+    clear = np.array([finger_clearance(view, centre, d) for d in dirs])
+    ok = np.flatnonzero(clear >= min(AMPLE_CLEARANCE, clear.max()))
+
+    def turn(d):
+        t = closing_yaw(d) % math.pi
+        return min(t, math.pi - t)
+
+    return dirs[min(ok, key=lambda j: turn(dirs[j]))]
+
+
 def _same_grasp(p, d, q, e, dist: float = 0.01, angle: float = math.radians(10)) -> bool:
     """Whether grasps at points p, q closing along horizontal directions d, e (either sense)
     are the same to `dist` metres and `angle` radians."""
@@ -136,8 +156,8 @@ def single_box(obj) -> bool:
 def top_grasp(view: PrivilegedView, pts, mask, avoid: tuple = ()) -> dict:
     """Grasp the object from above. A single box (the tasks' cubes, peg, boxes): at the top of
     its centre (the observed point nearest it), closing along its narrowest horizontal body
-    axis or, between equal ones, the one whose fingers stay furthest from walls and other
-    objects. Any other object (convex parts, or several boxes as the L and T shapes, whose
+    axis or, between equal ones, `clearest_dir`'s (clear of walls and other objects, then the
+    least wrist turn). Any other object (convex parts, or several boxes as the L and T shapes, whose
     centre may lie off their material): the grasp `model_grasp` plans on its shape, falling
     back to the top of its centre across its narrowest horizontal extent. With `avoid` (grasps
     that missed from this state, see `model_grasp`), any object takes `model_grasp`'s next best
@@ -153,15 +173,13 @@ def top_grasp(view: PrivilegedView, pts, mask, avoid: tuple = ()) -> dict:
         dirs = _closing_dirs(r)
         widths = np.ptp(_world_vertices(view) @ dirs.T, axis=0)
         cands = dirs[widths <= widths.min() + 1e-3]
-        close_dir = max(cands, key=lambda d: finger_clearance(view, pose.pos, d))
-        return grasp_at(pts, mask, top, close_dir)
+        return grasp_at(pts, mask, top, clearest_dir(view, pose.pos, cands))
     size = np.asarray(view.object.boxes[0].size)
     up = int(np.argmax(np.abs(r[2])))  # the body axis closest to world z
     horiz = [a for a in range(3) if a != up]
     narrow = min(size[a] for a in horiz)
     cands = [a for a in horiz if size[a] <= narrow + 1e-6]
-    close_axis = max(cands, key=lambda a: finger_clearance(view, pose.pos, r[:, a]))
-    return grasp_at(pts, mask, top, r[:, close_axis])
+    return grasp_at(pts, mask, top, clearest_dir(view, pose.pos, [r[:, a] for a in cands]))
 
 
 N_DIRS = 12  # closing directions tried, over 180 degrees

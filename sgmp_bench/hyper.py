@@ -62,6 +62,10 @@ class Hyper:
     margin_weight: float = 0.0
     demo_margin: float = 0.2
     demo_radius: float = 0.02
+    # HACMan++ only: cross-entropy of its sampling policy over the critic map (softmax of Q /
+    # temperature, primitive-first) toward the demonstrated choice at demonstration rows --
+    # behaviour cloning of where to act, where the margin moves only the best alternative
+    choice_weight: float = 0.0
 
     def __post_init__(self) -> None:
         if self.actor_weighting not in ("replayed", "mean", "policy"):

@@ -379,3 +379,64 @@ def test_encoded_demonstrations_hold_what_the_agent_reads_from_a_live_observatio
             for key, v in want.items():
                 np.testing.assert_array_equal(buf.store[prefix + key][t], v, f"{prefix}{key}")
     assert np.abs(buf.store["obs_feats"][: buf.size, :, 8:11].astype(float)).max() > 0  # hand
+
+
+def test_hacman_pp_choice_loss_is_the_policy_s_cross_entropy_and_fits(demo_steps):
+    """choice_weight: -log of the probability HACMan++'s sampling policy (softmax of critic 0's
+    map / temperature, primitive-first) gives the demonstrated primitive near the demonstrated
+    point; training on it alone puts the greedy choice of demonstration states there."""
+    from policies.common import NOWHERE, count_prior, far_from, pair_mask, take_rows
+
+    torch.manual_seed(0)
+    hyper = {**FAST, "choice_weight": 1.0, "actor_update_interval": 1, "lr": 1e-3}
+    agent = make_agent("hacman_pp", 96, hyper, seed=0)
+    buf = _demo_buffer(agent, demo_steps)
+    b = mixed_sample(None, buf, 8, 1.0, np.random.default_rng(1), "cpu")
+    n = len(b.k)
+
+    def same_set(b):
+        k, i = b.k, b.i
+        near = ~far_from(b.obs.pos, i, agent.hp.demo_radius)[..., None]
+        same = (torch.arange(K)[None] == k[:, None])[:, None, :] & (
+            near | torch.as_tensor(NOWHERE)[None, None, :]
+        )
+        return same & pair_mask(b.obs)
+
+    agent._set_train(True)
+    with torch.no_grad():
+        q, _ = agent.grounded_q(agent.actor, agent.critic, take_rows(b.obs, slice(0, n)), False)
+        mask = pair_mask(b.obs)
+        logp = torch.log_softmax(
+            torch.where(mask, q / agent.hp.temperature + count_prior(mask), -torch.inf).flatten(1),
+            1,
+        )
+        want = -torch.logsumexp(torch.where(same_set(b).flatten(1), logp, -torch.inf), 1).mean()
+        agent.margin_loss(b, n)
+        got = agent.choice_loss(b, n)
+    assert float(got) == pytest.approx(float(want), rel=1e-4)
+    with pytest.raises(RuntimeError, match="margin_loss"):
+        agent.choice_loss(b, n)  # its map is read once, from the same batch's margin_loss
+    agent._set_train(False)
+
+    def greedy_hits():
+        with torch.no_grad():
+            q, _ = agent.grounded_q(agent.actor, agent.critic, buf_all.obs, False)
+            mask = pair_mask(buf_all.obs)
+            best = torch.where(mask, q, -torch.inf).flatten(1).argmax(1)
+            return float(same_set(buf_all).flatten(1)[torch.arange(len(best)), best].float().mean())
+
+    buf_all = mixed_sample(None, buf, buf.size, 1.0, np.random.default_rng(2), "cpu")
+    rng = np.random.default_rng(0)
+    before = greedy_hits()
+    history = [agent.update(mixed_sample(None, buf, 8, 1.0, rng, "cpu")) for _ in range(200)]
+    first = np.mean([h["choice_loss"] for h in history[:5]])
+    last = np.mean([h["choice_loss"] for h in history[-5:]])
+    assert last < 0.5 * first, (first, last)
+    after = greedy_hits()
+    assert after > before and after >= 0.8, (before, after, first, last)
+
+
+@pytest.mark.parametrize("name", ["pdqn", "raps", "hacman_logit"])
+def test_choice_weight_is_refused_by_agents_without_a_critic_map_policy(name):
+    with pytest.raises(ValueError, match="choice_weight is a HACMan\\+\\+ option"):
+        make_agent(name, 96, {**FAST, "choice_weight": 1.0}, seed=0)

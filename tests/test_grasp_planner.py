@@ -109,3 +109,50 @@ def test_bowls_are_grasped_upright_and_upside_down(engine):
     assert down >= 5, f"only {down} of the starts were upside down"
     assert held >= 0.85 * 8 * len(BOWLS), f"held {held} of {8 * len(BOWLS)}"
     assert down_held >= 0.9 * down, f"held {down_held} of {down} upside down"
+
+
+def test_a_cube_is_grasped_with_the_least_wrist_turn_among_clear_axes():
+    """A cube's two horizontal body axes are equal, and a cloud cannot tell them apart: between
+    axes whose fingers clear walls and objects by AMPLE_CLEARANCE the oracle closes along the one
+    whose yaw is nearest 0 (modulo pi), so its demonstrations teach one yaw per observed cube
+    yaw; an axis whose fingers would come nearer a wall is taken only when no axis is clear."""
+    import math
+
+    import numpy as np
+
+    from policies.planning import AMPLE_CLEARANCE, finger_clearance
+    from sgmp_bench.primitives import yaw_from_params
+
+    pol = ScriptedPolicy()
+    env = SgmpEnv(
+        task="DoubleBin-v0",
+        backend=BACKENDS[0],
+        task_options={"object": "cube5", "goal_mode": "se2"},
+        camera_size=96,
+        n_object_points=64,
+        n_background_points=128,
+    )
+    seen_turns = []
+    try:
+        for seed in range(12):
+            obs, _ = env.reset(seed=seed)
+            view = pol.view(obs, env.privileged())
+            a = top_grasp(view, obs["points"], obs["mask"] > 0.5)
+            theta = yaw_from_params(*a["params"][:2])
+            close = np.array([-math.sin(theta), math.cos(theta), 0.0])
+            r = quat_to_matrix(view.object_pose.quat)
+            up = int(np.argmax(np.abs(r[2])))
+            axes = [r[:, j] for j in range(3) if j != up]
+            # it closes along one of the cube's horizontal body axes
+            assert max(abs(float(close @ ax)) for ax in axes) > math.cos(math.radians(3)), seed
+            clear = [finger_clearance(view, view.object_pose.pos, ax) for ax in axes]
+            turn = (theta + math.pi / 2) % math.pi - math.pi / 2  # into [-pi/2, pi/2)
+            if min(clear) >= AMPLE_CLEARANCE:
+                assert abs(turn) <= math.pi / 4 + 1e-6, (seed, math.degrees(turn), clear)
+                seen_turns.append(turn)
+            elif max(clear) >= AMPLE_CLEARANCE:
+                chosen = int(np.argmax([abs(float(close @ ax)) for ax in axes]))
+                assert clear[chosen] >= AMPLE_CLEARANCE, (seed, clear)
+    finally:
+        env.close()
+    assert len(seen_turns) >= 6, f"only {len(seen_turns)} of 12 starts had both axes clear"
