@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import shlex
+import shutil
 import signal
 import sys
 import threading
@@ -20,6 +22,19 @@ from sgmp_bench import registry
 from sgmp_bench.experiments.pipeline import all_trial_configs
 from sgmp_bench.experiments.rundir import RunError, RunLock, check_out_dir
 from sgmp_bench.experiments.suite import SuiteError, load_suite
+
+
+def console(script: str = "sgmp-bench") -> str:
+    """How to call one of this environment's console scripts so that it works as printed: its
+    bare name when that is what the shell finds (the venv activated), else its path in the
+    environment's bin folder (a `make` user's .venv is not on PATH)."""
+    here = Path(sys.executable).parent / script
+    found = shutil.which(script)
+    if found and (not here.exists() or Path(found).resolve() == here.resolve()):
+        return script
+    if here.exists():
+        return shlex.quote(str(here))
+    return f"{shlex.quote(sys.executable)} -m sgmp_bench" if script == "sgmp-bench" else script
 
 
 def _resolve(args, command: str):
@@ -58,7 +73,7 @@ def _experiment(suite, out: Path, args, transfer: bool) -> tuple[dict, float]:
 def _interrupted(command: str, out) -> int:
     print(
         f"interrupted; checkpoints and finished episodes are kept: continue with "
-        f"sgmp-bench {command} --resume {out}",
+        f"{console()} {command} --resume {out}",
         file=sys.stderr,
     )
     return 130
@@ -74,9 +89,9 @@ def _cmd_run(args) -> int:
         return _interrupted("run", out)
     print_summary(summary)
     print(f"wrote {out / 'summary.json'} (total wall time {wall:.0f} s)")
-    print(f"next: sgmp-bench report {out}")
+    print(f"next: {console()} report {out}")
     if (out / "train").exists():
-        print(f"      tensorboard --logdir {out / 'train'}")
+        print(f"      {console('tensorboard')} --logdir {out / 'train'}")
     return 0
 
 
@@ -96,7 +111,7 @@ def _cmd_transfer(args) -> int:
                 )
                 print(f"{pol:13s} {v:10s} train {tb:9s} -> {cells}")
     print(f"wrote {out / 'transfer.json'}")
-    print(f"next: sgmp-bench report {out}")
+    print(f"next: {console()} report {out}")
     return 0
 
 

@@ -90,6 +90,31 @@ def action_space(n: int) -> spaces.Dict:
     )
 
 
+class InvalidAction(ValueError):
+    """A malformed action (wrong type, shape or range): the caller's fault, not the engine's."""
+
+
+def _index(value, name: str, n: int) -> int:
+    """An action's primitive or point id: an integer (Python or numpy, not bool) in [0, n)."""
+    if isinstance(value, np.ndarray) and value.shape == ():
+        value = value[()]
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
+        raise InvalidAction(
+            f"{name} must be an integer in [0, {n}), got {value!r} ({type(value).__name__})"
+        )
+    if not 0 <= int(value) < n:
+        raise InvalidAction(f"{name} index {int(value)} out of range [0, {n})")
+    return int(value)
+
+
+def _positive_int(value, name: str) -> int:
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
+        raise TypeError(f"{name} must be an integer, got {value!r}")
+    if value < 1:
+        raise ValueError(f"{name} must be >= 1, got {value}")
+    return int(value)
+
+
 class SgmpEnv(gym.Env):
     """One task on one backend. `backend` is a registry name: 'mujoco', ..."""
 
@@ -119,7 +144,13 @@ class SgmpEnv(gym.Env):
                 f"got {render_mode!r}"
             )
         self.render_mode = render_mode
+        camera_size = _positive_int(camera_size, "camera_size")
+        n_object_points = _positive_int(n_object_points, "n_object_points")
+        n_background_points = _positive_int(n_background_points, "n_background_points")
+        if not np.isfinite(invalid_penalty) or invalid_penalty < 0:
+            raise ValueError(f"invalid_penalty must be finite and >= 0, got {invalid_penalty!r}")
         self.task = registry.make_task(task, task_options or {})
+        self.task_name = task
         self._horizon_option = (task_options or {}).get("episode_length")
         self.cameras = default_rig(camera_size, camera_size)
         # render() films through a camera of its own, built into the scene only when asked for
@@ -248,6 +279,8 @@ class SgmpEnv(gym.Env):
 
     # ---- gymnasium API -----------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
+        if self.backend is None:
+            raise RuntimeError("reset() after close(): make a new env")
         self._under_time_limit()  # a conflicting horizon fails before anything is simulated
         super().reset(seed=seed)
         draw = None
@@ -284,23 +317,32 @@ class SgmpEnv(gym.Env):
         return obs, info
 
     def _parse(self, action) -> tuple[int, int, np.ndarray]:
+        if self.backend is None:
+            raise RuntimeError("step() after close(): make a new env")
+        if self._cloud is None:
+            raise RuntimeError("step() before reset(): call reset() first")
         if isinstance(action, dict):
             missing = {"primitive", "point", "params"} - set(action)
             if missing:
-                raise ValueError(f"action dict lacks keys {sorted(missing)}")
+                raise InvalidAction(f"action dict lacks keys {sorted(missing)}")
             k, i, p = action["primitive"], action["point"], action["params"]
         else:
-            k, i, p = action
-        k, i = int(k), int(i)
-        p = np.asarray(p, dtype=np.float64).reshape(-1)
-        if not 0 <= k < K:
-            raise ValueError(f"primitive index {k} out of range [0, {K})")
-        if not 0 <= i < self.n_points:
-            raise ValueError(f"point index {i} out of range [0, {self.n_points})")
+            try:
+                k, i, p = action
+            except (TypeError, ValueError):
+                raise InvalidAction(
+                    "an action is a dict {primitive, point, params} or a (primitive, point, "
+                    f"params) tuple, got {action!r}"
+                ) from None
+        k, i = _index(k, "primitive", K), _index(i, "point", self.n_points)
+        try:
+            p = np.asarray(p, dtype=np.float64).reshape(-1)
+        except (TypeError, ValueError):
+            raise InvalidAction(f"params must be {PARAM_DIM} numbers, got {p!r}") from None
         if p.shape != (PARAM_DIM,):
-            raise ValueError(f"params must have shape ({PARAM_DIM},), got {p.shape}")
+            raise InvalidAction(f"params must have shape ({PARAM_DIM},), got {p.shape}")
         if not np.all(np.isfinite(p)):
-            raise ValueError(f"params must be finite, got {p}")
+            raise InvalidAction(f"params must be finite, got {p}")
         return k, i, p
 
     def _inadmissible(self, k: int, i: int) -> str | None:
@@ -453,7 +495,9 @@ class SgmpEnv(gym.Env):
         )
 
     def close(self) -> None:
-        self.backend.close()
+        if self.backend is not None:
+            self.backend.close()
+            self.backend = None
 
 
 def make_env(

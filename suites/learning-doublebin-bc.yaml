@@ -1,5 +1,5 @@
 # The behaviour-cloning control of suites/learning-doublebin-demos.yaml: HACMan++ with the same
-# observation, options and demonstrations (1000 oracle episodes, 3000 updates on them alone),
+# observation, options and demonstrations (1000 oracle episodes, 6000 updates on them alone),
 # and no environment step: what the demonstrations teach without online RL. 3 seeds, 50
 # held-out episodes each, MuJoCo DoubleBin-v0 (5 cm cube, se2 goals).
 name: learning-doublebin-bc
@@ -12,7 +12,7 @@ policies: [hacman_pp]
 agent_options:
   hacman_pp:
     {lr: 0.0003, batch_size: 32, pos_feature: true, hand_feature: true, goal_features: true,
-     bc_weight: 10.0, margin_weight: 1.0}
+     bc_weight: 10.0, margin_weight: 1.0, choice_weight: 1.0}
 episodes: 50
 seed: 0
 train:
@@ -22,4 +22,4 @@ train:
   seeds: [0, 1, 2]
   torch_threads: 1
   workers: 2
-  demos: {episodes: 1000, ratio: 0.5, pretrain: 3000}
+  demos: {episodes: 1000, ratio: 0.5, pretrain: 6000}

@@ -3,13 +3,16 @@
 # episodes per seed whose seeds no trial trained on (sgmp_bench/seeds.py).
 # The recipe beyond the paper, from the probes in results/learning-doublebin-demos/NOTES.md:
 # 1000 oracle episodes on demonstration seeds, in a buffer of their own that makes half of
-# every batch (RLPD), 3000 updates on them alone before the first step, behaviour cloning on
-# the actor (weight 10) and DQfD's large margin on the critic (0.2, weight 1) at their rows;
-# the hand's points in the cloud flagged as a third class (hand_feature), positions as point
-# features (pos_feature) and the goal features (each point's offset to the goal centroid and
-# to the hand, the goal's relative yaw and the hand yaw that reaches it: goal_features).
-# Otherwise the recipe of suites/learning-doublebin.yaml (the `cpu` net, 64 + 192 points, batch
-# 32, lr 3e-4, half an update per step, DoubleBin's task defaults).
+# every batch (RLPD), 6000 updates on them alone before the first step, behaviour cloning on
+# the actor (weight 10) and DQfD's large margin on the critic (0.2, weight 1) at their rows,
+# and for HACMan++ the cross-entropy of its critic-map policy toward the demonstrated choice
+# (choice_weight; the baselines have no such policy); the hand's points in the cloud flagged
+# as a third class (hand_feature), positions as point features (pos_feature) and the goal
+# features (each point's offset to the goal centroid and to the hand, the goal's relative yaw
+# and the hand yaw that reaches it: goal_features). Then 2000 environment steps of RL with
+# the demonstrations still half of every batch. Otherwise the recipe of
+# suites/learning-doublebin.yaml (the `cpu` net, 64 + 192 points, batch 32, lr 3e-4, half an
+# update per step, DoubleBin's task defaults).
 # Controls: suites/learning-doublebin-bc.yaml (the demonstrations alone, no environment step)
 # and suites/learning-doublebin.yaml (the paper's pure RL).
 name: learning-doublebin-demos
@@ -20,23 +23,25 @@ observation: {camera_size: 128, n_object_points: 64, n_background_points: 192, h
 backends: [mujoco]
 policies: [hacman_pp, pdqn, raps, hacman_logit]
 agent_options:
-  hacman_pp: &recipe
+  hacman_pp:
+    {lr: 0.0003, batch_size: 32, pos_feature: true, hand_feature: true, goal_features: true,
+     bc_weight: 10.0, margin_weight: 1.0, choice_weight: 1.0}
+  pdqn: &recipe
     {lr: 0.0003, batch_size: 32, pos_feature: true, hand_feature: true, goal_features: true,
      bc_weight: 10.0, margin_weight: 1.0}
-  pdqn: *recipe
   raps: *recipe
   hacman_logit: *recipe
 episodes: 50
 seed: 0
 train:
   backend: mujoco
-  steps: 10000
+  steps: 2000
   random_steps: 0
   updates_per_step: 0.5
-  eval_every: 2000
+  eval_every: 1000
   eval_episodes: 20
-  checkpoint_every: 2000
+  checkpoint_every: 1000
   seeds: [0, 1, 2]
   torch_threads: 1
   workers: 2
-  demos: {episodes: 1000, ratio: 0.5, pretrain: 3000}
+  demos: {episodes: 1000, ratio: 0.5, pretrain: 6000}

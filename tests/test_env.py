@@ -94,12 +94,56 @@ def test_inadmissible_primitive_is_a_penalised_no_op(env):
         ({"primitive": 0, "point": 0, "params": np.zeros(3)}, "shape"),
         ({"primitive": 0, "point": 0, "params": np.array([np.nan, 0, 0, 0, 0])}, "finite"),
         ({"primitive": 0, "params": np.zeros(5)}, "lacks keys"),
+        # ids are integers: a float, a string or a bool is refused, not truncated or cast
+        ({"primitive": 1.7, "point": 0, "params": np.zeros(5)}, "primitive must be an integer"),
+        ({"primitive": 0, "point": 0.9, "params": np.zeros(5)}, "point must be an integer"),
+        ({"primitive": 0, "point": "3", "params": np.zeros(5)}, "point must be an integer"),
+        ({"primitive": 0, "point": True, "params": np.zeros(5)}, "point must be an integer"),
+        ({"primitive": 0, "point": 0, "params": ["a"] * 5}, "params must be 5 numbers"),
+        ("grasp", "a dict"),
     ],
 )
 def test_malformed_actions_raise_clear_errors(env, action, message):
     env.reset(seed=0)
     with pytest.raises(ValueError, match=message):
         env.step(action)
+
+
+def test_numpy_integer_ids_are_actions(env):
+    obs, _ = env.reset(seed=0)
+    poke = PRIMITIVE_NAMES.index("poke")
+    i = np.int64(np.flatnonzero(obs["mask"] > 0.5)[0])
+    _, _, _, _, info = env.step({"primitive": np.array(poke), "point": i, "params": np.zeros(5)})
+    assert info["primitive"] == "poke" and info["invalid"] is None
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_use_after_close_is_refused_alike_on_every_engine(backend):
+    e = SgmpEnv(backend=backend, **SMALL)
+    obs, _ = e.reset(seed=0)
+    e.close()
+    e.close()  # closing twice is harmless
+    with pytest.raises(RuntimeError, match="after close"):
+        e.step({"primitive": 0, "point": 0, "params": np.zeros(5)})
+    with pytest.raises(RuntimeError, match="after close"):
+        e.reset(seed=0)
+
+
+@pytest.mark.parametrize(
+    "kwargs, error, message",
+    [
+        ({"camera_size": 0}, ValueError, "camera_size must be >= 1"),
+        ({"n_object_points": 0}, ValueError, "n_object_points must be >= 1"),
+        ({"n_background_points": -5}, ValueError, "n_background_points must be >= 1"),
+        ({"n_object_points": 64.5}, TypeError, "n_object_points must be an integer"),
+        ({"invalid_penalty": float("nan")}, ValueError, "invalid_penalty must be finite"),
+    ],
+)
+def test_bad_env_arguments_are_named(kwargs, error, message):
+    with pytest.raises(error, match=message):
+        gymnasium.make("sgmp/DoubleBin-v0", backend="fake", **{**SMALL, **kwargs})
+    with pytest.raises(error, match=message):
+        SgmpEnv(backend="fake", **{**SMALL, **kwargs})
 
 
 def test_episode_truncates_at_its_length(env):

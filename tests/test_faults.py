@@ -590,6 +590,38 @@ def test_a_policy_that_raises_ends_the_run_with_exit_2_keeping_its_episodes(
     assert [r["seed"] for r in _records(out)] == list(range(6))
 
 
+def test_a_malformed_action_is_the_policy_s_fault_exit_2_keeping_episodes(
+    tmp_path, capsys, monkeypatch
+):
+    """A policy that returns a point id out of range or NaN parameters: not an engine fault
+    (which would fail that episode and let the run exit 0 with a lower score) but the policy's,
+    named with task, engine and seed; the episodes before it are kept."""
+    from policies.scripted import ScriptedPolicy
+
+    real_reset, real_act = ScriptedPolicy.reset, ScriptedPolicy.act
+
+    def reset(self, seed=None):
+        self.seed_now = seed
+        real_reset(self, seed)
+
+    def act(self, obs, env=None):
+        a = real_act(self, obs, env)
+        if self.seed_now == 3:
+            a = {**a, "point": 1_000_000}
+        return a
+
+    monkeypatch.setattr(ScriptedPolicy, "reset", reset)
+    monkeypatch.setattr(ScriptedPolicy, "act", act)
+    out = tmp_path / "run"
+    assert _cli("run", str(_suite(tmp_path)), "--out", str(out)) == 2
+    err = capsys.readouterr().err
+    assert "policy 'scripted' gave a malformed action on LiftCube-v0/mujoco" in err, err
+    assert "episode seed 3, step 0" in err and "point index 1000000" in err
+    assert "Traceback" not in err
+    (log,) = (out / "eval").glob("*.jsonl")
+    assert [json.loads(line)["seed"] for line in log.read_text().splitlines()] == [0, 1, 2]
+
+
 def test_an_env_that_cannot_be_built_ends_the_run_with_exit_2(tmp_path, capsys, monkeypatch):
     from sgmp_bench import env as env_mod
 

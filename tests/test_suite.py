@@ -13,6 +13,29 @@ from sgmp_bench.experiments.suite import SuiteError, load_suite
 SUITES = Path(__file__).resolve().parents[1] / "suites"
 
 
+def _assert_runnable(command: str) -> None:
+    """A printed command's program can be started from this shell as printed."""
+    import shlex
+    import shutil
+
+    program = shlex.split(command)[0]
+    assert shutil.which(program) or Path(program).is_file(), command
+
+
+def test_printed_commands_work_without_the_venv_on_path(monkeypatch):
+    """A `make run` user has not activated .venv: the commands a run prints next must name the
+    environment's own scripts by path when the shell would not find them (or find others)."""
+    import sys
+
+    from sgmp_bench.cli import console
+
+    monkeypatch.setenv("PATH", "/usr/bin:/bin")
+    for script in ("sgmp-bench", "tensorboard"):
+        cmd = console(script)
+        _assert_runnable(cmd)
+        assert str(Path(sys.executable).parent) in cmd, cmd
+
+
 def _write(tmp_path, text):
     p = tmp_path / "s.yaml"
     p.write_text(text)
@@ -129,7 +152,9 @@ def test_cli_trains_learning_agents_and_tags_their_rows(tmp_path, capfd):
     stages = sorted(int(x.split("/")[0][1:]) for x in cap.err.split() if x.endswith("/8]"))
     assert stages == list(range(1, 9))  # 4 trials, then 4 evaluation cells
     assert "mean return" in cap.out and "total wall time" in cap.out
-    assert f"next: sgmp-bench report {out}" in cap.out
+    nxt = next(line for line in cap.out.splitlines() if line.startswith("next: "))
+    assert nxt.endswith(f" report {out}")
+    _assert_runnable(nxt.removeprefix("next: ").removesuffix(f" report {out}"))
     summary = json.loads((out / "summary.json").read_text())
     rows = {r["policy"]: r for r in summary["results"]}
     assert set(rows) == {"hacman_pp", "pdqn", "raps", "hacman_logit"}
@@ -248,3 +273,39 @@ def test_suite_values_parse_as_yaml_safe_load_parses_them():
     lines: dict = {}
     assert _plain(yaml.compose(text), "", lines, [1000]) == yaml.safe_load(text)
     assert lines["h.k"] == 8 and lines["o"] == 11
+
+
+ROOT = SUITES.parent
+WITH_CHECKPOINTS = sorted(
+    p.name for p in SUITES.glob("*.yaml") if "checkpoints:" in p.read_text(encoding="utf-8")
+)
+
+
+@pytest.mark.parametrize("name", WITH_CHECKPOINTS)
+def test_committed_checkpoints_fit_the_suites_that_score_them(name, monkeypatch):
+    """A suite that scores committed agents (transfer.checkpoints) must describe the trials they
+    were trained in: the fingerprint check passes and each agent loads and acts."""
+    from sgmp_bench.env import SgmpEnv
+    from sgmp_bench.experiments.pipeline import RUN_VARIANT, Trial, load_agent
+
+    monkeypatch.chdir(ROOT)  # the committed paths are relative to the project root
+    suite = load_suite(SUITES / name)
+    assert suite.transfer.checkpoints
+    o = suite.observation
+    env = SgmpEnv(
+        task=suite.task,
+        backend="fake",
+        task_options=dict(suite.task_options),
+        camera_size=64,
+        n_object_points=o.n_object_points,
+        n_background_points=o.n_background_points,
+        hand=o.hand,
+    )
+    obs, _ = env.reset(seed=0)
+    for key, folder in suite.transfer.checkpoints.items():
+        agent, backend, variant, seed = key.split("/")
+        assert agent in suite.policies, key
+        t = Trial(agent, backend, variant, int(seed.removeprefix("seed")))
+        policy = load_agent(suite, t, Path(folder), transfer=variant != RUN_VARIANT)
+        action, _ = policy.act(obs, explore=False)
+        assert obs["valid_primitives"][action["primitive"]], (key, action)

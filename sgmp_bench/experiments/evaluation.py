@@ -44,6 +44,7 @@ def run_episode(env, policy, seed: int) -> dict[str, Any]:
     raised by the engine during a step ends the episode as a failure (its error recorded); one
     raised by the reset or by the policy is a RunError: it would fail every episode."""
     from sgmp_bench.backend import SimulationError
+    from sgmp_bench.env import InvalidAction
 
     t0 = time.perf_counter()
     try:
@@ -70,6 +71,13 @@ def run_episode(env, policy, seed: int) -> dict[str, Any]:
         t_step = time.perf_counter()
         try:
             obs, reward, terminated, truncated, info = env.step(action)
+        except InvalidAction as exc:  # the policy's fault: it would fail every episode
+            base = getattr(env, "unwrapped", env)
+            where = f"{getattr(base, 'task_name', '?')}/{getattr(base, 'backend_name', '?')}"
+            raise RunError(
+                f"policy {getattr(policy, 'name', policy)!r} gave a malformed action on {where} "
+                f"(episode seed {seed}, step {steps}): {exc}"
+            ) from exc
         except Exception as exc:  # an engine fault fails the episode, not the run
             traceback.print_exc(file=sys.stderr)
             rec = _failed(seed, exc, t0)
