@@ -526,6 +526,16 @@ BOMB = "name: bomb\na: &a [x, x, x, x, x, x, x, x, x]\n" + "".join(
     f"{b}: &{b} [{', '.join([f'*{a}'] * 9)}]\n" for a, b in zip("abcdefgh", "bcdefghi", strict=True)
 )
 
+# the same in one --set value: a flow mapping of nested aliases
+BOMB_SET = (
+    "description={a: &a [x, x, x, x, x, x, x, x, x], "
+    + ", ".join(
+        f"{b}: &{b} [{', '.join([f'*{a}'] * 9)}]"
+        for a, b in zip("abcdefgh", "bcdefghi", strict=True)
+    )
+    + "}"
+)
+
 
 @pytest.mark.parametrize(
     ("text", "sets", "message"),
@@ -545,6 +555,14 @@ BOMB = "name: bomb\na: &a [x, x, x, x, x, x, x, x, x]\n" + "".join(
         (SUITE, ["backends=[mujoco, mujoco]"], "'backends' lists mujoco more than once"),
         (SUITE, ["name=../.."], "'name' is '../..'; it names a folder of the run"),
         (SUITE, ["observation.camera_size=100000"], "'observation.camera_size' must be <= 2048"),
+        # values YAML can tag but not build, and keys that are not names
+        (SUITE + "seed: !!int abc\n", [], r"line \d+: 'seed' is 'abc' tagged 'int'"),
+        (SUITE + "executor: !!float abc\n", [], r"'executor' is 'abc' tagged 'float'"),
+        (SUITE + "description: 2001-13-45\n", [], r"tagged 'timestamp'.*month must be"),
+        (SUITE + "description: !custom x\n", [], r"tagged '!custom'"),
+        (SUITE + "? [a, b]\n: 1\n", [], r"line \d+: a key must be a plain name, got a list"),
+        (SUITE, ["episodes=!!int abc"], r"--set 'episodes=!!int abc': .*tagged 'int'"),
+        (SUITE, [BOMB_SET], "more than 100000 YAML nodes once aliases are expanded"),
     ],
     ids=lambda v: None,
 )

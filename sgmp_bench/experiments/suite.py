@@ -200,6 +200,11 @@ def _plain(
     if isinstance(node, yaml.MappingNode):
         out: dict[str, Any] = {}
         for k, v in node.value:
+            if not isinstance(k, yaml.ScalarNode):
+                raise SuiteError(
+                    f"line {k.start_mark.line + 1}: a key must be a plain name, got a "
+                    f"{'list' if isinstance(k, yaml.SequenceNode) else 'mapping'}"
+                )
             key = k.value
             sub = f"{path}.{key}" if path else key
             if key in out:
@@ -208,7 +213,15 @@ def _plain(
         return out
     if isinstance(node, yaml.SequenceNode):
         return [_plain(v, f"{path}[{i}]", lines, budget, scalars) for i, v in enumerate(node.value)]
-    return scalars.construct_object(node)
+    try:
+        return scalars.construct_object(node)
+    except (ValueError, TypeError, OverflowError, yaml.YAMLError) as exc:
+        what = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise SuiteError(
+            f"line {node.start_mark.line + 1}: {path or 'the document'!r} is {node.value[:80]!r} "
+            f"tagged {node.tag.rsplit(':', 1)[-1]!r}, which is not a value ({what}); write a "
+            "plain number, string, list or mapping"
+        ) from None
 
 
 def _where(source: str, lines: dict[str, int], path: str) -> str:
@@ -297,7 +310,10 @@ def _apply_override(data: dict[str, Any], lines: dict[str, Any], text: str) -> N
         if not isinstance(node, dict):
             raise SuiteError(f"--set {text!r}: {p!r} is not a mapping")
     try:
-        node[parts[-1]] = yaml.safe_load(raw)
+        root = yaml.compose(raw, Loader=yaml.SafeLoader)
+        node[parts[-1]] = None if root is None else _plain(root, key.strip(), {}, [MAX_NODES])
+    except SuiteError as exc:  # the value's own problem, as a suite file's would be
+        raise SuiteError(f"--set {text[:200]!r}: {exc}") from None
     except yaml.YAMLError as exc:
         problem = getattr(exc, "problem", None) or "not valid YAML"
         raise SuiteError(
