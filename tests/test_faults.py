@@ -526,6 +526,7 @@ BOMB = "name: bomb\na: &a [x, x, x, x, x, x, x, x, x]\n" + "".join(
     f"{b}: &{b} [{', '.join([f'*{a}'] * 9)}]\n" for a, b in zip("abcdefgh", "bcdefghi", strict=True)
 )
 
+LEARNING = SUITE.replace("policies: [scripted]", "policies: [pdqn]")
 # the same in one --set value: a flow mapping of nested aliases
 BOMB_SET = (
     "description={a: &a [x, x, x, x, x, x, x, x, x], "
@@ -563,6 +564,14 @@ BOMB_SET = (
         (SUITE + "? [a, b]\n: 1\n", [], r"line \d+: a key must be a plain name, got a list"),
         (SUITE, ["episodes=!!int abc"], r"--set 'episodes=!!int abc': .*tagged 'int'"),
         (SUITE, [BOMB_SET], "more than 100000 YAML nodes once aliases are expanded"),
+        # what validate passed and run refused or mishandled later
+        (LEARNING, ["train.seeds=[]"], "'train.seeds' is empty, so \\['pdqn'\\]"),
+        (LEARNING, ["agent_options={pdqn: {choice_weight: 1.0}}"], "pdqn has no choice loss"),
+        (SUITE, ["transfer.train_backends=[]"], "'transfer.train_backends' is empty"),
+        (SUITE, ["transfer.object_splits=[a, a]"], "'transfer.object_splits' lists a more than"),
+        (SUITE, ["transfer.episode_lengths=[3, 3]"], "lists 3 more than once"),
+        (SUITE, ["transfer.object_splits=[unseen]"], "LiftCube-v0 refuses object='unseen'"),
+        (SUITE, ["transfer.episode_lengths=[100000]"], "refuses episode_length=100000"),
     ],
     ids=lambda v: None,
 )
@@ -576,6 +585,18 @@ def test_bad_input_exits_2_before_any_simulation(tmp_path, capsys, text, sets, m
     err = capsys.readouterr().err
     assert re.search(message, err), err
     assert "Traceback" not in err and not (tmp_path / "run").exists()
+
+
+def test_cuda_on_a_machine_without_one_exits_2_before_training(tmp_path, capsys, monkeypatch):
+    import torch
+
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: False)
+    path = tmp_path / "suite.yaml"
+    path.write_text(LEARNING)
+    assert _cli("run", str(path), "--out", str(tmp_path / "run"), "--set", "train.device=cuda") == 2
+    err = capsys.readouterr().err
+    assert "'train.device' is cuda but this machine has no CUDA device" in err, err
+    assert not (tmp_path / "run").exists()
 
 
 def test_a_policy_that_raises_ends_the_run_with_exit_2_keeping_its_episodes(

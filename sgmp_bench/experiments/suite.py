@@ -362,6 +362,11 @@ def _check_transfer(suite: Suite, source: str, lines: dict[str, int]) -> None:
                 f"{_where(source, lines, f'transfer.train_backends[{i}]')}: unknown backend "
                 f"{b!r}; allowed: {', '.join(registry.names('backend'))}"
             )
+    if not tr.train_backends:
+        raise SuiteError(
+            f"{_where(source, lines, 'transfer.train_backends')}: 'transfer.train_backends' is "
+            "empty; name the engines to train on, e.g. [mujoco]"
+        )
     if not tr.variants:
         raise SuiteError(f"{source}: 'transfer.variants' must name at least one variant")
     for name, opts in tr.variants.items():
@@ -372,6 +377,29 @@ def _check_transfer(suite: Suite, source: str, lines: dict[str, int]) -> None:
         if n < 1:
             path = f"transfer.episode_lengths[{i}]"
             raise SuiteError(f"{_where(source, lines, path)}: must be >= 1, got {n}")
+    for key in ("object_splits", "episode_lengths"):
+        values = list(getattr(tr, key))
+        dup = sorted({str(v) for v in values if values.count(v) > 1})
+        if dup:
+            raise SuiteError(
+                f"{_where(source, lines, f'transfer.{key}')}: 'transfer.{key}' lists "
+                f"{', '.join(dup)} more than once"
+            )
+    # each split and length must be an option value the suite's task accepts (checked here,
+    # not after the training it would follow)
+    option = {"object_splits": "object", "episode_lengths": "episode_length"}
+    for entry in suite.entries:
+        cls = registry.resolve("task", entry.task)
+        for key, opt in option.items():
+            for i, v in enumerate(getattr(tr, key)):
+                try:
+                    cls.Config(**{**entry.task_options, opt: v})
+                except (ValueError, KeyError, TypeError) as exc:
+                    path = f"transfer.{key}[{i}]"
+                    msg = exc.args[0] if exc.args else exc
+                    raise SuiteError(
+                        f"{_where(source, lines, path)}: {entry.task} refuses {opt}={v!r}: {msg}"
+                    ) from None
     if tr.eval_workers < 1:
         raise SuiteError(f"{_where(source, lines, 'transfer.eval_workers')}: must be >= 1")
     for key, folder in tr.checkpoints.items():
@@ -450,6 +478,29 @@ def _check_names(suite: Suite, source: str, lines: dict[str, int]) -> None:
                 f"of this suite's policies {list(suite.policies)}"
             )
         _build(Hyper, opts, path, source, lines)
+        if opts.get("choice_weight"):
+            from policies.common import TD3Agent
+
+            cls = registry.resolve("policy", agent)
+            if getattr(cls, "choice_loss", None) is TD3Agent.choice_loss:
+                raise SuiteError(
+                    f"{_where(source, lines, path + '.choice_weight')}: {agent} has no choice "
+                    "loss (choice_weight is a HACMan++ option); remove it"
+                )
+    learning = [p for p in suite.policies if registry.is_learning(p)]
+    if learning and not suite.train.seeds:
+        raise SuiteError(
+            f"{_where(source, lines, 'train.seeds')}: 'train.seeds' is empty, so {learning} "
+            "would not be trained or scored; list at least one seed, e.g. [0]"
+        )
+    if learning and suite.train.device == "cuda":
+        import torch
+
+        if not torch.cuda.is_available():
+            raise SuiteError(
+                f"{_where(source, lines, 'train.device')}: 'train.device' is cuda but this "
+                "machine has no CUDA device; use auto (a GPU when there is one) or cpu"
+            )
     for key, problem in suite.randomize.problems():
         path = f"randomize.{key}"
         raise SuiteError(f"{_where(source, lines, path)}: {path!r} {problem}")
