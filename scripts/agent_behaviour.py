@@ -168,7 +168,7 @@ def main(argv: list[str] | None = None) -> dict:
     backend = args.backend or suite.backends[0]
     env = make_env(suite.task, backend, suite.task_options, observation=suite.observation)
     try:
-        state = torch.load(find_agent(args.folder, args.agent, args.seed), weights_only=False)
+        state = torch.load(find_agent(args.folder, args.agent, args.seed), weights_only=True)
         agent = make_agent(args.agent, env.n_points, state["hyper"], seed=args.seed)
         agent.load_state_dict(state)
         seeds = [suite.seed + j for j in range(args.episodes)]

@@ -101,7 +101,7 @@ def main(argv=None) -> dict:
     args = ap.parse_args(argv)
     torch.set_num_threads(1)
     suite = load_suite(args.folder / "suite.yaml")
-    state = torch.load(find_agent(args.folder, args.agent, args.seed), weights_only=False)
+    state = torch.load(find_agent(args.folder, args.agent, args.seed), weights_only=True)
     o = suite.observation
     agent = make_agent(args.agent, o.n_object_points + o.n_background_points, state["hyper"], 0)
     agent.load_state_dict(state)

@@ -49,7 +49,7 @@ def main() -> None:
     for backend in args.backends.split(","):
         env = make_env(suite.task, backend, suite.task_options, observation=suite.observation)
         for path in ckpts:
-            state = torch.load(path, weights_only=False)
+            state = torch.load(path, weights_only=True)
             seed = int(path.stem.rsplit("seed", 1)[1])
             agent = make_agent(args.agent, env.n_points, state["hyper"], seed=seed)
             agent.load_state_dict(state)

@@ -38,7 +38,7 @@ def main() -> None:
     if suite.task != "StackCube-v0":
         raise SystemExit(f"{args.trial}: trained on {suite.task}, not StackCube-v0")
     env = u = suite_env(suite, suite.train.backend)
-    state = torch.load(args.trial / "checkpoint.pt", weights_only=False)
+    state = torch.load(args.trial / "checkpoint.pt", weights_only=True)
     agent = make_agent("hacman_pp", u.n_points, suite.agent_options.get("hacman_pp", {}), 0)
     agent.load_state_dict(state["agent"])
     rows = []

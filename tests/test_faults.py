@@ -54,7 +54,7 @@ class ThreeStepToy(ToyPointEnv):
 
 
 def _weights(run: Path) -> dict[str, torch.Tensor]:
-    state = torch.load(run / "agent.pt", weights_only=False)
+    state = torch.load(run / "agent.pt", weights_only=True)
     return {f"{net}.{k}": v for net in ("actor", "critic") for k, v in state[net].items()}
 
 
@@ -123,7 +123,7 @@ def test_a_sigkill_during_training_resumes_without_duplicates(tmp_path, referenc
     killed_at = json.loads(
         json.dumps(
             torch.load(
-                run / "checkpoints" / latest.read_text().strip() / "state.pt", weights_only=False
+                run / "checkpoints" / latest.read_text().strip() / "state.pt", weights_only=True
             )["step"]
         )
     )
@@ -180,6 +180,51 @@ def test_a_damaged_checkpoint_is_named(tmp_path, victim):
     (folder / victim).write_bytes(data[: len(data) // 2])
     with pytest.raises(RunError, match=f"{victim} is damaged.*delete"):
         train_agent("pdqn", ThreeStepToy, cfg, run, HYPER, resume=True, progress=False)
+
+
+class _Planted:
+    """A pickle that runs code when loaded: it would create the file named `marker`."""
+
+    def __init__(self, marker: str):
+        self.marker = marker
+
+    def __reduce__(self):
+        return (open, (self.marker, "w"))
+
+
+@pytest.mark.parametrize("victim", ["state.pt", "agent.pt"])
+def test_a_planted_pickle_is_refused_without_running(tmp_path, victim):
+    import torch
+
+    from sgmp_bench.experiments.training import load_trained
+
+    run = tmp_path / "run"
+    cfg = TrainOptions(steps=12, random_steps=6, eval_every=12, eval_episodes=1, checkpoint_every=6)
+    marker = tmp_path / "pwned"
+    if victim == "state.pt":
+        with pytest.raises(TrainingInterrupted):
+            train_agent("pdqn", lambda: ThreeStepToy(8), cfg, run, HYPER, progress=False)
+        folder = run / "checkpoints" / (run / "checkpoints" / "latest").read_text().strip()
+        torch.save({"agent": _Planted(str(marker))}, folder / "state.pt")
+        with pytest.raises(RunError, match="state.pt is damaged"):
+            train_agent("pdqn", ThreeStepToy, cfg, run, HYPER, resume=True, progress=False)
+    else:
+        train_agent("pdqn", ThreeStepToy, cfg, run, HYPER, progress=False)
+        assert load_trained("pdqn", run, 8, HYPER, 0) is not None  # a plain one loads
+        torch.save({"actor": _Planted(str(marker))}, run / "agent.pt")
+        with pytest.raises(RunError, match="agent.pt is damaged"):
+            load_trained("pdqn", run, 8, HYPER, 0)
+    assert not marker.exists()
+
+
+def test_another_agent_s_weights_are_named_not_a_traceback(tmp_path):
+    from sgmp_bench.experiments.training import load_trained
+
+    run = tmp_path / "run"
+    cfg = TrainOptions(steps=6, random_steps=6, eval_every=6, eval_episodes=1, checkpoint_every=6)
+    train_agent("pdqn", ThreeStepToy, cfg, run, HYPER, progress=False)
+    with pytest.raises(RunError, match="does not hold a raps agent"):
+        load_trained("raps", run, 8, HYPER, 0)
 
 
 def test_a_trial_trained_with_another_configuration_is_refused(tmp_path):
@@ -506,7 +551,9 @@ def test_sigterm_stops_a_parallel_training_run_and_its_workers(tmp_path):
     rc = proc.wait(timeout=120)
     err = proc.stderr.read()
     assert rc == 130, err
-    assert f"continue with sgmp-bench run --resume {out}" in err
+    from sgmp_bench.cli import console
+
+    assert f"continue with {console()} run --resume {out}" in err
     deadline = time.time() + 20
     while time.time() < deadline:  # the workers stop too (each after its checkpoint)
         try:

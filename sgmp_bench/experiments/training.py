@@ -170,7 +170,8 @@ def load_checkpoint(run_dir: Path, buffer) -> dict[str, Any] | None:
         if not path.exists():
             raise _damaged(path, FileNotFoundError("missing"), run_dir)
     try:
-        state = torch.load(state_path, weights_only=False)
+        # tensors and plain containers only: a pickle that would run code is refused
+        state = torch.load(state_path, weights_only=True)
     except Exception as exc:  # torch raises RuntimeError, EOFError, pickle errors, ...
         raise _damaged(state_path, exc, run_dir) from None
     try:
@@ -447,7 +448,21 @@ def load_trained(
     (saved with it: the task's defaults included); `hyper` is used for older saves without."""
     import torch
 
-    state = torch.load(run_dir / "agent.pt", weights_only=False)
+    path = run_dir / "agent.pt"
+    try:  # tensors and plain containers only: a pickle that would run code is refused
+        state = torch.load(path, weights_only=True)
+    except FileNotFoundError:
+        raise RunError(f"{path} is missing: {run_dir} is not a finished training run") from None
+    except Exception as exc:  # torch raises UnpicklingError, RuntimeError, EOFError, ...
+        raise _damaged(path, exc, run_dir) from None
+    if not isinstance(state, dict) or not {"actor", "critic", "hyper"} <= set(state):
+        raise _damaged(path, ValueError("not an agent's state (actor, critic, hyper)"), run_dir)
     agent = make_agent(agent_name, n_points, state.get("hyper", hyper), seed, device)
-    agent.load_state_dict(state)
+    try:
+        agent.load_state_dict(state)
+    except (KeyError, RuntimeError, ValueError, TypeError) as exc:  # another agent's weights
+        raise RunError(
+            f"{path} does not hold a {agent_name} agent for {n_points} points "
+            f"({type(exc).__name__}: {str(exc)[:300]}); point the suite at that agent's run"
+        ) from None
     return agent
