@@ -3,7 +3,9 @@
 name: transfer-smoke
 task: DoubleBin-v0
 task_options: {object: cube5, goal_mode: se2, episode_length: 3}
-observation: {camera_size: 64, n_object_points: 32, n_background_points: 64}
+# 160 background points: at 64 the floor is sampled so sparsely (one point per ~50 cm^2) that
+# the oracle's one move_to sometimes cannot reach its target from any of them (5 of 40 episodes here)
+observation: {camera_size: 64, n_object_points: 32, n_background_points: 160}
 backends: [mujoco, pybullet]
 policies: [hacman_pp, scripted, random]
 episodes: 2

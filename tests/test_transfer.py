@@ -92,6 +92,10 @@ def test_transfer_cli_matrix_ranking_and_reuse(tmp_path):
     before = os.stat(agent).st_mtime_ns
     assert main(["transfer", str(SUITE), "--out", str(out), "--quiet", "--set", "episodes=1"]) == 0
     assert os.stat(agent).st_mtime_ns == before
+    # a `run` of the suite into the same folder: the transfer matrix, which no longer describes
+    # its summary, goes (the report would show both)
+    assert main(["run", str(SUITE), "--out", str(out), "--quiet", "--set", "episodes=1"]) == 0
+    assert (out / "summary.json").exists() and not (out / "transfer.json").exists()
 
 
 def test_checkpoints_must_be_finished_runs(tmp_path):

@@ -445,6 +445,8 @@ def run_experiment(
     if transfer:
         summary["transfer"] = transfer_summary(suite, records)
         write_json_atomic(out / "transfer.json", summary["transfer"])
+    else:  # a `transfer` into this folder before: its matrix no longer describes summary.json
+        (out / "transfer.json").unlink(missing_ok=True)
     return summary
 
 
