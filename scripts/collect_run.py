@@ -4,9 +4,13 @@ table of the final success per agent and training seed (for README).
 Copies suite.yaml, summary.json, episodes.jsonl and learning_curves.csv, plots
 learning_curves.png, and copies each trial's curve.csv with its plot (as curves/<agent>_seed<k>.*;
 the plots are the report's); with --checkpoints AGENT[,AGENT] also those
-agents' agent.pt (as checkpoints/<agent>_seed<k>.pt, ~4 MB each at the `cpu` size). Replay
-buffers and TensorBoard logs stay in the run folder.
+agents' agent.pt (as checkpoints/<agent>_seed<k>.pt, ~4 MB each at the `cpu` size); with
+--trials AGENT[,AGENT] those agents' finished trials as trial folders a suite can name in
+`transfer.checkpoints` (train/<agent>/<engine>/<variant>/seed<k>/: agent.pt, done.json,
+trial.json, curve.csv). Trials are those under the run's train/ and those its suite loaded
+through transfer.checkpoints. Replay buffers and TensorBoard logs stay in the run folder.
 Usage: python scripts/collect_run.py RUN_DIR results/NAME [--checkpoints hacman_pp]
+           [--trials hacman_pp,pdqn]
 """
 
 from __future__ import annotations
@@ -34,8 +38,10 @@ def main() -> None:
     ap.add_argument(
         "--checkpoints", default="", help="agents whose agent.pt to copy, comma-separated"
     )
+    ap.add_argument("--trials", default="", help="agents whose trial folders to copy")
     args = ap.parse_args()
     keep = {a for a in args.checkpoints.split(",") if a}
+    keep_trials = {a for a in args.trials.split(",") if a}
     args.dest.mkdir(parents=True, exist_ok=True)
     for f in FILES:
         if (args.run / f).exists():
@@ -45,9 +51,14 @@ def main() -> None:
     learning_curves(args.run, args.dest)
     # train/<agent>/<train backend>/<variant>/seed<k>/ (and train/<agent>/seed<k>/ of earlier
     # versions); the agent is the first part
-    for trial in sorted((args.run / "train").glob("**/seed*")):
-        agent = trial.relative_to(args.run / "train").parts[0]
+    for key, trial in trial_folders(args.run):
+        agent = key.split("/")[0]
         name = f"{agent}_{trial.name}"
+        if agent in keep_trials and (trial / "done.json").exists():
+            to = args.dest / "train" / key
+            to.mkdir(parents=True, exist_ok=True)
+            for f in ("agent.pt", "done.json", "trial.json", "curve.csv"):
+                shutil.copy(trial / f, to / f)
         (args.dest / "curves").mkdir(exist_ok=True)
         if (trial / "curve.csv").exists():
             shutil.copy(trial / "curve.csv", args.dest / "curves" / f"{name}.csv")
@@ -67,6 +78,23 @@ def main() -> None:
         n = {len(v) for v in by.values()}
         cells = ", ".join(f"{r:.2f}" for r in rates) + f" ({'/'.join(map(str, n))} episodes each)"
         print(f"| {pol} | {be} | {cells} | {np.mean(rates):.3f} |")
+
+
+def trial_folders(run: Path) -> list[tuple[str, Path]]:
+    """(key 'agent/engine/variant/seed<k>', folder) of the run's trials: under train/ (and
+    train/<agent>/seed<k>/ of earlier versions), then those its suite named in
+    transfer.checkpoints."""
+    import yaml
+
+    out = [
+        ("/".join(t.relative_to(run / "train").parts), t)
+        for t in sorted((run / "train").glob("**/seed*"))
+        if t.is_dir()
+    ]
+    path = run / "suite.yaml"
+    suite = (yaml.safe_load(path.read_text()) if path.exists() else None) or {}
+    named = (suite.get("transfer") or {}).get("checkpoints") or {}
+    return out + [(k, Path(v)) for k, v in sorted(named.items())]
 
 
 if __name__ == "__main__":

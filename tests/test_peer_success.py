@@ -1,12 +1,12 @@
-"""Our tasks' success flags checked against the origin suites' own success code (issue 12).
+"""Our tasks' success flags checked against the origin suites' own success code.
 
 Each of our tasks is set up in final states -- the scripted solution's on MuJoCo, and probes
 built from it that cross each threshold -- and the same state is written into the peer's env:
 ManiSkill3's StackCube-v1, PickCube-v1 and PegInsertionSide-v1 (their `evaluate()`) and
 robosuite's Lift, PickPlace and Door (their `_check_success()`). Where the two flags differ, the
-difference must be one listed in `DIFFERENCES` (which README's table of differences shows);
-everywhere else they must agree. Each listed success difference is shown by at least one probe,
-so a list that grows stale fails here.
+difference must be one listed in `DIFFERENCES` (which the table of differences in
+docs/reference.md shows); everywhere else they must agree. Each listed success difference is
+shown by at least one probe, so a list that grows stale fails here.
 
 How a state is carried over: object poses and velocities are copied (ManiSkill's table top is at
 z = 0 like ours, robosuite's at its table's height); the peer robots stay where their reset left
@@ -34,7 +34,7 @@ from sgmp_bench.env import SgmpEnv
 from sgmp_bench.spec import yaw_quat
 from sgmp_bench.tasks.base import Pose, object_pose
 
-README = Path(__file__).resolve().parents[1] / "README.md"
+REFERENCE = Path(__file__).resolve().parents[1] / "docs" / "reference.md"
 SMALL = dict(camera_size=64, n_object_points=64, n_background_points=128)
 
 # (our task, peer, aspect) -> (ours, theirs). `probed`: a success-rule difference that a probe
@@ -540,12 +540,12 @@ def test_door_success_against_robosuite_door(robosuite_env):
     _check("Door-v0", "robosuite Door", probes)
 
 
-def test_readme_lists_every_difference():
-    text = README.read_text()
+def test_the_reference_lists_every_difference():
+    text = REFERENCE.read_text()
     for (task, peer, aspect), (ours, theirs, _) in DIFFERENCES.items():
         row = re.compile(
             rf"^\|\s*`{re.escape(task)}`\s*\|\s*{re.escape(peer)}\s*\|\s*{re.escape(aspect)}\s*\|"
             rf"\s*{re.escape(ours)}\s*\|\s*{re.escape(theirs)}\s*\|\s*$",
             re.M,
         )
-        assert row.search(text), f"README's table of differences lacks {task} / {peer} / {aspect}"
+        assert row.search(text), f"docs/reference.md's table lacks {task} / {peer} / {aspect}"

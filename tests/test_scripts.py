@@ -102,3 +102,36 @@ def test_imitation_check_finds_no_difference_between_the_oracle_and_itself():
     for key, values in out.items():
         if key != "primitive_match":
             assert max(values) < 1e-6, key
+
+
+def test_collect_run_copies_trials_a_suite_can_score(tmp_path, monkeypatch):
+    """--trials copies finished trials (trained in the run, or loaded through its suite's
+    transfer.checkpoints) as folders another suite can name in transfer.checkpoints."""
+    import collect_run
+
+    run, other = tmp_path / "run", tmp_path / "elsewhere" / "seed1"
+    mine = run / "train" / "hacman_pp" / "mujoco" / "suite" / "seed0"
+    for folder in (mine, other):
+        folder.mkdir(parents=True)
+        for f in ("agent.pt", "done.json", "trial.json"):
+            (folder / f).write_text(f"{folder.name} {f}")
+        (folder / "curve.csv").write_text(
+            "step,episodes,success_rate,ci_lo,ci_hi,mean_return,wall_s\n0,0,0.5,0.3,0.7,-1,1\n"
+        )
+    (run / "train" / "hacman_pp" / "mujoco" / "suite" / "seed2").mkdir()  # unfinished: skipped
+    suite = {"name": "x", "transfer": {"checkpoints": {"hacman_pp/mujoco/suite/seed1": str(other)}}}
+    (run / "suite.yaml").write_text(yaml.safe_dump(suite))
+    dest = tmp_path / "results"
+    monkeypatch.setattr(sys, "argv", ["collect_run", str(run), str(dest), "--trials", "hacman_pp"])
+    collect_run.main()
+    for k in (0, 1):
+        got = dest / "train" / "hacman_pp" / "mujoco" / "suite" / f"seed{k}"
+        assert (got / "agent.pt").read_text() == f"seed{k} agent.pt"
+        assert {p.name for p in got.iterdir()} == {
+            "agent.pt",
+            "done.json",
+            "trial.json",
+            "curve.csv",
+        }
+    assert not (dest / "train" / "hacman_pp" / "mujoco" / "suite" / "seed2").exists()
+    assert (dest / "curves" / "hacman_pp_seed1.png").exists()

@@ -1,44 +1,67 @@
 name: doublebin
-description: DoubleBin (cube, se2 goals) on MuJoCo; short HACMan++ and P-DQN training,
-  oracle, random
+description: DoubleBin (cube, se2) on MuJoCo, PyBullet and SAPIEN; committed HACMan++
+  and HACMan-logit agents, oracle, random
 task: DoubleBin-v0
 task_options:
   object: cube5
   goal_mode: se2
-  episode_length: 10
 tasks: []
 observation:
   camera_size: 128
-  n_object_points: 100
-  n_background_points: 300
+  n_object_points: 64
+  n_background_points: 192
   goal_flow: ground_truth
-  hand: hidden
+  hand: points
 backends:
 - mujoco
+- pybullet
+- sapien
 policies:
 - hacman_pp
-- pdqn
+- hacman_logit
 - scripted
 - random
 episodes: 30
 seed: 0
 train:
   backend: mujoco
-  steps: 1500
-  random_steps: 300
-  updates_per_step: 1.0
+  steps: 2000
+  random_steps: 0
+  updates_per_step: 0.5
   buffer_size: 100000
-  eval_every: 500
-  eval_episodes: 10
-  checkpoint_every: 500
+  eval_every: 1000
+  eval_episodes: 20
+  checkpoint_every: 1000
   seeds:
   - 0
   device: auto
   torch_threads: 1
   workers: 2
-  eval_seed: 1000000
+  eval_seed: 0
   truncation: bootstrap
-agent_options: {}
+  demos:
+    episodes: 1000
+    ratio: 0.5
+    seed: 0
+    pretrain: 6000
+agent_options:
+  hacman_pp:
+    lr: 0.0003
+    batch_size: 32
+    pos_feature: true
+    hand_feature: true
+    goal_features: true
+    bc_weight: 10.0
+    margin_weight: 1.0
+    choice_weight: 1.0
+  hacman_logit:
+    lr: 0.0003
+    batch_size: 32
+    pos_feature: true
+    hand_feature: true
+    goal_features: true
+    bc_weight: 10.0
+    margin_weight: 1.0
 randomize:
   object_friction: []
   table_friction: []
@@ -76,5 +99,7 @@ transfer:
       evaluate: false
   episode_lengths: []
   object_splits: []
-  checkpoints: {}
+  checkpoints:
+    hacman_pp/mujoco/suite/seed0: results/learning-doublebin-demos/train/hacman_pp/mujoco/suite/seed0
+    hacman_logit/mujoco/suite/seed0: results/learning-doublebin-demos/baselines/train/hacman_logit/mujoco/suite/seed0
   eval_workers: 1
