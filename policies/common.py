@@ -381,7 +381,7 @@ class TD3Agent:
         device: str | torch.device = "cpu",
     ):
         self.hp = hyper or Hyper()
-        if self.hp.choice_weight and type(self).choice_loss is TD3Agent.choice_loss:
+        if self.hp.choice_weight and not self.has_choice_loss():
             raise ValueError(
                 f"{self.name} has no choice loss: choice_weight is a HACMan++ option; "
                 "remove it from this agent's options"
@@ -464,6 +464,11 @@ class TD3Agent:
         choices of Q + demo_margin, minus Q of the demonstrated action, floored at 0 (both
         critics of the twin)."""
         raise NotImplementedError
+
+    @classmethod
+    def has_choice_loss(cls) -> bool:
+        """Whether this agent implements `choice_loss` (so accepts `choice_weight`)."""
+        return cls.choice_loss is not TD3Agent.choice_loss
 
     def choice_loss(self, b: Batch, n_demo: int) -> torch.Tensor:
         """Cross-entropy of the agent's policy over its discrete choices toward the demonstrated

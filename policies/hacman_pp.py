@@ -122,6 +122,7 @@ class HacmanPP(TD3Agent):
         # what this update's TD loss and actor objective computed, for the demonstration terms
         self._taken: tuple | None = None
         self._acted: tuple | None = None
+        self._demo_map: tuple | None = None  # margin_loss's map, for choice_loss
 
     # ---- the grounded critic map -------------------------------------------------------------
     def grounded_q(
@@ -263,13 +264,14 @@ class HacmanPP(TD3Agent):
         near = ~far_from(ob.pos, i, self.hp.demo_radius)
         nowhere = torch.as_tensor(NOWHERE, device=k.device)[None]
         same = same_k[:, None, :] & (near[..., None] | nowhere[:, None, :])
-        others = pair_mask(ob) & ~same
+        admissible = pair_mask(ob)
+        others = admissible & ~same
         loss = fc.new_zeros(())
         for twin in (0, 1):
             q = self._grounded_map(fc, params, ob, twin)
             loss = loss + margin_gap(q, others, q_demo[twin], self.hp.demo_margin)
             if twin == 0:  # the map the agent acts on: choice_loss reads it
-                self._demo_map = (b.obs, q, same)
+                self._demo_map = (b.obs, q, same, admissible)
         return loss
 
     def choice_loss(self, b, n_demo: int):
@@ -277,12 +279,10 @@ class HacmanPP(TD3Agent):
         admissible pairs, primitive-first) puts on the demonstrated choice: the demonstrated
         primitive within demo_radius of the demonstrated point, on critic 0's map at the
         actor's parameters (as `margin_loss` builds it)."""
-        cached, self._demo_map = getattr(self, "_demo_map", None), None
+        cached, self._demo_map = self._demo_map, None
         if cached is None or cached[0] is not b.obs:
             raise RuntimeError("choice_loss reads the map of margin_loss on the same batch")
-        _, q, same = cached
-        ob = take_rows(b.obs, slice(0, n_demo))
-        mask = pair_mask(ob)
+        _, q, same, mask = cached
         logits = (q.float() / self.hp.temperature + count_prior(mask)).flatten(1)
         ninf = torch.full_like(logits, -torch.inf)
         allowed = mask.flatten(1)

@@ -94,11 +94,16 @@ class InvalidAction(ValueError):
     """A malformed action (wrong type, shape or range): the caller's fault, not the engine's."""
 
 
+def _is_int(value) -> bool:
+    """A Python or numpy integer, not a bool."""
+    return isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_))
+
+
 def _index(value, name: str, n: int) -> int:
     """An action's primitive or point id: an integer (Python or numpy, not bool) in [0, n)."""
     if isinstance(value, np.ndarray) and value.shape == ():
         value = value[()]
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
+    if not _is_int(value):
         raise InvalidAction(
             f"{name} must be an integer in [0, {n}), got {value!r} ({type(value).__name__})"
         )
@@ -108,7 +113,7 @@ def _index(value, name: str, n: int) -> int:
 
 
 def _positive_int(value, name: str) -> int:
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
+    if not _is_int(value):
         raise TypeError(f"{name} must be an integer, got {value!r}")
     if value < 1:
         raise ValueError(f"{name} must be >= 1, got {value}")
@@ -150,7 +155,6 @@ class SgmpEnv(gym.Env):
         if not np.isfinite(invalid_penalty) or invalid_penalty < 0:
             raise ValueError(f"invalid_penalty must be finite and >= 0, got {invalid_penalty!r}")
         self.task = registry.make_task(task, task_options or {})
-        self.task_name = task
         self._horizon_option = (task_options or {}).get("episode_length")
         self.cameras = default_rig(camera_size, camera_size)
         # render() films through a camera of its own, built into the scene only when asked for

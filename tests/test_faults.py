@@ -646,9 +646,9 @@ def test_cuda_on_a_machine_without_one_exits_2_before_training(tmp_path, capsys,
     assert not (tmp_path / "run").exists()
 
 
-def test_a_policy_that_raises_ends_the_run_with_exit_2_keeping_its_episodes(
-    tmp_path, capsys, monkeypatch
-):
+def _scripted_faulty_at(monkeypatch, seed: int, fault):
+    """Patch the scripted policy so that in the episode of `seed` each action is `fault(action)`
+    (which may raise instead); returns the real `act`, to restore it."""
     from policies.scripted import ScriptedPolicy
 
     real_reset, real_act = ScriptedPolicy.reset, ScriptedPolicy.act
@@ -657,13 +657,22 @@ def test_a_policy_that_raises_ends_the_run_with_exit_2_keeping_its_episodes(
         self.seed_now = seed
         real_reset(self, seed)
 
-    def act(self, obs, env=None):  # the episode of seed 2 raises at its first action
-        if self.seed_now == 2:
-            raise ValueError("a bug in the policy")
-        return real_act(self, obs, env)
+    def act(self, obs, env=None):
+        action = real_act(self, obs, env)
+        return fault(action) if self.seed_now == seed else action
 
     monkeypatch.setattr(ScriptedPolicy, "reset", reset)
     monkeypatch.setattr(ScriptedPolicy, "act", act)
+    return real_act
+
+
+def test_a_policy_that_raises_ends_the_run_with_exit_2_keeping_its_episodes(
+    tmp_path, capsys, monkeypatch
+):
+    def bug(action):  # the episode of seed 2 raises at its first action
+        raise ValueError("a bug in the policy")
+
+    real_act = _scripted_faulty_at(monkeypatch, 2, bug)
     out = tmp_path / "run"
     assert _cli("run", str(_suite(tmp_path)), "--out", str(out)) == 2
     err = capsys.readouterr().err
@@ -671,6 +680,8 @@ def test_a_policy_that_raises_ends_the_run_with_exit_2_keeping_its_episodes(
     assert "the episodes finished so far are kept" in err and "Traceback" not in err
     (log,) = (out / "eval").glob("*.jsonl")
     assert [json.loads(line)["seed"] for line in log.read_text().splitlines()] == [0, 1]
+    from policies.scripted import ScriptedPolicy
+
     monkeypatch.setattr(ScriptedPolicy, "act", real_act)
     assert _cli("run", "--resume", str(out)) == 0  # fixed: only the rest is run
     assert [r["seed"] for r in _records(out)] == list(range(6))
@@ -682,22 +693,7 @@ def test_a_malformed_action_is_the_policy_s_fault_exit_2_keeping_episodes(
     """A policy that returns a point id out of range or NaN parameters: not an engine fault
     (which would fail that episode and let the run exit 0 with a lower score) but the policy's,
     named with task, engine and seed; the episodes before it are kept."""
-    from policies.scripted import ScriptedPolicy
-
-    real_reset, real_act = ScriptedPolicy.reset, ScriptedPolicy.act
-
-    def reset(self, seed=None):
-        self.seed_now = seed
-        real_reset(self, seed)
-
-    def act(self, obs, env=None):
-        a = real_act(self, obs, env)
-        if self.seed_now == 3:
-            a = {**a, "point": 1_000_000}
-        return a
-
-    monkeypatch.setattr(ScriptedPolicy, "reset", reset)
-    monkeypatch.setattr(ScriptedPolicy, "act", act)
+    _scripted_faulty_at(monkeypatch, 3, lambda action: {**action, "point": 1_000_000})
     out = tmp_path / "run"
     assert _cli("run", str(_suite(tmp_path)), "--out", str(out)) == 2
     err = capsys.readouterr().err

@@ -73,7 +73,8 @@ def run_episode(env, policy, seed: int) -> dict[str, Any]:
             obs, reward, terminated, truncated, info = env.step(action)
         except InvalidAction as exc:  # the policy's fault: it would fail every episode
             base = getattr(env, "unwrapped", env)
-            where = f"{getattr(base, 'task_name', '?')}/{getattr(base, 'backend_name', '?')}"
+            task = getattr(getattr(base, "task", None), "id", "?")
+            where = f"{task}/{getattr(base, 'backend_name', '?')}"
             raise RunError(
                 f"policy {getattr(policy, 'name', policy)!r} gave a malformed action on {where} "
                 f"(episode seed {seed}, step {steps}): {exc}"

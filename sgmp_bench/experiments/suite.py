@@ -479,10 +479,8 @@ def _check_names(suite: Suite, source: str, lines: dict[str, int]) -> None:
             )
         _build(Hyper, opts, path, source, lines)
         if opts.get("choice_weight"):
-            from policies.common import TD3Agent
-
             cls = registry.resolve("policy", agent)
-            if getattr(cls, "choice_loss", None) is TD3Agent.choice_loss:
+            if not cls.has_choice_loss():
                 raise SuiteError(
                     f"{_where(source, lines, path + '.choice_weight')}: {agent} has no choice "
                     "loss (choice_weight is a HACMan++ option); remove it"

@@ -455,8 +455,8 @@ def load_trained(
         raise RunError(f"{path} is missing: {run_dir} is not a finished training run") from None
     except Exception as exc:  # torch raises UnpicklingError, RuntimeError, EOFError, ...
         raise _damaged(path, exc, run_dir) from None
-    if not isinstance(state, dict) or not {"actor", "critic", "hyper"} <= set(state):
-        raise _damaged(path, ValueError("not an agent's state (actor, critic, hyper)"), run_dir)
+    if not isinstance(state, dict) or not {"actor", "critic"} <= set(state):
+        raise _damaged(path, ValueError("not an agent's state (actor, critic)"), run_dir)
     agent = make_agent(agent_name, n_points, state.get("hyper", hyper), seed, device)
     try:
         agent.load_state_dict(state)
