@@ -3,7 +3,8 @@
 Commands: `run` (a suite: train its agents, evaluate its policies on its backends), `transfer`
 (train on each training backend, score on every backend), `report` (HTML + Markdown of a run
 folder), `validate` (check a suite and print it resolved), `parity` (the cross-backend parity
-report) and `list` (the registered backends, tasks and policies). Bad input exits 2 with a message.
+report), `evaluate` (score a trained agent) and `list` (the registered backends, tasks and
+policies; `list agents`: the committed trained agents). Bad input exits 2 with a message.
 """
 
 from __future__ import annotations
@@ -146,8 +147,72 @@ def _cmd_parity(args) -> int:
 
 
 def _cmd_list(args) -> int:
+    if args.what == "agents":
+        from sgmp_bench.trained import AGENTS_DIR, list_agents
+
+        found = list_agents()
+        if not found:
+            print(f"no trained agents in {AGENTS_DIR}")
+        for folder, c in found:
+            scores = ", ".join(
+                f"{be} {s['success_rate']:.2f}"
+                for be, s in c.get("heldout", {}).get("scores", {}).items()
+            )
+            print(
+                f"{_shown(folder)}: {c['agent']} on {c['task']} "
+                f"{json.dumps(c.get('task_options', {}))}, trained on {c['train_backend']} "
+                f"(seed {c['seed']}, {c['steps']} steps)"
+                + (f"; held-out {scores}" if scores else "")
+            )
+        return 0
     for kind, plural in (("backend", "backends"), ("task", "tasks"), ("policy", "policies")):
         print(f"{plural}: {', '.join(registry.names(kind))}")
+    return 0
+
+
+def _shown(path: Path) -> str:
+    try:
+        return str(path.resolve().relative_to(Path.cwd().resolve()))
+    except ValueError:
+        return str(path)
+
+
+def _cmd_evaluate(args) -> int:
+    from sgmp_bench.trained import evaluate, heldout_seeds, load
+
+    agent = load(args.checkpoint)
+    backends = args.backend or [agent.card["train_backend"]]
+    for b in backends:
+        registry.resolve("backend", b)  # a missing engine is named before anything runs
+    options = {"object": args.split} if args.split else {}
+    if args.episodes is not None and args.episodes < 1:
+        raise RunError(f"--episodes must be >= 1, got {args.episodes}")
+    if args.randomize:
+        agent.randomization()  # refused here, before any episode, when there is none
+    seeds = heldout_seeds(agent.card, args.episodes, args.first)
+    print(
+        f"{agent!r}: {len(seeds)} held-out episodes (evaluation seeds "
+        f"{seeds[0]}-{seeds[-1]}) per engine",
+        file=sys.stderr,
+    )
+    rows = []
+    for b in backends:
+        env = agent.make_env(b, options, randomize=args.randomize)
+        try:
+            r = evaluate(agent, env, seeds=seeds)
+        finally:
+            env.close()
+        rows.append((b, r))
+        lo, hi = r["success_ci95"]
+        print(
+            f"{b:9s} success {r['success_rate']:.2f} [{lo:.2f}, {hi:.2f}]  "
+            f"mean return {r['mean_return']:7.2f}  sim errors {r['sim_errors']}",
+            flush=True,
+        )
+    if args.json:
+        out = {b: {k: v for k, v in r.items() if k != "records"} for b, r in rows}
+        Path(args.json).write_text(json.dumps(out, indent=1) + "\n")
+        print(f"wrote {args.json}", file=sys.stderr)
     return 0
 
 
@@ -218,7 +283,32 @@ def build_parser() -> argparse.ArgumentParser:
     )
     par.set_defaults(func=_cmd_parity)
     lst = sub.add_parser("list", help="list the registered backends, tasks and policies")
+    lst.add_argument(
+        "what",
+        nargs="?",
+        choices=["registry", "agents"],
+        default="registry",
+        help="`agents`: the committed trained agents (results/agents/)",
+    )
     lst.set_defaults(func=_cmd_list)
+    ev = sub.add_parser("evaluate", help="score a trained agent on held-out episodes")
+    ev.add_argument("checkpoint", help="a trained agent's folder (see `list agents`)")
+    ev.add_argument(
+        "--backend",
+        action="append",
+        choices=registry.names("backend"),
+        help="an engine to score on (repeatable; default: the one it was trained on)",
+    )
+    ev.add_argument("--episodes", type=int, help="episodes per engine (default: the card's)")
+    ev.add_argument("--split", help="an object split or object (task option `object`)")
+    ev.add_argument(
+        "--randomize", action="store_true", help="apply the agent's training randomisation"
+    )
+    ev.add_argument(
+        "--first", type=int, help="the first held-out evaluation index (default: the card's)"
+    )
+    ev.add_argument("--json", help="also write the scores to this JSON file")
+    ev.set_defaults(func=_cmd_evaluate)
     return p
 
 

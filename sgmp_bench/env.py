@@ -176,6 +176,14 @@ class SgmpEnv(gym.Env):
         if hand not in ("points", "hidden"):
             raise ValueError(f"hand must be 'points' or 'hidden', got {hand!r}")
         self.hand = hand
+        # what a trained agent must share with this env (sgmp_bench.trained.check_fits)
+        self.config = {
+            "camera_size": camera_size,
+            "n_object_points": n_object_points,
+            "n_background_points": n_background_points,
+            "goal_flow": goal_flow,
+            "hand": hand,
+        }
         self.last_registration: dict[str, float] | None = None
         self.randomizer = Randomizer(randomize) if randomize and randomize.enabled else None
         self.episode_randomization: dict[str, Any] | None = None  # this episode's draw

@@ -37,5 +37,5 @@ train:
   demos: {episodes: 1000, ratio: 0.5, pretrain: 6000}
 transfer:
   checkpoints:
-    hacman_pp/mujoco/suite/seed0: results/learning-doublebin-demos/train/hacman_pp/mujoco/suite/seed0
-    hacman_logit/mujoco/suite/seed0: results/learning-doublebin-demos/baselines/train/hacman_logit/mujoco/suite/seed0
+    hacman_pp/mujoco/suite/seed0: results/agents/doublebin-hacman_pp-seed0
+    hacman_logit/mujoco/suite/seed0: results/agents/doublebin-hacman_logit-seed0

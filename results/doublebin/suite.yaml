@@ -100,6 +100,6 @@ transfer:
   episode_lengths: []
   object_splits: []
   checkpoints:
-    hacman_pp/mujoco/suite/seed0: results/learning-doublebin-demos/train/hacman_pp/mujoco/suite/seed0
-    hacman_logit/mujoco/suite/seed0: results/learning-doublebin-demos/baselines/train/hacman_logit/mujoco/suite/seed0
+    hacman_pp/mujoco/suite/seed0: results/agents/doublebin-hacman_pp-seed0
+    hacman_logit/mujoco/suite/seed0: results/agents/doublebin-hacman_logit-seed0
   eval_workers: 1

@@ -89,7 +89,7 @@ transfer:
   episode_lengths: []
   object_splits: []
   checkpoints:
-    hacman_pp/mujoco/suite/seed0: results/learning-doublebin-demos/train/hacman_pp/mujoco/suite/seed0
-    hacman_pp/mujoco/suite/seed1: results/learning-doublebin-demos/train/hacman_pp/mujoco/suite/seed1
-    hacman_pp/mujoco/suite/seed2: results/learning-doublebin-demos/train/hacman_pp/mujoco/suite/seed2
+    hacman_pp/mujoco/suite/seed0: results/agents/doublebin-hacman_pp-seed0
+    hacman_pp/mujoco/suite/seed1: results/agents/doublebin-hacman_pp-seed1
+    hacman_pp/mujoco/suite/seed2: results/agents/doublebin-hacman_pp-seed2
   eval_workers: 1

@@ -261,8 +261,11 @@ def train_trial(
             *stage_of,
             f"train {t.agent} seed {t.seed} on {t.train_backend} ({ts.train.steps} steps)",
         )
+    from sgmp_bench.trained import card_from_trial, write_card
+
     torch.set_num_threads(ts.train.torch_threads)
     entry = ts.entries[0]
+    config = trial_config(ts, t.agent, t.seed)
     train_agent(
         t.agent,
         lambda: _env(ts, t.train_backend, entry, ts.randomize),
@@ -273,9 +276,11 @@ def train_trial(
         device=_device(ts.train.device),
         resume=True,
         progress=progress,
-        config=trial_config(ts, t.agent, t.seed),
+        config=config,
         demo_cache=None if out is None else demo_folder(out, ts, t),
     )
+    card = card_from_trial(config, read_json(folder / "done.json", "done record")["step"])
+    write_card(folder, {**card, "trained_by": suite.name})
 
 
 def demo_folder(out: Path, suite: Suite, t: Trial) -> Path | None:
