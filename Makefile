@@ -18,6 +18,8 @@ $(STAMP): pyproject.toml scripts/install_system_deps.sh
 	# torch first, pinned, so nothing later pulls a CUDA build
 	$(PYTHON) -m pip install -q torch==2.13.0
 	$(PYTHON) -m pip install -q -e '.[dev]'
+	# gymnasium.make("sgmp/...") without `import sgmp_bench` (gymnasium 1.x has no plugins)
+	$(PYTHON) -m sgmp_bench.gym_hook
 	touch $(STAMP)
 
 venv: $(STAMP)

@@ -25,7 +25,9 @@ Malformed actions (primitive or point index out of range, params of the wrong sh
 finite) raise ValueError naming the problem. Well-formed but inadmissible actions -- a primitive
 not valid in the current grasped state, or an object primitive on a background point (or the
 reverse) -- are a documented no-op: nothing moves, the step counts, and the reward is lowered by
-`invalid_penalty`; info["invalid"] says why. A simulation that blows up ends the episode
+`invalid_penalty`; info["invalid"] says why. info["action_mask"] ((K, N) bool, after every reset
+and step) holds the admissible pairs, and `sample_admissible()` draws a random action among
+them. A simulation that blows up ends the episode
 (terminated, info["sim_error"] set) instead of crashing the run; so does an object left more
 than 5 mm inside the table, a bin or a fixture (`sgmp_bench.penetration`).
 """
@@ -321,6 +323,7 @@ class SgmpEnv(gym.Env):
             "success": out.success,
             "object": self.episode.object_key,
             "category": self.object.category,
+            "action_mask": self.action_mask(),
         }
         if self.last_registration is not None:
             info["registration"] = self.last_registration
@@ -356,6 +359,43 @@ class SgmpEnv(gym.Env):
         if not np.all(np.isfinite(p)):
             raise InvalidAction(f"params must be finite, got {p}")
         return k, i, p
+
+    def action_mask(self) -> np.ndarray:
+        """(K, N) bool: the admissible (primitive, point) pairs of the current observation (a
+        primitive valid in the grasped state, on a point its grounding allows); what
+        `info["action_mask"]` holds after every reset and step. All False once the episode
+        ended in a simulation error."""
+        if self._cloud is None:
+            raise RuntimeError("action_mask() before reset(): call reset() first")
+        on_object = np.asarray(self._cloud.is_object, bool)
+        valid = valid_primitives(self.grasped)
+        mask = np.zeros((K, self.n_points), bool)
+        for k, prim in enumerate(PRIMITIVES):
+            if not valid[k]:
+                continue
+            if prim.grounding == "object":
+                mask[k] = on_object if self._cloud.n_object_observed else False
+            elif prim.grounding == "background":
+                mask[k] = ~on_object
+            else:
+                mask[k] = True
+        return mask
+
+    def sample_admissible(self, rng: np.random.Generator | None = None) -> dict[str, Any]:
+        """A random action that the env will execute: a primitive drawn uniformly among those
+        with an admissible point, then one of its admissible points, parameters uniform in
+        [-1, 1] (action_space.sample() is inadmissible most of the time: an object primitive
+        on a background point, or one invalid in the grasped state). `rng` defaults to the
+        env's np_random."""
+        rng = self.np_random if rng is None else rng
+        mask = self.action_mask()
+        prims = np.flatnonzero(mask.any(axis=1))
+        if len(prims) == 0:
+            raise RuntimeError("no admissible action: the episode has ended")
+        k = int(rng.choice(prims))
+        i = int(rng.choice(np.flatnonzero(mask[k])))
+        params = rng.uniform(-1.0, 1.0, PARAM_DIM).astype(np.float32)
+        return {"primitive": k, "point": i, "params": params}
 
     def _inadmissible(self, k: int, i: int) -> str | None:
         prim = PRIMITIVES[k]
@@ -405,6 +445,7 @@ class SgmpEnv(gym.Env):
                 elapsed_steps=self._steps,
                 distance=float("nan"),
                 grasped=self.grasped,
+                action_mask=np.zeros((K, self.n_points), bool),
             )
             obs = self._last_obs_or_zeros()
             return obs, -1.0, True, False, info
@@ -424,6 +465,7 @@ class SgmpEnv(gym.Env):
             distance=out.distance,
             grasped=self.grasped,
             object_visible=self._cloud.n_object_observed > 0,
+            action_mask=self.action_mask(),
         )
         return obs, float(reward), bool(success), bool(truncated), info
 

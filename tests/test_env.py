@@ -312,3 +312,75 @@ def test_depth_render_and_render_mode_checks():
         env.close()
     with pytest.raises(ValueError, match="render_mode must be one of"):
         SgmpEnv("LiftCube-v0", backend="mujoco", render_mode="human", **SMALL)
+
+
+def test_action_mask_is_exactly_the_admissible_pairs(env):
+    """info["action_mask"] marks a pair iff the env would execute it (not a penalised no-op),
+    checked for every primitive and point in a not-grasped and a grasped state; and actions
+    drawn by sample_admissible are always executed, where action_space.sample() mostly is not."""
+    _, info = env.reset(seed=3)
+    seen_grasped = False
+    rng = np.random.default_rng(0)
+    for _ in range(4):
+        mask = info["action_mask"]
+        assert mask.shape == (len(PRIMITIVE_NAMES), env.n_points) and mask.dtype == bool
+        assert np.array_equal(mask, env.action_mask())
+        for k in range(len(PRIMITIVE_NAMES)):
+            for i in range(env.n_points):
+                assert mask[k, i] == (env._inadmissible(k, i) is None), (k, i)
+        seen_grasped |= env.grasped
+        action = env.sample_admissible(rng)
+        assert mask[action["primitive"], action["point"]]
+        _, _, term, trunc, info = env.step(action)
+        assert info["invalid"] is None
+        if term or trunc:
+            break
+    if not seen_grasped:  # the grasped state's mask: after a grasp that holds, only the rest
+        env.reset(seed=3)
+        env.grasped = True
+        m = env.action_mask()
+        assert not m[PRIMITIVE_NAMES.index("grasp")].any() and m.any()
+    env.reset(seed=4)
+    drawn = [env.action_space.sample() for _ in range(200)]
+    admissible = np.mean([env.action_mask()[a["primitive"], a["point"]] for a in drawn])
+    assert admissible < 0.5  # why the sampler exists
+
+
+def test_gymnasium_make_works_in_a_fresh_interpreter_without_the_import(tmp_path):
+    """The setup's .pth hook (sgmp_bench.gym_hook): gymnasium alone finds sgmp/<Task>-v0, and
+    an interpreter that never imports gymnasium imports neither it nor sgmp_bench."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys\n"
+        "assert 'gymnasium' not in sys.modules and 'sgmp_bench' not in sys.modules\n"
+        "import gymnasium\n"
+        "env = gymnasium.make('sgmp/LiftCube-v0', backend='mujoco', camera_size=48,\n"
+        "                     n_object_points=16, n_background_points=32)\n"
+        "obs, info = env.reset(seed=0)\n"
+        "print(obs['points'].shape, env.spec.max_episode_steps)\n"
+    )
+    env = {k: v for k, v in __import__("os").environ.items() if k != "SGMP_BENCH_PLUGINS"}
+    res = subprocess.run(
+        [sys.executable, "-c", code],
+        cwd=tmp_path,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert res.returncode == 0, res.stderr[-2000:]
+    assert res.stdout.split("\n")[0] == "(48, 3) 3"
+    res = subprocess.run(
+        [
+            sys.executable,
+            "-c",
+            "import sys; print('gymnasium' in sys.modules, 'sgmp_bench' in sys.modules)",
+        ],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert res.stdout.strip() == "False False"
