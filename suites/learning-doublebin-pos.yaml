@@ -3,7 +3,7 @@
 # pos_in_feature, off in their configurations). Without it the points of a flat bin floor get
 # nearly the same features wherever they are (tests/test_agents.py), so a critic map cannot
 # tell where on the floor a move_to would put the object. The same budget and recipe as
-# learning-doublebin. Its full run (session 9) was lost before it was collected; HACMan++ alone,
+# learning-doublebin. Its full run was lost before it was collected; HACMan++ alone,
 # seeds 0 and 1: results/learning-doublebin/probe-pos (0.02, as without positions).
 name: learning-doublebin-pos
 description: suites/learning-doublebin.yaml with each point's position as a backbone input feature (pos_feature) for all four agents

@@ -1,4 +1,4 @@
-# Issue 11's DoubleBin learning result: HACMan++ and the three baselines, 3 seeds each, trained
+# The paper's pure-RL DoubleBin protocol at a CPU budget: HACMan++ and the three baselines, 3 seeds each, trained
 # on MuJoCo DoubleBin-v0 (5 cm cube, se2 goals, 10 primitives per episode) and scored there on
 # 50 held-out episodes per seed. Two trials at a time, one torch thread each. The recipe of
 # suites/learning-lift.yaml (the `cpu` net, 64 + 192 points, batch 32, lr 3e-4, 1000 random

@@ -1,4 +1,4 @@
-# Issue 11's LiftCube learning result: HACMan++ and the three baselines, 3 seeds each, trained on
+# The LiftCube learning result: HACMan++ and the three baselines, 3 seeds each, trained on
 # MuJoCo LiftCube-v0 and scored there on 50 held-out episodes per seed. Two trials at a time, one
 # torch thread each. Options: the `cpu` net with 64 + 192 points [paper: 400 + 1000, `paper`
 # net], batch 32 [64], lr 3e-4 [1e-4], 1000 random steps [10k], 14000 steps per trial at half an

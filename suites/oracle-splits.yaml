@@ -1,4 +1,4 @@
-# Issue 12's oracle check: the DoubleBin scripted solution on the three object splits (se2
+# The oracle check: the DoubleBin scripted solution on the three object splits (se2
 # goals), 50 episodes per split and engine (results/oracle-splits). The tasks suite runs the
 # same rows at 20 episodes, too few to tell 0.85 from 0.9.
 name: oracle-splits

@@ -1,8 +1,8 @@
-# Issue 16, part 2 (does randomisation shrink the gap, and do the engines rank the agents
+# Transfer, part 2 (does randomisation shrink the gap, and do the engines rank the agents
 # alike): HACMan++ and the best LiftCube baseline of learning-lift (HACMan-logit), plain and
 # randomised, trained on MuJoCo (2 seeds), scored on all three engines. The recipe is
 # learning-lift's and transfer-lift's (the pipeline's fingerprints would accept their trials
-# through transfer.checkpoints), but those ran on the physics before session 7's changes, so all
+# through transfer.checkpoints), but those ran on the physics before the controller and contact changes, so all
 # eight trials train anew: 125 min on the 2-core VM (four pairs of 22-37 min, then ~2 min of
 # scoring), 2026-12-16, results/transfer-lift-baseline.
 # Run with `sgmp-bench transfer suites/transfer-lift-baseline.yaml`.

@@ -1,4 +1,4 @@
-# Issue 16, part 1 (the 3 x 3 matrix): HACMan++ trained with domain randomisation on each of
+# Transfer, part 1 (the 3 x 3 matrix): HACMan++ trained with domain randomisation on each of
 # MuJoCo, PyBullet and SAPIEN (2 seeds), each scored on all three engines, with the scripted
 # oracle and random policy as references. LiftCube-v0 with learning-lift's recipe (the `cpu`
 # net, 64 + 192 points, batch 32, lr 3e-4, 1000 random steps, 14000 steps at half an update per

@@ -76,11 +76,11 @@ def filled_buffer(agent, env, n: int = 96, seed: int = 0, capacity: int = 256):
 
 
 # ---- scheduling under pytest-xdist -----------------------------------------------------------
-# Measured seconds per file (`pytest --durations=0` under `make test`, development VM, session 8);
+# Measured seconds per file (`pytest --durations=0` under `make test`, development VM);
 # the per-test `cost` marks it replaced, summed, were off by up to 20x per file and left one
 # worker idle for 17 s.
 FILE_COST = {
-    "test_agents.py": 88,  # session 11: + the propagation-equivalence and fused-twin tests
+    "test_agents.py": 88,  # with the propagation-equivalence and fused-twin tests
     "test_train.py": 31,
     "test_tasks.py": 26,
     "test_faults.py": 26,
@@ -92,7 +92,7 @@ FILE_COST = {
     "test_rebuild.py": 13,
     "test_parity.py": 9,
     "test_peer_success.py": 8,
-    "test_oracle.py": 8,  # session 9, with a training run on the other core: 10.8 s
+    "test_oracle.py": 8,  # with a training run on the other core: 10.8 s
     "test_env.py": 6,
     "test_object_physics.py": 6,
 }

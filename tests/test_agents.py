@@ -361,7 +361,7 @@ def test_actor_map_parameters_differ_between_points(net):
     """After 1000 updates on a fixed buffer of random actions (half of them from grasped
     states, so every head is trained) the actor's move_to parameters vary across the object
     points of one observation (std > 0.03) and fewer than half of them are saturated: the
-    per-point features are not one vector broadcast to every point (issue 11, section 2)."""
+    per-point features are not one vector broadcast to every point."""
     torch.manual_seed(0)
     env = ToyPointEnv(32, 64)
     agent = make_agent("hacman_pp", env.n_points, {"batch_size": 16, "net": net}, seed=0)

@@ -1,4 +1,4 @@
-"""Faults a run must survive or refuse (issue 13): kills during training and evaluation, a full
+"""Faults a run must survive or refuse: kills during training and evaluation, a full
 disk, damaged files, foreign and locked run folders, hostile names in reports, bad input.
 
 Each test provokes the fault for real (a SIGKILL from outside, a write that fails with ENOSPC, a
@@ -725,3 +725,58 @@ def test_a_run_folder_of_the_old_layout_is_not_silently_retrained(tmp_path, caps
     err = capsys.readouterr().err
     assert "written by an earlier version (train/hacman_pp/seed0)" in err
     assert "train/<agent>/mujoco/suite/seed<k>/" in err
+
+
+# ---- worker processes ------------------------------------------------------------------------
+def _kill_self(x: int) -> int:
+    if x == 1:
+        os.kill(os.getpid(), signal.SIGKILL)
+    return x
+
+
+def _sleep_and_report(path: str, seconds: float) -> None:
+    Path(path).write_text(str(os.getpid()))
+    time.sleep(seconds)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except (FileNotFoundError, ProcessLookupError):
+        return False
+    return state not in ("Z", "X")  # a zombie has died, whoever reaps it
+
+
+def test_a_killed_worker_is_a_named_error_not_a_traceback():
+    from sgmp_bench.experiments.executor import run_jobs
+
+    with pytest.raises(RunError, match="a worker process died.*--resume"):
+        run_jobs(_kill_self, [(0,), (1,), (2,)], "local", workers=2)
+
+
+def test_workers_die_with_a_sigkilled_run(tmp_path):
+    """SIGKILL of the process that runs the pool (no handler runs): its workers go too, within
+    seconds, instead of training on beside a later --resume and outside the lock."""
+    files = [tmp_path / "a", tmp_path / "b"]
+    script = textwrap.dedent(
+        f"""
+        import sys
+        sys.path.insert(0, {str(ROOT)!r})
+        from sgmp_bench.experiments.executor import run_jobs
+        from tests.test_faults import _sleep_and_report
+        run_jobs(_sleep_and_report, [({str(files[0])!r}, 300), ({str(files[1])!r}, 300)],
+                 "local", workers=2)
+        """
+    )
+    proc = subprocess.Popen([sys.executable, "-c", script], cwd=ROOT)
+    deadline = time.time() + 120
+    while time.time() < deadline and not all(f.exists() and f.read_text() for f in files):
+        time.sleep(0.1)
+    pids = [int(f.read_text()) for f in files]
+    assert all(_alive(p) for p in pids)
+    proc.kill()
+    proc.wait()
+    deadline = time.time() + 15
+    while time.time() < deadline and any(_alive(p) for p in pids):
+        time.sleep(0.1)
+    assert not any(_alive(p) for p in pids), "a worker outlived its SIGKILLed run"

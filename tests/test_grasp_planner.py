@@ -1,4 +1,4 @@
-"""The oracles' grasp planner on every object of the set (issue 12: the DoubleBin oracle took
+"""The oracles' grasp planner on every object of the set (the DoubleBin oracle once took
 `np.ones(3)` as the size of any object without boxes and closed across a 16 cm bottle).
 
 `model_grasp` plans on the object's convex parts: the open fingers must descend beside the

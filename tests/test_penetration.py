@@ -1,5 +1,5 @@
 """An object left inside the static world is a simulation fault with its reason, never a silent
-invalid episode (issue 12: PyBullet let meshes sink 31-47 mm into the table unnoticed); and the
+invalid episode (PyBullet once let meshes sink 31-47 mm into the table unnoticed); and the
 hand's approaches do not press objects into it in the first place."""
 
 import numpy as np

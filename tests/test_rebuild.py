@@ -1,4 +1,4 @@
-"""History-independent engines (issue 12): an episode's record depends only on its seed and
+"""History-independent engines: an episode's record depends only on its seed and
 configuration, not on what the process simulated before. The env builds a fresh backend for
 every new scene (SAPIEN's in-place rebuild changed 8 of 10 such episodes when two policies ran
 in the other order), so the same seeds in two orders, with the scene changing between episodes,

@@ -1,4 +1,4 @@
-"""Rendering parity on every object (issue 12): each object of the set (all splits: box unions,
+"""Rendering parity on every object: each object of the set (all splits: box unions,
 single hulls, CoACD hulls) and each task's objects, seen by cameras drawn at random (pose, field
 of view, image size), covers the same pixels on MuJoCo, PyBullet and SAPIEN (within 2% + 2 px
 per camera), and its fused clouds agree (Chamfer p95 < 3 mm). The suites' fixed cameras hid

@@ -1,4 +1,4 @@
-"""Servo-tracking parity (issue 12): one control law on every engine.
+"""Servo-tracking parity: one control law on every engine.
 
 The same moves (drawn at random, seeded) on MuJoCo, PyBullet and SAPIEN: the hand's path,
 sampled at every servo-target update, agrees across engines, and every move ends on its target

@@ -29,6 +29,7 @@ def run_jobs(
     if workers > 1 and len(jobs) > 1:
         import multiprocessing as mp
         from concurrent.futures import ProcessPoolExecutor
+        from concurrent.futures.process import BrokenProcessPool
 
         ctx = mp.get_context("spawn")
         stop = ctx.Event()  # set on an interruption: queued jobs then do not start
@@ -50,7 +51,16 @@ def run_jobs(
                         os.kill(proc.pid, signal.SIGTERM)
                 _wait_all(futures)
                 raise
-            return _collect([f.result for f in futures])
+            try:
+                return _collect([f.result for f in futures])
+            except BrokenProcessPool as exc:
+                from sgmp_bench.experiments.rundir import RunError
+
+                raise RunError(
+                    f"a worker process died ({exc}): killed by a signal or by the "
+                    "out-of-memory killer; what was finished and checkpointed is kept: "
+                    "continue with --resume (fewer `workers` if memory ran out)"
+                ) from None
     return [fn(*job) for job in jobs]
 
 
@@ -63,10 +73,40 @@ def _interrupt(signum, frame) -> None:
 
 def _init_worker(stop) -> None:
     """A worker stops on SIGTERM as on Ctrl-C (a training trial checkpoints first: it installs
-    its own handler while it runs) and does not start a job once the run is interrupted."""
+    its own handler while it runs), does not start a job once the run is interrupted, and dies
+    with the process that started it (a SIGKILLed run leaves no worker behind, beside a later
+    --resume and outside the run folder's lock)."""
     global _STOP
     _STOP = stop
     signal.signal(signal.SIGTERM, _interrupt)
+    _die_with_parent(os.getppid())
+
+
+def _die_with_parent(parent: int) -> None:
+    """Linux: the kernel sends SIGKILL when the parent dies (prctl PR_SET_PDEATHSIG); elsewhere
+    a daemon thread polls the parent's pid once a second."""
+    import sys
+
+    if sys.platform.startswith("linux"):
+        try:
+            import ctypes
+
+            libc = ctypes.CDLL(None, use_errno=True)
+            if libc.prctl(1, signal.SIGKILL, 0, 0, 0) == 0:  # 1: PR_SET_PDEATHSIG
+                if os.getppid() != parent:  # the parent died before the call
+                    os._exit(1)
+                return
+        except (OSError, AttributeError):
+            pass
+    import threading
+    import time
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(1.0)
+        os._exit(1)
+
+    threading.Thread(target=watch, daemon=True, name="die-with-parent").start()
 
 
 def _call(fn: Callable[..., Any], *job: Any) -> Any:

@@ -1,9 +1,9 @@
 """Training-step timings at batch 64 (one update = TD3 critic step, plus the delayed actor step
 at each agent's interval, on a batch of random-action transitions).
 
-`cpu` size: the four agents on 64 + 192 points (the learning suites' observation); issue 11's
-targets on one core are HACMan++ <= 50 ms, P-DQN and RAPS <= 35 ms. `small` size: the same on
-the cheaper network. `paper` size: HACMan++ on
+`cpu` size: the four agents on 64 + 192 points (the learning suites' observation); the targets
+on one core are HACMan++ <= 50 ms, P-DQN and RAPS <= 35 ms. `small` size: the same on the
+cheaper network. `paper` size: HACMan++ on
 400 + 1000 points. Run on one core with `make bench` (writes results/bench/latest.json). Each
 `cpu` and `small` case also records its matmul GFLOP per update (`extra_info`), which does not
 depend on how busy the machine is."""
