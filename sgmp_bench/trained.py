@@ -117,14 +117,11 @@ class TrainedAgent:
 
     def save(self, folder: str | Path) -> Path:
         """agent.pt and card.json into `folder` (created); returns it."""
-        import torch
-
-        from sgmp_bench.experiments.rundir import guarded_write
+        from sgmp_bench.experiments.rundir import save_tensors
 
         folder = Path(folder)
         folder.mkdir(parents=True, exist_ok=True)
-        state = self.agent.state_dict()
-        guarded_write(folder / "agent.pt", lambda tmp: torch.save(state, tmp))
+        save_tensors(self.agent.state_dict(), folder / "agent.pt")
         write_card(folder, self.card)
         return folder
 

@@ -67,6 +67,15 @@ def _episodes(run: Path) -> list[dict]:
     return [json.loads(line) for line in open(run / "train_episodes.jsonl")]
 
 
+def _tensorboard(run: Path) -> dict[str, list[tuple[int, float]]]:
+    """Every scalar TensorBoard shows for the run (purged events hidden, as it hides them)."""
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    acc = EventAccumulator(str(run / "tb"), size_guidance={"scalars": 0})
+    acc.Reload()
+    return {t: [(e.step, e.value) for e in acc.Scalars(t)] for t in acc.Tags()["scalars"]}
+
+
 def _assert_same_run(a: Path, b: Path) -> None:
     wa, wb = _weights(a), _weights(b)
     assert wa.keys() == wb.keys()
@@ -74,6 +83,10 @@ def _assert_same_run(a: Path, b: Path) -> None:
         assert torch.equal(wa[k], wb[k]), k
     assert _curve(a) == _curve(b)
     assert _episodes(a) == _episodes(b)
+    ta, tb = _tensorboard(a), _tensorboard(b)
+    assert ta.keys() == tb.keys()
+    for tag in ta:  # no point lost at a checkpoint's step, none twice after a kill
+        assert ta[tag] == tb[tag], tag
 
 
 @pytest.fixture(scope="module")
@@ -780,3 +793,50 @@ def test_workers_die_with_a_sigkilled_run(tmp_path):
     while time.time() < deadline and any(_alive(p) for p in pids):
         time.sleep(0.1)
     assert not any(_alive(p) for p in pids), "a worker outlived its SIGKILLed run"
+
+
+# ---- a full disk while saving tensors or writing the report ----------------------------------
+def test_a_full_disk_inside_torch_save_is_named_and_keeps_the_old_file(tmp_path, monkeypatch):
+    """torch.save writes into /dev/full (the kernel's ENOSPC, not a simulated one): a RunError
+    saying the disk is full, the previous agent.pt whole, no temporary left."""
+    import builtins
+
+    from sgmp_bench.experiments import rundir
+
+    path = tmp_path / "agent.pt"
+    rundir.save_tensors({"w": torch.ones(3)}, path)
+    real_open = builtins.open
+
+    def full_open(file, mode="r", *a, **k):
+        return (
+            real_open("/dev/full", mode, *a, **k) if "w" in mode else real_open(file, mode, *a, **k)
+        )
+
+    monkeypatch.setattr(rundir, "open", full_open, raising=False)
+    with pytest.raises(RunError, match=r"agent\.pt: the disk is full"):
+        rundir.save_tensors({"w": torch.zeros(100_000)}, path)
+    monkeypatch.undo()
+    assert torch.equal(torch.load(path, weights_only=True)["w"], torch.ones(3))
+    assert [p.name for p in tmp_path.iterdir()] == ["agent.pt"]
+
+
+def test_a_full_disk_during_report_keeps_the_previous_report(tmp_path, monkeypatch):
+    from sgmp_bench.experiments.report import write_report
+
+    run = _hostile_run(tmp_path)
+    page = write_report(run, gifs=False)
+    before = {p.name: p.read_bytes() for p in page.parent.iterdir()}
+    assert "report.html" in before and any(n.endswith(".png") for n in before)
+    real_write_text = Path.write_text
+
+    def half_then_full(self, text, *a, **k):  # half the page reaches the disk, then ENOSPC
+        real_write_text(self, text[: len(text) // 2], *a, **k)
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(Path, "write_text", half_then_full)
+    with pytest.raises(RunError, match="disk is full"):
+        write_report(run, gifs=False)
+    monkeypatch.undo()
+    after = {p.name: p.read_bytes() for p in page.parent.iterdir()}
+    assert after["report.html"] == before["report.html"]
+    assert not [n for n in after if n.endswith(".tmp")]

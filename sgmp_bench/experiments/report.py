@@ -24,6 +24,7 @@ from urllib.parse import quote
 import numpy as np
 
 from sgmp_bench import registry
+from sgmp_bench.experiments.rundir import guarded_write, write_text_atomic
 from sgmp_bench.experiments.stats import bootstrap_ci, iqm, stratified_bootstrap_ci, wilson_interval
 
 
@@ -34,6 +35,11 @@ def _plt():
     import matplotlib.pyplot as plt
 
     return plt
+
+
+def _savefig(fig, dst: Path, **kw: Any) -> None:
+    """A figure as PNG, written atomically: a full disk leaves the previous file whole."""
+    guarded_write(dst, lambda tmp: fig.savefig(tmp, format="png", dpi=110, **kw))
 
 
 def _records(run: Path) -> list[dict[str, Any]]:
@@ -107,7 +113,7 @@ def learning_curves(run: Path, out: Path) -> Path | None:
     axes[0].legend(fontsize=7)
     fig.tight_layout()
     dst = out / "learning_curves.png"
-    fig.savefig(dst, dpi=110)
+    _savefig(fig, dst)
     plt.close(fig)
     return dst
 
@@ -124,7 +130,7 @@ def trial_curve(curve_csv: Path, dst: Path, title: str) -> Path:
     ax.set(xlabel="environment steps", ylabel="success rate", ylim=(-0.02, 1.02), title=title)
     ax.grid(alpha=0.3)
     fig.tight_layout()
-    fig.savefig(dst, dpi=110)
+    _savefig(fig, dst)
     plt.close(fig)
     return dst
 
@@ -163,7 +169,7 @@ def transfer_heatmaps(t: dict[str, Any], out: Path) -> Path | None:
         ax.set_xlabel("evaluated on", fontsize=8)
     fig.colorbar(im, ax=axes[0].tolist(), shrink=0.8, label="success rate")
     dst = out / "transfer_heatmaps.png"
-    fig.savefig(dst, dpi=110, bbox_inches="tight")
+    _savefig(fig, dst, bbox_inches="tight")
     plt.close(fig)
     return dst
 
@@ -191,7 +197,7 @@ def success_vs_length(t: dict[str, Any], out: Path) -> Path | None:
     axes[0][-1].legend(fontsize=6)
     fig.tight_layout()
     dst = out / "success_vs_length.png"
-    fig.savefig(dst, dpi=110)
+    _savefig(fig, dst)
     plt.close(fig)
     return dst
 
@@ -228,7 +234,7 @@ def per_group_bars(records: list[dict[str, Any]], key: str, out: Path) -> Path |
     ax.grid(axis="y", alpha=0.3)
     fig.tight_layout()
     dst = out / f"success_per_{key}.png"
-    fig.savefig(dst, dpi=110)
+    _savefig(fig, dst)
     plt.close(fig)
     return dst
 
@@ -307,7 +313,7 @@ def critic_maps(run: Path, out: Path, step: int = 0) -> list[Path]:
         fig.suptitle(f"{label} seed {seed}, step {step} (top view; star = argmax)", fontsize=9)
         fig.tight_layout()
         dst = out / f"critic_map_{label.replace('/', '_')}.png"
-        fig.savefig(dst, dpi=110)
+        _savefig(fig, dst)
         plt.close(fig)
         paths.append(dst)
     return paths
@@ -359,7 +365,12 @@ def rollout_gifs(run: Path, out: Path, every: int = 6, max_frames: int = 80) -> 
             env.close()
         dst = out / f"rollout_{label.replace('/', '_')}.gif"
         imgs = [Image.fromarray(f) for f in frames]
-        imgs[0].save(dst, save_all=True, append_images=imgs[1:], duration=100, loop=0)
+        guarded_write(
+            dst,
+            lambda tmp, imgs=imgs: imgs[0].save(
+                tmp, format="GIF", save_all=True, append_images=imgs[1:], duration=100, loop=0
+            ),
+        )
         outcome = "success" if info.get("success") else "failure"
         gifs[dst] = f"{label} on {backend}, episode seed {suite.seed}: {outcome}, return {ret:.2f}"
     return gifs
@@ -600,6 +611,6 @@ def write_report(run: Path, critic_step: int = 0, gifs: bool = True) -> Path:
         f"{_h(suite.name)}</title><style>{style}</style></head><body>"
         f"<h1>sgmp_bench report: {_h(suite.name)}</h1>{body}</body></html>"
     )
-    (out / "report.html").write_text(page)
-    (out / "report.md").write_text(md)
+    write_text_atomic(out / "report.html", page)
+    write_text_atomic(out / "report.md", md)
     return out / "report.html"

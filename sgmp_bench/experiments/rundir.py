@@ -96,6 +96,19 @@ def guarded_write(path: Path, write: Callable[[Path], None], doing: str = "write
         raise
 
 
+def save_tensors(obj: Any, path: Path) -> None:
+    """torch.save of tensors and plain containers, atomically. Through a Python file object: a
+    full disk is then the OSError (ENOSPC) that guarded_write names, where torch's own file
+    writer raises a RuntimeError that says nothing of the disk."""
+    import torch
+
+    def write(tmp: Path) -> None:
+        with open(tmp, "wb") as f:
+            torch.save(obj, f)
+
+    guarded_write(path, write)
+
+
 def write_text_atomic(path: Path, text: str) -> None:
     guarded_write(path, lambda tmp: tmp.write_text(text))
 

@@ -36,6 +36,7 @@ from sgmp_bench.experiments.rundir import (
     fingerprint,
     guarded_write,
     read_jsonl,
+    save_tensors,
     write_json_atomic,
 )
 from sgmp_bench.experiments.stats import wilson_interval
@@ -114,9 +115,7 @@ def evaluate_agent(
 
 
 def _save_atomic(obj: Any, path: Path) -> None:
-    import torch
-
-    guarded_write(path, lambda tmp: torch.save(obj, tmp))
+    save_tensors(obj, path)
 
 
 def _damaged(path: Path, exc: BaseException, run_dir: Path) -> RunError:
@@ -278,7 +277,13 @@ def train_agent(
     # what was written after the checkpoint is cut: it is done again from there
     read_jsonl(run_dir / "train_episodes.jsonl", keep=lambda r: r.get("episode", 0) < episodes)
     curve = _read_curve(curve_path, upto=step) if state is not None else []
-    writer = SummaryWriter(str(run_dir / "tb"), purge_step=step if step else None)
+    # on a resume, TensorBoard hides what the interrupted attempt logged after the checkpoint:
+    # every step-`step` point was logged before the checkpoint was written, so events from
+    # step + 1 on are redone (from 0 when no checkpoint was reached)
+    purge = None
+    if resume and (run_dir / "tb").exists():
+        purge = step + 1 if state is not None else 0
+    writer = SummaryWriter(str(run_dir / "tb"), purge_step=purge)
     if not step:  # the resolved configuration, once per run
         config = {
             "agent": agent_name,

@@ -1,4 +1,5 @@
-# HACMan++ on LiftCube with the `cpu` net on this session's physics, seeds 0 and 1, else
+# HACMan++ on LiftCube with the `cpu` net on the physics of 2026-12-21 (after the fidelity
+# changes), seeds 0 and 1, else
 # learning-lift.yaml: the baseline for small-net-half.yaml (NOTES.md, "A cheaper network")
 name: probe-lift-cpu
 description: HACMan++ on LiftCube with the cpu net, seeds 0 and 1 (todays physics)
