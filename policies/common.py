@@ -448,6 +448,14 @@ class TD3Agent:
     def random_action(self, obs: dict[str, np.ndarray]) -> tuple[dict, np.ndarray]:
         raise NotImplementedError
 
+    def act_batch(
+        self, obs: list[dict[str, np.ndarray]], explore: bool, arrays: list | None = None
+    ) -> list[tuple[dict, np.ndarray]]:
+        """`act` on several observations (one per training env), in order; agents whose act
+        is one network pass override it with a single batched pass."""
+        arrays = arrays or [None] * len(obs)
+        return [self.act(o, explore, a) for o, a in zip(obs, arrays, strict=True)]
+
     # ---- learning from demonstrations (train.demos) ------------------------------------------
     def encode_action(self, obs: dict[str, np.ndarray], action: dict) -> np.ndarray:
         """The continuous action this agent would have stored for the env action `action` (a

@@ -37,11 +37,13 @@ from policies.common import (
     masked_mse,
     masked_softmax_expectation,
     n_object_points,
+    obs_arrays,
     pair_mask,
     pair_mask_np,
     sample_masked,
     single,
     take_rows,
+    to_obs_batch,
     uniform_pair,
     yaw_indices,
 )
@@ -213,23 +215,39 @@ class HacmanPP(TD3Agent):
         return q[0], a[0], ob
 
     def act(self, obs, explore: bool, arrays=None):
-        q, a, ob = self.critic_map(obs, arrays)
-        mask = pair_mask(ob)
-        flat = sample_masked(
-            q,
-            mask[0],
-            self.hp.temperature,
-            self.hp.epsilon,
-            self.rng,
-            greedy=not explore,
-            prior=count_prior(mask)[0],
+        return self.act_batch([obs], explore, [arrays])[0]
+
+    def act_batch(self, obs, explore: bool, arrays=None):
+        """One critic-map pass over all observations, then each one's choice, in order."""
+        arrays = [
+            obs_arrays(o, self.cfg) if a is None else a
+            for o, a in zip(obs, arrays or [None] * len(obs), strict=True)
+        ]
+        ob = to_obs_batch(
+            {key: np.stack([a[key] for a in arrays]) for key in arrays[0]}, self.device
         )
-        i, k = divmod(flat, K)
-        params = a[i, k].cpu().numpy()
-        if explore:
-            params = self.explore_noise(params, PARAM_MASK[k])
-        params = params.astype(np.float32)
-        return {"primitive": k, "point": i, "params": params}, params
+        with torch.no_grad():
+            q, a = self.grounded_q(self.actor, self.critic, ob, False)
+        mask = pair_mask(ob)
+        prior = count_prior(mask)
+        out = []
+        for r in range(len(obs)):
+            flat = sample_masked(
+                q[r],
+                mask[r],
+                self.hp.temperature,
+                self.hp.epsilon,
+                self.rng,
+                greedy=not explore,
+                prior=prior[r],
+            )
+            i, k = divmod(flat, K)
+            params = a[r, i, k].cpu().numpy()
+            if explore:
+                params = self.explore_noise(params, PARAM_MASK[k])
+            params = params.astype(np.float32)
+            out.append(({"primitive": k, "point": i, "params": params}, params))
+        return out
 
     # ---- demonstrations ----------------------------------------------------------------------
     def encode_action(self, obs, action):

@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import functools
 import json
 import time
 from pathlib import Path
@@ -163,6 +164,8 @@ def trial_config(suite: Suite, pname: str, seed: int) -> dict[str, Any]:
     train = dataclasses.asdict(suite.train)
     for key in ("workers", "seeds"):  # how many run at once; which others run (its own: seed)
         train.pop(key)
+    if train["envs"] == 1:  # the fingerprints of trials from before the option stay as they were
+        train.pop("envs")
     return json.loads(
         json.dumps(
             {
@@ -268,7 +271,7 @@ def train_trial(
     config = trial_config(ts, t.agent, t.seed)
     train_agent(
         t.agent,
-        lambda: _env(ts, t.train_backend, entry, ts.randomize),
+        functools.partial(_env, ts, t.train_backend, entry, ts.randomize),  # for env workers
         ts.train,
         folder,
         dict(ts.agent_options.get(t.agent, {})),

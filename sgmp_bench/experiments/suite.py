@@ -79,6 +79,9 @@ class TrainOptions:
     device: Literal["auto", "cpu", "cuda"] = "auto"
     torch_threads: int = 1
     workers: int = 1  # trials (agent x seed) trained in parallel processes
+    # environments one trial collects from, in lockstep (each in a worker process when > 1);
+    # updates_per_step counts environment steps
+    envs: int = 1
     # the learning curve's episodes: validation seeds eval_seed, eval_seed + 1, ... (a block of
     # their own, disjoint from training and the final evaluation: sgmp_bench.seeds)
     eval_seed: int = 0
@@ -154,6 +157,7 @@ _BOUNDS: dict[str, tuple[float | None, float | None]] = {
     "checkpoint_every": (1, None),
     "torch_threads": (1, 1024),
     "workers": (1, 1024),
+    "envs": (1, 1024),
     "eval_workers": (1, 1024),
     "batch_size": (1, 1_000_000),
     "seed": (0, 2**32 - 1),  # numpy seeds are non-negative

@@ -201,6 +201,11 @@ def check_trial(run_dir: Path, config: dict[str, Any] | None) -> None:
     write_json_atomic(path, {"fingerprint": fp, "config": config})
 
 
+def _plain(obj: Any) -> Any:
+    """JSON's containers and scalars only: what a weights_only load reads back."""
+    return json.loads(json.dumps(obj))
+
+
 def _read_curve(path: Path, upto: int) -> list[dict]:
     if not path.exists():
         return []
@@ -234,6 +239,7 @@ def train_agent(
     progress: bool | str = True,
     config: dict[str, Any] | None = None,
     demo_cache: Path | None = None,
+    env_processes: bool = True,
 ):
     """Train one agent with one seed on the env `make_env` builds; returns the trained agent.
     `cfg` is a suite's `train:` block (its backend, seeds, device, threads and workers are the
@@ -241,7 +247,8 @@ def train_agent(
     mode of sgmp_bench.experiments.progress ("lines" in parallel workers). `config`: the trial's
     resolved configuration; a run folder trained with another one is refused (RunError).
     `demo_cache`: a folder where the oracle's demonstration episodes are played once and shared
-    with other trials (None: played for this one)."""
+    with other trials (None: played for this one). `cfg.envs` > 1 collects from that many envs,
+    each in a worker process (`env_processes`; False: all in this process, the same results)."""
     import torch
     from torch.utils.tensorboard import SummaryWriter
 
@@ -249,13 +256,16 @@ def train_agent(
 
     run_dir.mkdir(parents=True, exist_ok=True)
     check_trial(run_dir, config)
-    env = make_env()
-    task_defaults = env.task.agent_defaults() if env.task is not None else {}  # toy env: none
-    agent = make_agent(agent_name, env.n_points, hyper or {}, seed, device, task_defaults)
+    from sgmp_bench.experiments.envpool import EnvPool
+
+    n_envs = cfg.envs
+    pool = EnvPool(make_env, n_envs, processes=env_processes)
+    agent = make_agent(agent_name, pool.n_points, hyper or {}, seed, device, pool.agent_defaults)
     buffer = ReplayBuffer(min(cfg.buffer_size, max(cfg.steps, 1)), agent.cont_dim)
     rng = np.random.default_rng(seed)
     step, episodes, wall0, pending_updates = 0, 0, 0.0, 0.0
     usage: Counter[str] = Counter()
+    running: list[dict | None] = [None] * n_envs  # the episodes in progress at a checkpoint
     curve_path = run_dir / "curve.csv"
     state = load_checkpoint(run_dir, buffer) if resume else None
     if state is not None:
@@ -263,6 +273,7 @@ def train_agent(
         step, episodes, wall0 = state["step"], state["episodes"], state["wall_s"]
         pending_updates = state.get("pending_updates", 0.0)
         usage.update(state.get("usage", {}))
+        running = state.get("running", [None] * n_envs)
         rng.bit_generator.state = state["rng"]
         torch.set_rng_state(state["torch_rng"])
     elif resume:
@@ -329,6 +340,9 @@ def train_agent(
     def checkpoint() -> None:
         nonlocal saved_at
         state = {
+            # each env's episode in progress (none with one env: its checkpoints fall on
+            # episode ends), replayed from its seed and actions on resume
+            "running": [None if e is None else _plain(e) for e in eps],
             "agent": agent.state_dict(),
             "step": step,
             "episodes": episodes,
@@ -357,9 +371,31 @@ def train_agent(
     saved_at = step
     mode = {True: "auto", False: "off"}.get(progress, progress)
     bar = progress_bar(cfg.steps, f"train {agent_name} s{seed}", mode, initial=step)
-    obs = None
+    obs: list[dict | None] = [None] * n_envs  # each env's observation (None: to reset)
+    obs_a: list[dict | None] = [None] * n_envs
+    eps: list[dict | None] = [None] * n_envs  # each env's episode record and its actions
     ep_log = open(run_dir / "train_episodes.jsonl", "a")  # one line per training episode
+
+    def replay(i: int, e: dict) -> None:
+        """Env i back where a checkpoint left it: its episode reset from its seed and stepped
+        through the actions taken since (an engine's state cannot be saved; an episode depends
+        only on its seed and its actions)."""
+        o, _ = pool.reset(i, e["seed"])
+        for a in e["actions"]:
+            act = {"primitive": a[0], "point": a[1], "params": np.asarray(a[2], np.float32)}
+            o, _, terminated, truncated, _ = pool.step({i: act})[i]
+            if terminated or truncated:
+                raise RunError(
+                    f"{run_dir}: env {i}'s episode (seed {e['seed']}) ended while it was "
+                    "replayed from the checkpoint: the engine is not deterministic here; "
+                    "delete the trial to train it again"
+                )
+        obs[i], obs_a[i], eps[i] = o, obs_arrays(o, agent.cfg), e
+
     try:
+        for i, e in enumerate(running):
+            if e is not None:
+                replay(i, e)
         if demos is not None and state is None and demo_opts.pretrain:
             # updates on the demonstrations alone, before the first step (no checkpoint falls
             # inside: an interrupted pretraining starts again, from the same random state)
@@ -380,45 +416,76 @@ def train_agent(
             pre.close()
             evaluate_row()
         while step < cfg.steps:
-            if obs is None:
-                ep_seed = episode_seed("training", episodes, stream=seed)
-                obs, reset_info = env.reset(seed=ep_seed)
-                obs_a = obs_arrays(obs, agent.cfg)
-                ep = {"episode": episodes, "seed": ep_seed, "start_step": step, "return": 0.0}
-                if "randomization" in reset_info:
-                    ep["randomization"] = reset_info["randomization"]
-            if step < cfg.random_steps:
-                action, cont = agent.random_action(obs)
-            else:
-                action, cont = agent.act(obs, explore=True, arrays=obs_a)
-            next_obs, reward, terminated, truncated, info = env.step(action)
-            next_a = obs_arrays(next_obs, agent.cfg)
-            done = terminated or (truncated and cfg.truncation == "terminal")
-            buffer.add(obs_a, action["primitive"], action["point"], cont, reward, done, next_a)
-            usage[PRIMITIVE_NAMES[action["primitive"]]] += 1
-            step += 1
-            bar.update(1)
-            obs, obs_a = next_obs, next_a
-            ep["return"] += float(reward)
-            if terminated or truncated:
-                ep.update(steps=step - ep["start_step"], success=bool(info["success"]))
-                ep_log.write(json.dumps(ep) + "\n")
-                ep_log.flush()
-                writer.add_scalar("train/episode_return", ep["return"], step)
-                writer.add_scalar("train/episode_success", float(ep["success"]), step)
-                obs = None
-                episodes += 1
-            if step >= cfg.random_steps and buffer.size >= agent.hp.batch_size:
-                pending_updates += cfg.updates_per_step
-                while pending_updates >= 1.0:
-                    pending_updates -= 1.0
-                    log_losses(agent.update(sample()))
-            if step % cfg.eval_every == 0 or step == cfg.steps:
-                evaluate_row()
-            # checkpoints fall on episode ends: a resumed run then starts the episode an
-            # uninterrupted one would (an engine's state mid-episode cannot be saved)
-            checkpoint_due = checkpoint_due or step % cfg.checkpoint_every == 0
-            if obs is None and (checkpoint_due or stop["signal"] is not None):
+            # one round: every env (the first ones, at the very end) takes one step; all act
+            # on their observations first, then step together (in parallel in workers)
+            active = range(min(n_envs, cfg.steps - step))
+            for i in active:
+                if obs[i] is None:
+                    started = episodes + sum(e is not None for e in eps)
+                    ep_seed = episode_seed("training", started, stream=seed)
+                    obs[i], reset_info = pool.reset(i, ep_seed)
+                    obs_a[i] = obs_arrays(obs[i], agent.cfg)
+                    eps[i] = {"episode": started, "seed": ep_seed, "start_step": step}
+                    eps[i]["return"] = 0.0
+                    if "randomization" in reset_info:
+                        eps[i]["randomization"] = reset_info["randomization"]
+                    eps[i]["actions"] = []
+            acts: dict[int, tuple[dict, np.ndarray]] = {}
+            learned = []
+            for j, i in enumerate(active):
+                if step + j < cfg.random_steps:
+                    acts[i] = agent.random_action(obs[i])
+                else:
+                    learned.append(i)
+            if learned:
+                batch = agent.act_batch(
+                    [obs[i] for i in learned], explore=True, arrays=[obs_a[i] for i in learned]
+                )
+                acts.update(zip(learned, batch, strict=True))
+            results = pool.step({i: acts[i][0] for i in active})
+            for i in active:
+                action, cont = acts[i]
+                next_obs, reward, terminated, truncated, info = results[i]
+                next_a = obs_arrays(next_obs, agent.cfg)
+                done = terminated or (truncated and cfg.truncation == "terminal")
+                buffer.add(
+                    obs_a[i], action["primitive"], action["point"], cont, reward, done, next_a
+                )
+                usage[PRIMITIVE_NAMES[action["primitive"]]] += 1
+                step += 1
+                bar.update(1)
+                obs[i], obs_a[i] = next_obs, next_a
+                e = eps[i]
+                e["return"] += float(reward)
+                e["actions"].append(
+                    [
+                        int(action["primitive"]),
+                        int(action["point"]),
+                        np.asarray(action["params"], np.float32).tolist(),
+                    ]
+                )
+                if terminated or truncated:
+                    rec = {k: v for k, v in e.items() if k != "actions"}
+                    rec.update(steps=len(e["actions"]), success=bool(info["success"]))
+                    ep_log.write(json.dumps(rec) + "\n")
+                    ep_log.flush()
+                    writer.add_scalar("train/episode_return", rec["return"], step)
+                    writer.add_scalar("train/episode_success", float(rec["success"]), step)
+                    obs[i], eps[i] = None, None
+                    episodes += 1
+                if step >= cfg.random_steps and buffer.size >= agent.hp.batch_size:
+                    pending_updates += cfg.updates_per_step
+                    while pending_updates >= 1.0:
+                        pending_updates -= 1.0
+                        log_losses(agent.update(sample()))
+                if step % cfg.eval_every == 0 or step == cfg.steps:
+                    evaluate_row()
+                checkpoint_due = checkpoint_due or step % cfg.checkpoint_every == 0
+            # with one env, checkpoints fall on episode ends: a resumed run starts the episode
+            # an uninterrupted one would; with several, at the end of a round, the episodes in
+            # progress replayed on resume
+            at_rest = n_envs > 1 or obs[0] is None
+            if at_rest and (checkpoint_due or stop["signal"] is not None):
                 checkpoint()
                 checkpoint_due = False
                 if stop["signal"] is not None:
@@ -435,7 +502,7 @@ def train_agent(
         writer.close()
         for s, h in previous.items():
             signal.signal(s, h)
-        env.close()
+        pool.close()
         if eval_env is not None:
             eval_env.close()
     return agent
