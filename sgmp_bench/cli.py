@@ -49,6 +49,17 @@ def _resolve(args, command: str):
                 f"--resume {out}: no suite.yaml there; give a run folder of `{command}`"
             )
         suite = load_suite(out / "suite.yaml", args.set)
+        if args.suite is not None:  # both given: they must describe the same run
+            from sgmp_bench.experiments.rundir import describe_difference, without_execution_keys
+
+            given = without_execution_keys(load_suite(args.suite, args.set).to_dict())
+            stored = without_execution_keys(suite.to_dict())
+            if given != stored:
+                raise SuiteError(
+                    f"{args.suite} is not the suite of the run in {out} "
+                    f"({describe_difference(stored, given)}); resume with --resume {out} alone, "
+                    "or run the suite into another --out"
+                )
     elif args.suite is None:
         raise SuiteError("give a suite file, or --resume RUN_DIR")
     else:
@@ -216,6 +227,17 @@ def _cmd_evaluate(args) -> int:
     return 0
 
 
+def _count(text: str) -> int:
+    """An integer >= 0 (argparse exits 2 with the message otherwise)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {value}")
+    return value
+
+
 def _add_set(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--set",
@@ -260,7 +282,9 @@ def build_parser() -> argparse.ArgumentParser:
     tra.set_defaults(func=_cmd_transfer)
     rep = sub.add_parser("report", help="write an HTML + Markdown report of a run folder")
     rep.add_argument("run_dir", help="a folder written by `run` or `transfer`")
-    rep.add_argument("--critic-step", type=int, default=0, help="rollout step of the critic maps")
+    rep.add_argument(
+        "--critic-step", type=_count, default=0, help="rollout step of the critic maps (>= 0)"
+    )
     rep.add_argument("--no-gifs", action="store_true", help="skip the rollout GIFs")
     rep.set_defaults(func=_cmd_report)
     val = sub.add_parser("validate", help="check a suite file and print it resolved")

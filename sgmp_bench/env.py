@@ -189,6 +189,7 @@ class SgmpEnv(gym.Env):
         self.last_registration: dict[str, float] | None = None
         self.randomizer = Randomizer(randomize) if randomize and randomize.enabled else None
         self.episode_randomization: dict[str, Any] | None = None  # this episode's draw
+        self._noise_rng: np.random.Generator | None = None  # its frames' noise (image_noise)
         self.backend = None
         # the episode (the task's draw, its goal once reset); before the first reset, the nominal
         # one, whose scene the engine is first built with
@@ -238,8 +239,8 @@ class SgmpEnv(gym.Env):
         rig = self.scene.cameras[: len(self.cameras)]  # the viewer, when built, comes last
         for nominal, cam in zip(self.cameras, rig, strict=True):
             depth, seg = self.backend.render(cam)
-            if self.randomizer is not None and self.randomizer.perturbs_images:
-                depth, seg = self.randomizer.corrupt(depth, seg, self.np_random)
+            if self._noise_rng is not None:
+                depth, seg = self.randomizer.corrupt(depth, seg, self._noise_rng)
             frames.append((nominal, depth, seg))
         pts, labels, _ = fuse_rig(frames)
         label = self.scene.object_label(self.object.name)
@@ -305,6 +306,8 @@ class SgmpEnv(gym.Env):
         if draw is not None:
             episode = dataclasses.replace(episode, scene=self.randomizer.apply(episode.scene, draw))
         self.episode_randomization = None if draw is None else draw.record
+        noise = None if draw is None else draw.values.get("image_noise")
+        self._noise_rng = None if noise is None else np.random.default_rng(noise["seed"])
         self.episode = episode
         if episode.scene != self.scene:
             self._build(episode.scene)

@@ -143,6 +143,16 @@ class Randomizer:
                 v[name] = _uniform(rng, r)
         if o.camera_position or o.camera_rotation:
             v["cameras"] = {c.name: self._jitter(c, rng) for c in cameras}
+        if self.perturbs_images:
+            # the frames' noise comes from a generator of its own, seeded here: the record then
+            # reproduces every frame's noise, and nothing else draws from it
+            v["image_noise"] = {
+                "depth_noise": o.depth_noise,
+                "depth_dropout": o.depth_dropout,
+                "seg_edge_error": o.seg_edge_error,
+                "seg_edge_width": o.seg_edge_width,
+                "seed": int(rng.integers(2**32)),
+            }
         return Sample(v)
 
     def _jitter(self, cam: CameraSpec, rng: np.random.Generator) -> dict[str, list[float]]:

@@ -840,3 +840,39 @@ def test_a_full_disk_during_report_keeps_the_previous_report(tmp_path, monkeypat
     after = {p.name: p.read_bytes() for p in page.parent.iterdir()}
     assert after["report.html"] == before["report.html"]
     assert not [n for n in after if n.endswith(".tmp")]
+
+
+# ---- small input defects ---------------------------------------------------------------------
+def test_an_exponent_without_a_dot_is_a_float(tmp_path):
+    from sgmp_bench.experiments.suite import load_suite
+
+    path = _suite(tmp_path, "train: {updates_per_step: 5e-1}\n")
+    assert load_suite(path).train.updates_per_step == 0.5
+    assert load_suite(path, ["train.updates_per_step=2E-1"]).train.updates_per_step == 0.2
+
+
+def test_a_dangling_or_looping_link_as_out_is_named(tmp_path, capsys):
+    (tmp_path / "dangling").symlink_to(tmp_path / "nowhere")
+    (tmp_path / "a").symlink_to(tmp_path / "b")
+    (tmp_path / "b").symlink_to(tmp_path / "a")
+    for out in ("dangling", "a"):
+        assert _cli("run", str(_suite(tmp_path)), "--out", str(tmp_path / out)) == 2
+        assert "is a symbolic link to" in capsys.readouterr().err
+
+
+def test_resume_refuses_a_suite_other_than_the_folders(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert _cli("run", str(_suite(tmp_path)), "--out", str(out), "--set", "episodes=1") == 0
+    other = _suite(tmp_path, name="other.yaml", extra="description: changed\n")
+    capsys.readouterr()
+    assert _cli("run", str(other), "--resume", str(out)) == 2
+    assert "is not the suite of the run" in capsys.readouterr().err
+    assert _cli("run", str(_suite(tmp_path)), "--resume", str(out), "--set", "episodes=1") == 0
+
+
+def test_report_critic_step_must_be_a_count(tmp_path, capsys):
+    from sgmp_bench.cli import main
+
+    with pytest.raises(SystemExit) as exc:
+        main(["report", str(tmp_path), "--critic-step", "-1"])
+    assert exc.value.code == 2 and "integer >= 0" in capsys.readouterr().err

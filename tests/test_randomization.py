@@ -110,3 +110,24 @@ def test_image_corruption_noise_dropout_and_edges():
     dist_in = np.minimum.reduce([rows - 20, 39 - rows, cols - 20, 39 - cols])
     assert np.all(np.abs(dist_in + 0.5) <= 2.5)
     assert np.array_equal(depth, np.full((64, 64), 1.0, np.float32))  # inputs untouched
+
+
+def test_image_only_randomisation_is_recorded_and_reproduces_the_frames():
+    """Depth noise and segmentation errors alone draw nothing of the scene, yet the episode's
+    record names them and holds the seed of the frames' noise: the same record, the same
+    cloud."""
+    opts = RandomizeOptions(depth_noise=0.002, depth_dropout=0.05, seg_edge_error=0.2)
+    env = SgmpEnv(backend="mujoco", randomize=opts, **SMALL)
+    try:
+        obs, info = env.reset(seed=3)
+        noise = info["randomization"]["image_noise"]
+        assert noise["depth_noise"] == 0.002 and noise["seg_edge_error"] == 0.2
+        assert isinstance(noise["seed"], int)
+        json.dumps(info["randomization"])  # an episode record can hold it
+        again, info2 = env.reset(seed=3)
+        assert info2["randomization"] == info["randomization"]
+        np.testing.assert_array_equal(again["points"], obs["points"])
+        other, info3 = env.reset(seed=4)
+        assert info3["randomization"]["image_noise"]["seed"] != noise["seed"]
+    finally:
+        env.close()

@@ -210,6 +210,15 @@ def check_out_dir(out: Path, suite, trial_configs: Callable[[Any], dict[str, Any
     from sgmp_bench.experiments.suite import SuiteError, load_suite
 
     out = Path(out)
+    if out.is_symlink() and not out.exists():  # dangling, or a loop of links
+        try:
+            target = os.readlink(out)
+        except OSError:
+            target = "?"
+        raise RunError(
+            f"--out {out} is a symbolic link to {target}, which does not exist (or is a loop "
+            "of links); point it at a folder, or give another --out"
+        )
     if out.exists() and not out.is_dir():
         raise RunError(f"--out {out} is a file; give a folder (it is created if missing)")
     stored = out / "suite.yaml"

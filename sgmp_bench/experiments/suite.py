@@ -182,6 +182,18 @@ def _bound_key(path: str) -> str:
 
 
 # ---- YAML with line numbers ------------------------------------------------------------------
+class _Loader(yaml.SafeLoader):
+    """YAML 1.1's safe loader, reading `1e-3` as the float YAML 1.2 and every user takes it for
+    (1.1 wants a dot, `1.0e-3`, and makes `1e-3` a string)."""
+
+
+_Loader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?(?:[0-9][0-9_]*)(?:\.[0-9_]*)?[eE][-+]?[0-9]+$"),
+    list("-+0123456789"),
+)
+
+
 def _plain(
     node: yaml.Node,
     path: str,
@@ -314,7 +326,7 @@ def _apply_override(data: dict[str, Any], lines: dict[str, Any], text: str) -> N
         if not isinstance(node, dict):
             raise SuiteError(f"--set {text!r}: {p!r} is not a mapping")
     try:
-        root = yaml.compose(raw, Loader=yaml.SafeLoader)
+        root = yaml.compose(raw, Loader=_Loader)
         node[parts[-1]] = None if root is None else _plain(root, key.strip(), {}, [MAX_NODES])
     except SuiteError as exc:  # the value's own problem, as a suite file's would be
         raise SuiteError(f"--set {text[:200]!r}: {exc}") from None
@@ -571,7 +583,7 @@ def load_suite(path: str | Path, overrides: typing.Sequence[str] = ()) -> Suite:
             f"{source}: not UTF-8 text (byte {exc.start}); a suite is a YAML text file"
         ) from None
     try:
-        node = yaml.compose(text)
+        node = yaml.compose(text, Loader=_Loader)
     except yaml.YAMLError as exc:
         raise SuiteError(f"{source}: not valid YAML: {exc}") from exc
     lines: dict[str, Any] = {}
