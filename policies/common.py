@@ -724,3 +724,8 @@ class ReplayBuffer:
             self._alloc(example)
             for k in self.store:
                 self.store[k][: self.size] = d[k]
+        if self.size < self.capacity and self.pos != self.size:
+            # a full ring loaded into a larger one (a trial trained further): oldest row first
+            for v in self.store.values():
+                v[: self.size] = np.roll(v[: self.size], -self.pos, axis=0)
+            self.pos = self.size

@@ -282,9 +282,10 @@ def train(
     """Train one agent of a suite (its first learning policy by default) at one of its seeds
     (the first by default) into `out` (default results/<suite>/api/), as `sgmp-bench run` would
     train that trial, and return it loaded; `overrides` are `--set` strings ("train.steps=500").
-    A folder trained before is resumed; finished, it is loaded as it is."""
+    A folder trained before is resumed; finished, it is loaded as it is, or trained further
+    from its last checkpoint when `train.steps` asks for more."""
     from sgmp_bench import registry
-    from sgmp_bench.experiments.pipeline import RUN_VARIANT, Trial, train_trial
+    from sgmp_bench.experiments.pipeline import RUN_VARIANT, Trial, _trained, train_trial
     from sgmp_bench.experiments.suite import load_suite
 
     s = load_suite(str(suite), list(overrides))
@@ -300,6 +301,6 @@ def train(
     t = Trial(agent, s.train.backend, RUN_VARIANT, seed)
     folder = root / "train" / t.agent / t.train_backend / t.variant / f"seed{seed}"
     folder.mkdir(parents=True, exist_ok=True)
-    if not (folder / "done.json").exists():
+    if not _trained(folder, s):  # new, interrupted, or asked for more steps than it has
         train_trial(s, t, folder, False, "auto" if progress else "off", out=root)
     return load(folder)

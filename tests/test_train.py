@@ -154,3 +154,26 @@ def test_tensorboard_gets_training_episodes_and_the_configuration(tmp_path, one_
     (text,) = acc.Tensors("config/text_summary")
     config = text.tensor_proto.string_val[0].decode()
     assert '"lr": 0.001' in config and '"steps": 40' in config and '"norm": "none"' in config
+
+
+def test_a_full_ring_buffer_loads_into_a_larger_one_oldest_first(tmp_path):
+    """A trial trained further gets a larger buffer: the saved ring (wrapped) is unrolled, so
+    the next row goes after the newest and none of the old rows is overwritten."""
+    import numpy as np
+
+    from policies.common import ReplayBuffer
+
+    obs = {"pos": np.zeros((4, 3), np.float16)}
+    small = ReplayBuffer(5, 2)
+    for r in range(7):  # 7 rows into 5: rows 2..6 kept, the ring's write position at 2
+        small.add(obs, 0, 0, np.zeros(2), float(r), False, obs)
+    small.save(tmp_path / "b.npz")
+    big = ReplayBuffer(10, 2)
+    big.load(tmp_path / "b.npz")
+    assert big.size == 5 and big.pos == 5
+    assert big.store["reward"][:5].tolist() == [2.0, 3.0, 4.0, 5.0, 6.0]
+    big.add(obs, 0, 0, np.zeros(2), 7.0, False, obs)
+    assert big.store["reward"][:6].tolist() == [2.0, 3.0, 4.0, 5.0, 6.0, 7.0]
+    same = ReplayBuffer(5, 2)  # an ordinary resume: the ring as it was
+    same.load(tmp_path / "b.npz")
+    assert same.pos == 2 and same.store["reward"].tolist() == small.store["reward"].tolist()

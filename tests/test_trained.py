@@ -200,3 +200,34 @@ def test_a_card_is_read_from_trial_json_where_a_trial_has_no_card(tiny, tmp_path
     assert {k: v for k, v in card.items() if k != "trained_by"} == {
         k: v for k, v in written.items() if k != "trained_by"
     }
+
+
+def test_a_finished_trial_is_trained_further_when_asked_for_more_steps(tmp_path, capsys):
+    """`train.steps` may grow on a finished run (the API or run --resume --set): the trials go
+    on from their last checkpoint, and keep the rest of their fingerprint; fewer is refused."""
+    import yaml
+
+    suite = yaml.safe_load(SMOKE.read_text())
+    suite.update(policies=["hacman_pp"], agent_options={"hacman_pp": {"batch_size": 8}})
+    suite["train"]["workers"] = 1
+    path = tmp_path / "one.yaml"
+    path.write_text(yaml.safe_dump(suite))
+    out = tmp_path / "api"
+    agent = sgmp_bench.train(path, out=out)
+    folder = out / "train" / "hacman_pp" / "mujoco" / "suite" / "seed0"
+    n_eps = len((folder / "train_episodes.jsonl").read_text().splitlines())
+    longer = sgmp_bench.train(path, out=out, overrides=["train.steps=36"])
+    assert json.loads((folder / "done.json").read_text())["step"] == 36
+    assert longer.card["steps"] == 36 and agent.card["steps"] == 24
+    trial = json.loads((folder / "trial.json").read_text())
+    assert trial["config"]["train"]["steps"] == 36
+    assert len((folder / "train_episodes.jsonl").read_text().splitlines()) > n_eps
+    # the command line: a run, then --resume with more steps, then with fewer
+    run = tmp_path / "run"
+    assert main(["run", str(path), "--out", str(run), "--quiet"]) == 0
+    assert main(["run", "--resume", str(run), "--quiet", "--set", "train.steps=36"]) == 0
+    trial_dir = run / "train" / "hacman_pp" / "mujoco" / "suite" / "seed0"
+    assert json.loads((trial_dir / "done.json").read_text())["step"] == 36
+    capsys.readouterr()
+    assert main(["run", "--resume", str(run), "--quiet", "--set", "train.steps=12"]) == 2
+    assert "trained with another configuration" in capsys.readouterr().err

@@ -417,7 +417,7 @@ def run_experiment(
     out.mkdir(parents=True, exist_ok=True)
     write_text_atomic(out / "suite.yaml", yaml.safe_dump(suite.to_dict(), sort_keys=False))
     folders = {t: trial_folder(out, suite, t) for t in p.trials}
-    todo = [t for t in p.trials if not (folders[t] / "done.json").exists()]
+    todo = [t for t in p.trials if not _trained(folders[t], trial_suite(suite, t, transfer))]
     pending = [i for i, j in enumerate(p.jobs) if not _finished(suite, j, out)]
     n_stages = len(todo) + len(pending)
     t = suite.train
@@ -456,6 +456,13 @@ def run_experiment(
     else:  # a `transfer` into this folder before: its matrix no longer describes summary.json
         (out / "transfer.json").unlink(missing_ok=True)
     return summary
+
+
+def _trained(folder: Path, ts: Suite) -> bool:
+    """A trial trained to the suite's steps (fewer: it is trained further from its checkpoint,
+    `training.check_trial`)."""
+    done = folder / "done.json"
+    return done.exists() and read_json(done, "done record").get("step", 0) >= ts.train.steps
 
 
 def _finished(suite: Suite, job: EvalJob, out: Path) -> bool:

@@ -242,9 +242,22 @@ def check_out_dir(out: Path, suite, trial_configs: Callable[[Any], dict[str, Any
         )
     old, new = trial_configs(before), trial_configs(suite)
     for key in sorted(set(old) & set(new)):
-        if fingerprint(old[key]) != fingerprint(new[key]):
+        if fingerprint(old[key]) != fingerprint(new[key]) and not trains_further(
+            old[key], new[key]
+        ):
             raise RunError(
                 f"{out} holds trial {key} trained with another configuration "
                 f"({describe_difference(old[key], new[key])}); start a new run with another "
-                "--out (evaluation settings, and execution keys such as train.workers, may change)"
+                "--out (evaluation settings, and execution keys such as train.workers, may "
+                "change, and train.steps may grow: the trials are then trained further)"
             )
+
+
+def trains_further(old: dict[str, Any], new: dict[str, Any]) -> bool:
+    """Whether trial configuration `new` is `old` with more training steps and nothing else
+    changed: a finished or interrupted trial is then trained on from its last checkpoint."""
+    if not (isinstance(old, dict) and isinstance(new, dict)):
+        return False
+    a, b = json.loads(json.dumps(old)), json.loads(json.dumps(new))
+    sa, sb = a.get("train", {}).pop("steps", None), b.get("train", {}).pop("steps", None)
+    return a == b and isinstance(sa, int) and isinstance(sb, int) and sb > sa

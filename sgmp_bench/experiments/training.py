@@ -37,6 +37,7 @@ from sgmp_bench.experiments.rundir import (
     guarded_write,
     read_jsonl,
     save_tensors,
+    trains_further,
     write_json_atomic,
 )
 from sgmp_bench.experiments.stats import wilson_interval
@@ -191,13 +192,18 @@ def check_trial(run_dir: Path, config: dict[str, Any] | None) -> None:
         from sgmp_bench.experiments.rundir import describe_difference, read_json
 
         stored = read_json(path, "trial record")
-        if stored.get("fingerprint") != fp:
-            diff = describe_difference(stored.get("config"), json.loads(json.dumps(config)))
-            raise RunError(
-                f"{run_dir} was trained with another configuration ({diff}); use a new run "
-                "folder, or delete this trial to train it again"
-            )
-        return
+        if stored.get("fingerprint") == fp:
+            return
+        config = json.loads(json.dumps(config))
+        if trains_further(stored.get("config"), config):  # more steps: trained on from here
+            write_json_atomic(path, {"fingerprint": fp, "config": config})
+            (run_dir / "done.json").unlink(missing_ok=True)  # not done until the new end
+            return
+        diff = describe_difference(stored.get("config"), config)
+        raise RunError(
+            f"{run_dir} was trained with another configuration ({diff}); use a new run "
+            "folder, or delete this trial to train it again"
+        )
     write_json_atomic(path, {"fingerprint": fp, "config": config})
 
 
