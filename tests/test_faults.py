@@ -876,3 +876,38 @@ def test_report_critic_step_must_be_a_count(tmp_path, capsys):
     with pytest.raises(SystemExit) as exc:
         main(["report", str(tmp_path), "--critic-step", "-1"])
     assert exc.value.code == 2 and "integer >= 0" in capsys.readouterr().err
+
+
+def test_engine_faults_are_shown_with_their_seeds_and_causes(tmp_path, capsys, monkeypatch):
+    """An episode the engine fails counts as a failure and the run goes on; the terminal
+    summary, summary.json and the report name its seed and cause."""
+    from sgmp_bench import env as env_mod
+    from sgmp_bench import penetration
+    from sgmp_bench.backend import SimulationError
+
+    real_reset, real_check = env_mod.SgmpEnv.reset, penetration.check
+    state = {"seed": None}
+
+    def reset(self, *, seed=None, options=None):
+        state["seed"] = seed
+        return real_reset(self, seed=seed, options=options)
+
+    def check(backend, scene):
+        if state["seed"] == 4 and getattr(backend, "_stepped", False):
+            raise SimulationError("object 'object' is 9.9 mm inside 'table' (planted)")
+        backend._stepped = True
+        return real_check(backend, scene)
+
+    monkeypatch.setattr(env_mod.SgmpEnv, "reset", reset)
+    monkeypatch.setattr(env_mod.penetration, "check", check)
+    out = tmp_path / "run"
+    assert _cli("run", str(_suite(tmp_path)), "--out", str(out)) == 0
+    text = capsys.readouterr().out
+    assert "simulation error, episode seed 4: SimulationError: object 'object' is 9.9 mm" in text
+    row = json.loads((out / "summary.json").read_text())["results"][0]
+    assert row["errors"] == 1 and row["error_episodes"][0]["seed"] == 4
+    monkeypatch.undo()
+    from sgmp_bench.experiments.report import write_report
+
+    page = write_report(out, gifs=False).read_text()
+    assert "<h2>Simulation errors</h2>" in page and "9.9 mm inside" in page

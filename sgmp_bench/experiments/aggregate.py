@@ -58,6 +58,11 @@ def aggregate(
             "mean_return": float(np.mean([r["return"] for r in recs])),
             "primitive_steps_per_s": steps / wall if wall > 0 else 0.0,
             "errors": sum(r.get("error") is not None for r in recs),
+            # each failed episode's seed and cause (the engine's message), seed order
+            "error_episodes": sorted(
+                ({"seed": r.get("seed"), "error": r["error"]} for r in recs if r.get("error")),
+                key=lambda e: (e["seed"] is None, e["seed"] or 0),
+            ),
             "train_seeds": sorted({r.get("train_seed") for r in recs} - {None}),
         }
         if lengths:

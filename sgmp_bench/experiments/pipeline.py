@@ -520,3 +520,8 @@ def print_summary(summary: dict[str, Any], file=None) -> None:
             f"{row['primitive_steps_per_s']:.1f} primitive steps/s",
             file=file,
         )
+        failed = row.get("error_episodes", [])
+        for e in failed[:3]:  # the engine's own failures: those episodes count as failed
+            print(f"    simulation error, episode seed {e['seed']}: {e['error'][:160]}", file=file)
+        if len(failed) > 3:
+            print(f"    ... {len(failed) - 3} more in summary.json (error_episodes)", file=file)

@@ -37,6 +37,13 @@ def _plt():
     return plt
 
 
+def _say(what: str) -> None:
+    """The report's progress, on stderr: its slow parts simulate episodes."""
+    import sys
+
+    print(f"report: {what} ...", file=sys.stderr, flush=True)
+
+
 def _savefig(fig, dst: Path, **kw: Any) -> None:
     """A figure as PNG, written atomically: a full disk leaves the previous file whole."""
     guarded_write(dst, lambda tmp: fig.savefig(tmp, format="png", dpi=110, **kw))
@@ -453,6 +460,7 @@ def write_report(run: Path, critic_step: int = 0, gifs: bool = True) -> Path:
     )
     s = read_json(run / "summary.json", "run summary") if (run / "summary.json").exists() else {}
     records = _records(run)
+    _say(f"tables and figures of {len(records)} episodes")
     sections: list[tuple[str, str, str, list[Path]]] = []  # title, html text, md text, images
 
     meta = t.get("machine") or s.get("machine") or {}
@@ -508,6 +516,27 @@ def write_report(run: Path, critic_step: int = 0, gifs: bool = True) -> Path:
             rows,
         )
         sections.append(("Results", h, md, []))
+    failed = [r for r in records if r.get("error")]
+    if failed:
+        h, md = _table(
+            ["task", "engine", "policy", "trained on", "episode seed", "cause"],
+            [
+                [
+                    r.get("task"),
+                    r.get("backend"),
+                    r.get("policy"),
+                    r.get("train_backend") or "-",
+                    r.get("seed"),
+                    str(r["error"])[:300],
+                ]
+                for r in failed
+            ],
+        )
+        note = (
+            f"<p>{len(failed)} of {len(records)} episodes ended in an engine fault and count "
+            "as failures (the run went on); each with its seed, to replay it.</p>"
+        )
+        sections.append(("Simulation errors", note + h, md, []))
     if records:
         h, md = _table(
             ["policy", "trained on", "engine", "runs", "IQM [95% CI]", "mean [95% CI]"],
@@ -566,6 +595,7 @@ def write_report(run: Path, critic_step: int = 0, gifs: bool = True) -> Path:
     if bars:
         sections.append(("Per split and category", "Wilson 95% intervals.", "", bars))
     if (run / "train").exists():
+        _say("critic maps: one episode step per trained agent")
         maps = critic_maps(run, out, critic_step)
         if maps:
             text = (
@@ -577,6 +607,7 @@ def write_report(run: Path, critic_step: int = 0, gifs: bool = True) -> Path:
         omitted.append("transfer matrix: this run is not a transfer run")
     captions: dict[Path, str] = {}
     if gifs:
+        _say(f"rollouts: one episode per policy on {suite.backends[0]} (--no-gifs skips them)")
         captions = rollout_gifs(run, out)
         text = f"One episode per policy on {suite.backends[0]}."
         sections.append(("Rollouts", text, "", list(captions)))
