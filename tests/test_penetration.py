@@ -106,3 +106,52 @@ def test_guarded_approaches_press_no_object_into_the_floor(backend_name):
             b.close()
     deep = {key: round(d * 1000, 1) for key, d in worst.items() if d > 0.005}
     assert not deep, f"{backend_name}: pressed into the floor (mm): {deep}"
+
+
+def test_settling_lifts_an_object_an_engine_left_inside_a_floor():
+    """`settle` ends with the object out of the static world: one an engine keeps 9 mm inside
+    the table (an engine that holds whatever pose it is given) is lifted by its depth + 1 mm
+    and settled again; one in resting contact (2 mm) is left where it is."""
+
+    class Holding:  # keeps the object wherever it is put
+        timestep = 0.004
+
+        def __init__(self, scene):
+            self.scene, self.pose = scene, None
+
+        def step(self, n=1):
+            pass
+
+        def set_object_pose(self, name, pos, quat):
+            self.pose = (np.asarray(pos, float), np.asarray(quat, float))
+
+        def get_object_pose(self, name):
+            return self.pose
+
+    b = Holding(SceneSpec(objects=(CUBE,)))
+    b.set_object_pose(CUBE.name, np.array([0.3, 0.0, 0.025 - 0.009]), UP)
+    settle(b, CUBE.name)
+    assert object_pose(b, CUBE.name).pos[2] == pytest.approx(0.026, abs=1e-9)
+    b.set_object_pose(CUBE.name, np.array([0.3, 0.0, 0.025 - 0.002]), UP)
+    settle(b, CUBE.name)
+    assert object_pose(b, CUBE.name).pos[2] == pytest.approx(0.023, abs=1e-9)
+
+
+def test_the_wedge_mujoco_kept_inside_a_bin_floor_now_resets():
+    """DoubleBin's train split, seed 80, on MuJoCo: the drop left wedge_01 9.2 mm inside
+    bin1_floor (PyBullet and SAPIEN rest it on top)."""
+    env = SgmpEnv(
+        backend="mujoco",
+        task_options={"object": "train"},
+        camera_size=48,
+        n_object_points=16,
+        n_background_points=32,
+    )
+    try:
+        _, info = env.reset(seed=80)
+        assert info["object"].startswith("wedge")
+        pose = object_pose(env.backend, "object")
+        d, _ = penetration.penetration(env.object, pose.pos, pose.quat, env.scene.static_boxes())
+        assert d <= penetration.LIMIT
+    finally:
+        env.close()

@@ -322,16 +322,45 @@ def settle(
     physics steps taken."""
     chunk = max(1, round(chunk_time / backend.timestep))
     max_steps = round(max_time / backend.timestep)
-    prev = object_pose(backend, name)
     steps = 0
-    while steps < max_steps:
-        backend.step(chunk)
-        steps += chunk
-        cur = object_pose(backend, name)
-        # float32 engines return quaternions a hair off unit length: normalise before comparing
-        dq = abs(float(np.dot(cur.quat, prev.quat)))
-        dq /= float(np.linalg.norm(cur.quat) * np.linalg.norm(prev.quat))
-        if np.linalg.norm(cur.pos - prev.pos) < tol and 2 * np.arccos(min(dq, 1.0)) < 10 * tol:
+    for _ in range(1 + UNSINK_TRIES):
+        prev = object_pose(backend, name)
+        taken = 0
+        while taken < max_steps:
+            backend.step(chunk)
+            taken += chunk
+            cur = object_pose(backend, name)
+            # float32 engines return quaternions a hair off unit length: normalise first
+            dq = abs(float(np.dot(cur.quat, prev.quat)))
+            dq /= float(np.linalg.norm(cur.quat) * np.linalg.norm(prev.quat))
+            if np.linalg.norm(cur.pos - prev.pos) < tol and 2 * np.arccos(min(dq, 1.0)) < 10 * tol:
+                break
+            prev = cur
+        steps += taken
+        if not _unsink(backend, name):
             break
-        prev = cur
     return steps
+
+
+# A drop's impact can leave an object deep in a floor where an engine keeps it: MuJoCo's convex
+# contact of a flat-lying wedge 9 mm inside a bin floor came out as one corner point, in balance
+# with gravity (DoubleBin train split, seed 80; PyBullet and SAPIEN rest it on top). `settle`
+# then lifts the object out by that depth and lets it settle again, at most this many times.
+UNSINK_TRIES = 2
+
+
+def _unsink(backend: Backend, name: str) -> bool:
+    """Lift a settled object that rests more than penetration.LIMIT inside the static world out
+    by its depth (+ 1 mm); whether it did (objects of a scene without `objects`: never)."""
+    from sgmp_bench import penetration
+
+    scene = getattr(backend, "scene", None)
+    obj = next((o for o in getattr(scene, "objects", ()) if o.name == name), None)
+    if obj is None:
+        return False
+    pose = object_pose(backend, name)
+    depth, _ = penetration.penetration(obj, pose.pos, pose.quat, scene.static_boxes())
+    if depth <= penetration.LIMIT:
+        return False
+    backend.set_object_pose(name, pose.pos + np.array([0.0, 0.0, depth + 0.001]), pose.quat)
+    return True
