@@ -83,7 +83,9 @@ FILE_COST = {
     "test_agents.py": 88,  # with the propagation-equivalence and fused-twin tests
     "test_train.py": 31,
     "test_tasks.py": 26,
-    "test_faults.py": 26,
+    "test_faults.py": 40,  # with the worker, full-disk, TensorBoard and fault-display tests
+    "test_trained.py": 35,  # two small training runs, a fresh process, committed agents scored
+    "test_envs.py": 30,  # two-env trials on the toy and on MuJoCo
     "test_transfer.py": 26,
     "test_grasp_planner.py": 110,
     "test_suite.py": 16,
