@@ -118,6 +118,34 @@ def shaded_frame(depth: np.ndarray, seg: np.ndarray) -> np.ndarray:
     return rgb.clip(0, 255).astype(np.uint8)
 
 
+SKY = np.array([232.0, 234.0, 238.0], np.float32)  # where the camera sees nothing
+LIGHT = np.array([-0.35, -0.5, 1.0]) / np.linalg.norm([-0.35, -0.5, 1.0])  # world, from above
+
+
+def lit_frame(depth: np.ndarray, seg: np.ndarray, cam: CameraSpec) -> np.ndarray:
+    """A lit RGB picture (H, W, 3) uint8 of what `cam` sees: each label's colour (PALETTE: the
+    table grey, the bins brown, the hand blue, the object red, other objects green) under one
+    light from above and an ambient term, with the surface normals taken from the engine's depth
+    picture (a deferred shading pass). Built from what every engine renders alike, so a scene
+    looks the same on MuJoCo, PyBullet and SAPIEN."""
+    h, w = depth.shape
+    valid = (depth > 0) & np.isfinite(depth)
+    z = np.where(valid, depth, depth[valid].max() if valid.any() else 1.0).astype(np.float64)
+    k = intrinsics(cam)
+    u, v = np.meshgrid(np.arange(w, dtype=np.float64), np.arange(h, dtype=np.float64))
+    pts = np.stack([(u - k[0, 2]) * z / k[0, 0], (v - k[1, 2]) * z / k[1, 1], z], axis=-1)
+    du, dv = np.gradient(pts, axis=1), np.gradient(pts, axis=0)
+    n = np.cross(du, dv)
+    n /= np.maximum(np.linalg.norm(n, axis=-1, keepdims=True), 1e-12)
+    n[np.einsum("hwc,hwc->hw", n, pts) > 0] *= -1  # facing the camera
+    n_world = n @ camera_to_world(cam)[:3, :3].T
+    shade = 0.35 + 0.65 * np.clip(n_world @ LIGHT, 0.0, 1.0)
+    lab = np.clip(seg, 0, len(PALETTE) - 1)
+    rgb = PALETTE[lab] * shade[..., None]
+    rgb[~valid | (seg <= 0)] = SKY
+    return rgb.clip(0, 255).astype(np.uint8)
+
+
 def intrinsics(cam: CameraSpec) -> np.ndarray:
     """3x3 pinhole matrix K of a camera (square pixels, principal point at the image centre)."""
     fy = (cam.height / 2.0) / math.tan(math.radians(cam.fovy_deg) / 2.0)

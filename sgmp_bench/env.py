@@ -47,6 +47,7 @@ from sgmp_bench.camera import (
     PointCloud,
     PointCloudConfig,
     fuse_rig,
+    lit_frame,
     make_point_cloud,
     project,
     shaded_frame,
@@ -125,10 +126,16 @@ def _positive_int(value, name: str) -> int:
 class SgmpEnv(gym.Env):
     """One task on one backend. `backend` is a registry name: 'mujoco', ..."""
 
-    # render() films the rig's first camera (the same view on every engine) as a shaded
-    # segmentation picture (rgb_array, sgmp_bench.camera.shaded_frame) or metric depth
-    # (depth_array); one frame per primitive step
-    metadata = {"render_modes": ["rgb_array", "depth_array"], "render_fps": 4}
+    # render() films the viewer camera (the same view on every engine): a lit picture
+    # (rgb_array, sgmp_bench.camera.lit_frame), the frames of the motion since the last call
+    # (rgb_array_list: every RENDER_EVERY servo updates during a primitive, then its end; what
+    # RecordVideo films), flat label colours shaded by depth (segmentation) or metric depth
+    # (depth_array)
+    metadata = {
+        "render_modes": ["rgb_array", "rgb_array_list", "segmentation", "depth_array"],
+        "render_fps": 12,
+    }
+    RENDER_EVERY = 3  # servo updates (control periods) between two frames of rgb_array_list
 
     def __init__(
         self,
@@ -151,6 +158,8 @@ class SgmpEnv(gym.Env):
                 f"got {render_mode!r}"
             )
         self.render_mode = render_mode
+        self._frames: list[np.ndarray] = []  # rgb_array_list: filmed since the last render()
+        self._film_calls = 0
         camera_size = _positive_int(camera_size, "camera_size")
         n_object_points = _positive_int(n_object_points, "n_object_points")
         n_background_points = _positive_int(n_background_points, "n_background_points")
@@ -208,6 +217,8 @@ class SgmpEnv(gym.Env):
         self.backend = self._backend_cls(scene)
         self.scene = scene
         self.executor = PrimitiveExecutor(self.backend, scene, self.motion)
+        if self.render_mode == "rgb_array_list":
+            self.executor.frame_hook = self._film
         crop = self.episode.workspace
         self.pc_cfg = PointCloudConfig(
             n_object=self._n_points[0],
@@ -332,6 +343,8 @@ class SgmpEnv(gym.Env):
             info["registration"] = self.last_registration
         if draw is not None:
             info["randomization"] = draw.record
+        if self.render_mode == "rgb_array_list":
+            self._frames = [self._lit()]
         return obs, info
 
     def _parse(self, action) -> tuple[int, int, np.ndarray]:
@@ -470,22 +483,41 @@ class SgmpEnv(gym.Env):
             object_visible=self._cloud.n_object_observed > 0,
             action_mask=self.action_mask(),
         )
+        if self.render_mode == "rgb_array_list":
+            self._frames.append(self._lit())  # where the primitive ended
         return obs, float(reward), bool(success), bool(truncated), info
 
     def render(self):
-        """The current frame of the viewer camera (`spec.viewer_camera`: the same view on every
-        engine, never randomised): (H, W, 3) uint8 for "rgb_array", segmentation colours shaded
-        by depth with the goal marked (the object's surface at its goal pose, as magenta dots);
-        (H, W) float32 metres for "depth_array"; None (with gymnasium's warning) without a mode."""
+        """The viewer camera's picture (`spec.viewer_camera`: the same view on every engine,
+        never randomised), the goal marked (the object's surface at its goal pose, as magenta
+        dots): (H, W, 3) uint8, lit, for "rgb_array"; the list of those filmed during the
+        primitives since the last call for "rgb_array_list" (RecordVideo's mode for a clip of
+        the motion); flat label colours shaded by depth for "segmentation"; (H, W) float32
+        metres for "depth_array"; None (with gymnasium's warning) without a mode."""
         if self.render_mode is None:
             gym.logger.warn(
                 "render() without a render_mode: make the env with render_mode='rgb_array'"
             )
             return None
+        if self.render_mode == "rgb_array_list":
+            frames, self._frames = self._frames, []
+            return frames
         depth, seg = self.backend.render(self.viewer)
         if self.render_mode == "depth_array":
             return depth.astype(np.float32)
-        return self._mark_goal(shaded_frame(depth, seg), depth)
+        if self.render_mode == "segmentation":
+            return self._mark_goal(shaded_frame(depth, seg), depth)
+        return self._mark_goal(lit_frame(depth, seg, self.viewer), depth)
+
+    def _lit(self) -> np.ndarray:
+        depth, seg = self.backend.render(self.viewer)
+        return self._mark_goal(lit_frame(depth, seg, self.viewer), depth)
+
+    def _film(self) -> None:
+        """The executor's frame hook (rgb_array_list): a frame every RENDER_EVERY updates."""
+        self._film_calls += 1
+        if self._film_calls % self.RENDER_EVERY == 0:
+            self._frames.append(self._lit())
 
     def _mark_goal(self, rgb: np.ndarray, depth: np.ndarray) -> np.ndarray:
         """Dots where the object's surface would be at the goal pose (behind the table or the

@@ -384,3 +384,61 @@ def test_gymnasium_make_works_in_a_fresh_interpreter_without_the_import(tmp_path
         timeout=60,
     )
     assert res.stdout.strip() == "False False"
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_rgb_frames_are_lit_and_film_the_hand_during_primitives(backend, tmp_path):
+    """rgb_array is a lit picture (shaded by the surfaces' normals: surfaces of one label at one
+    depth, a bin's wall and its floor, differ in colour, where `segmentation`'s flat colours
+    darkened with depth cannot), the same view on every engine; rgb_array_list films the
+    motion, so a clip of a DoubleBin oracle episode (sgmp_bench.wrappers.RecordVideo: gymnasium's
+    keeps one frame of each step's list) has >= 5 frames per primitive, and the hand (blue) is
+    in the frames of a grasp."""
+    import imageio.v3 as iio
+
+    from sgmp_bench import registry
+    from sgmp_bench.wrappers import RecordVideo
+
+    kw = dict(task_options={"object": "cube5", "goal_mode": "se2"}, **SMALL)
+    flat = SgmpEnv("DoubleBin-v0", backend=backend, render_mode="segmentation", **kw)
+    lit = SgmpEnv("DoubleBin-v0", backend=backend, render_mode="rgb_array", **kw)
+    try:
+        flat.reset(seed=1)
+        lit.reset(seed=1)
+        a, b = flat.render(), lit.render()
+        depth, seg = lit.backend.render(lit.viewer)
+        key = seg.astype(np.int64) * 10_000 + np.round(depth * 1000).astype(np.int64)  # mm
+
+        def mixed(img):  # (label, depth) cells whose pixels have more than one colour
+            cells: dict[int, set] = {}
+            for k, c in zip(key.ravel(), map(tuple, img.reshape(-1, 3)), strict=True):
+                cells.setdefault(k, set()).add(c)
+            return sum(len(v) > 1 for v in cells.values())
+
+        assert a.shape == b.shape and mixed(b) > 20 and mixed(b) > 5 * mixed(a), (
+            mixed(a),
+            mixed(b),
+        )
+    finally:
+        flat.close()
+        lit.close()
+    env = gymnasium.make("sgmp/DoubleBin-v0", backend=backend, render_mode="rgb_array_list", **kw)
+    env = RecordVideo(env, str(tmp_path / "v"), episode_trigger=lambda i: True, disable_logger=True)
+    oracle = registry.resolve("policy", "scripted")(seed=1)
+    try:
+        obs, _ = env.reset(seed=1)
+        oracle.reset(1)
+        steps, done, hand_seen = 0, False, False
+        while not done:
+            obs, _, term, trunc, info = env.step(oracle.act(obs, env.unwrapped))
+            frames = env.recorded_frames
+            blue = [((f[..., 2] > 150) & (f[..., 0] < 110)).sum() for f in frames]
+            hand_seen |= max(blue) > 30
+            steps, done = steps + 1, term or trunc
+        n_frames = len(env.recorded_frames)
+        assert info["success"] and hand_seen
+    finally:
+        env.close()
+    assert n_frames >= 5 * steps + 1, (n_frames, steps)
+    (video,) = (tmp_path / "v").glob("*.mp4")
+    assert abs(iio.imread(video).shape[0] - n_frames) <= 1  # the encoder may drop the last

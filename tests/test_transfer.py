@@ -81,6 +81,7 @@ def test_transfer_cli_matrix_ranking_and_reuse(tmp_path):
         "Aggregate over seeds and tasks",
         "Learning curves",
         "Critic maps",
+        "The engines side by side",
         "Rollouts",
     ):
         assert f"<h2>{title}" in page

@@ -326,6 +326,37 @@ def critic_maps(run: Path, out: Path, step: int = 0) -> list[Path]:
     return paths
 
 
+def engines_side_by_side(run: Path, out: Path) -> Path | None:
+    """The first evaluation episode's start on each of the suite's engines, side by side (the
+    viewer camera, lit; one figure): the same scene on every engine. None for one engine."""
+    from sgmp_bench.experiments.pipeline import evaluation_seeds, suite_env
+
+    suite = _suite(run)
+    if len(suite.backends) < 2:
+        return None
+    seed = evaluation_seeds(suite)[0]
+    frames = []
+    for backend in suite.backends:
+        env = suite_env(suite, backend, render_mode="rgb_array")
+        try:
+            env.reset(seed=seed)
+            frames.append(env.render())
+        finally:
+            env.close()
+    plt = _plt()
+    fig, axes = plt.subplots(1, len(frames), figsize=(3.2 * len(frames), 3.4))
+    for ax, backend, frame in zip(axes, suite.backends, frames, strict=True):
+        ax.imshow(frame)
+        ax.set_title(backend)
+        ax.axis("off")
+    fig.suptitle(f"{suite.entries[0].name}, episode seed {seed}")
+    fig.tight_layout()
+    dst = out / "engines.png"
+    _savefig(fig, dst)
+    plt.close(fig)
+    return dst
+
+
 def rollout_gifs(run: Path, out: Path, every: int = 6, max_frames: int = 80) -> dict[Path, str]:
     """One episode per policy (trained agents: first seed per label) filmed through
     `env.render()` (the viewer camera, goal marked), on the suite's first backend:
@@ -607,6 +638,11 @@ def write_report(run: Path, critic_step: int = 0, gifs: bool = True) -> Path:
         omitted.append("transfer matrix: this run is not a transfer run")
     captions: dict[Path, str] = {}
     if gifs:
+        _say("the engines side by side")
+        img = engines_side_by_side(run, out)
+        if img:
+            text = "The first evaluation episode's start on every engine (the viewer camera)."
+            sections.append(("The engines side by side", text, text, [img]))
         _say(f"rollouts: one episode per policy on {suite.backends[0]} (--no-gifs skips them)")
         captions = rollout_gifs(run, out)
         text = f"One episode per policy on {suite.backends[0]}."
