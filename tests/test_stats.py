@@ -1,4 +1,5 @@
-"""The statistics the reports use: Wilson intervals, IQM and the stratified bootstrap."""
+"""The statistics the reports use: Wilson intervals, IQM, the stratified bootstrap and the
+probability of improvement."""
 
 import numpy as np
 import pytest
@@ -63,3 +64,53 @@ def test_rankings_show_ties_as_ties():
     assert ranked_text({"a": 0.5, "b": 0.2, "c": 0.5}) == "a = c > b"
     assert ranked_text({"x": 0.0, "y": 0.0}) == "x = y"
     assert ranked_text({"x": 1.0}) == "x"
+
+
+def test_probability_of_improvement_counts_run_pairs_per_task():
+    from sgmp_bench.experiments.stats import (
+        probability_of_improvement,
+        probability_of_improvement_ci,
+    )
+
+    # task 1: every run of x beats every run of y (1.0); task 2, x = [0.5, 0.5] against
+    # y = [0.5, 1.0]: of the four pairs two tie (half each) and two lose: 0.25
+    x, y = [[0.9, 0.8], [0.5, 0.5]], [[0.1, 0.2], [0.5, 1.0]]
+    assert probability_of_improvement(x, y) == pytest.approx((1.0 + 0.25) / 2)
+    assert probability_of_improvement(y, x) == pytest.approx((0.0 + 0.75) / 2)
+    same = [[0.3, 0.6, 0.9]]
+    assert probability_of_improvement(same, same) == pytest.approx(0.5)
+    lo, hi = probability_of_improvement_ci([[0.9, 0.8, 0.95]], [[0.1, 0.2, 0.15]])
+    assert lo == hi == 1.0  # x always wins, whatever the resample
+    lo, hi = probability_of_improvement_ci(x, y, n_boot=300)
+    assert 0 <= lo <= probability_of_improvement(x, y) <= hi <= 1
+
+
+def test_report_lists_the_probability_of_improvement_per_pair():
+    from sgmp_bench.experiments.report import improvement_rows
+
+    recs = [
+        dict(
+            task="A",
+            backend="mujoco",
+            policy="good",
+            train_backend="mujoco",
+            train_seed=s,
+            success=True,
+        )
+        for s in range(3)
+        for _ in range(2)
+    ]
+    recs += [
+        dict(
+            task="A",
+            backend="mujoco",
+            policy="bad",
+            train_backend="mujoco",
+            train_seed=s,
+            success=False,
+        )
+        for s in range(3)
+        for _ in range(2)
+    ]
+    (row,) = improvement_rows(recs)
+    assert row[:3] == ["mujoco", "mujoco", "bad > good"] and row[3].startswith("0.00 [0.00, 0.00]")

@@ -25,7 +25,14 @@ import numpy as np
 
 from sgmp_bench import registry
 from sgmp_bench.experiments.rundir import guarded_write, write_text_atomic
-from sgmp_bench.experiments.stats import bootstrap_ci, iqm, stratified_bootstrap_ci, wilson_interval
+from sgmp_bench.experiments.stats import (
+    bootstrap_ci,
+    iqm,
+    probability_of_improvement,
+    probability_of_improvement_ci,
+    stratified_bootstrap_ci,
+    wilson_interval,
+)
 
 
 def _plt():
@@ -445,6 +452,36 @@ def aggregate_rows(records: list[dict[str, Any]]) -> list[list[Any]]:
     return rows
 
 
+def improvement_rows(records: list[dict[str, Any]]) -> list[list[Any]]:
+    """Per engine (and engine trained on), for every pair of policies: the probability that a
+    run of the first beats a run of the second (rliable's probability of improvement over the
+    per-run success rates, tasks averaged) with its stratified-bootstrap 95% interval."""
+    runs: dict[tuple, dict[str, dict[str, dict[Any, list[float]]]]] = {}
+    for r in records:
+        pol = r["policy"] + (f" ({r['variant']})" if r.get("variant") else "")
+        where = (r["backend"], r.get("train_backend") or "-")
+        task = r.get("task", "-")
+        seeds = runs.setdefault(where, {}).setdefault(pol, {}).setdefault(task, {})
+        seeds.setdefault(r.get("train_seed"), []).append(float(r["success"]))
+    rows = []
+    for (be, tb), by_pol in runs.items():
+        names = sorted(by_pol)
+        for i, a in enumerate(names):
+            for b in names[i + 1 :]:
+                tasks = sorted(set(by_pol[a]) & set(by_pol[b]))
+                if not tasks:
+                    continue
+                xa = [[float(np.mean(v)) for v in by_pol[a][t].values()] for t in tasks]
+                xb = [[float(np.mean(v)) for v in by_pol[b][t].values()] for t in tasks]
+                p = probability_of_improvement(xa, xb)
+                lo, hi = probability_of_improvement_ci(xa, xb, n_boot=500)
+                n = sum(map(len, xa)), sum(map(len, xb))
+                rows.append(
+                    [be, tb, f"{a} > {b}", f"{p:.2f} [{lo:.2f}, {hi:.2f}]", f"{n[0]} vs {n[1]}"]
+                )
+    return rows
+
+
 def _b64(path: Path) -> str:
     mime = "image/gif" if path.suffix == ".gif" else "image/png"
     return f"data:{mime};base64," + base64.b64encode(path.read_bytes()).decode()
@@ -579,6 +616,18 @@ def write_report(run: Path, critic_step: int = 0, gifs: bool = True) -> Path:
             "within each task). With one run per cell the interval only reflects that run.</p>"
         )
         sections.append(("Aggregate over seeds and tasks", note + h, md, []))
+        pairs = improvement_rows(records)
+        if pairs:
+            h, md = _table(
+                ["engine", "trained on", "pair", "P(improvement) [95% CI]", "runs"], pairs
+            )
+            note = (
+                "<p>The probability that a run of the first policy scores higher than a run of "
+                "the second (ties count half; rliable's probability of improvement, over the "
+                "per-run success rates, tasks averaged), stratified-bootstrap 95% intervals. "
+                "0.5: no difference.</p>"
+            )
+            sections.append(("Probability of improvement", note + h, md, []))
     if t.get("matrix"):
         rows = []
         for pol, by_v in t["matrix"].items():

@@ -58,3 +58,34 @@ def stratified_bootstrap_ci(
     )
     stats = np.asarray(stat(samples, axis=1), dtype=float)
     return (float(np.percentile(stats, 2.5)), float(np.percentile(stats, 97.5)))
+
+
+def probability_of_improvement(x_by_task, y_by_task) -> float:
+    """P(X > Y) (ties count half) between the runs of two algorithms, averaged over tasks:
+    rliable's probability of improvement (Agarwal et al. 2021), each task's term the Mann-Whitney
+    U statistic over the run pairs divided by their number (scipy.stats.mannwhitneyu). The
+    arguments: one 1-D sequence of per-run scores per task, tasks in the same order."""
+    from scipy.stats import mannwhitneyu
+
+    terms = []
+    for x, y in zip(x_by_task, y_by_task, strict=True):
+        x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+        if len(x) and len(y):
+            terms.append(float(mannwhitneyu(x, y).statistic) / (len(x) * len(y)))
+    return float(np.mean(terms)) if terms else float("nan")
+
+
+def probability_of_improvement_ci(
+    x_by_task, y_by_task, n_boot: int = 2000, seed: int = 0
+) -> tuple[float, float]:
+    """95% stratified-bootstrap interval of `probability_of_improvement`: each task's runs of
+    each algorithm resampled with replacement, separately."""
+    xs = [np.asarray(v, dtype=float) for v in x_by_task]
+    ys = [np.asarray(v, dtype=float) for v in y_by_task]
+    rng = np.random.default_rng(seed)
+    stats = []
+    for _ in range(n_boot):
+        bx = [v[rng.integers(0, len(v), len(v))] if len(v) else v for v in xs]
+        by = [v[rng.integers(0, len(v), len(v))] if len(v) else v for v in ys]
+        stats.append(probability_of_improvement(bx, by))
+    return (float(np.percentile(stats, 2.5)), float(np.percentile(stats, 97.5)))
