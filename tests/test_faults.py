@@ -356,13 +356,16 @@ def test_another_suites_folder_and_a_changed_trial_are_refused(tmp_path, capsys)
         SUITE.replace("[scripted]", "[hacman_pp]") + "train: {steps: 40, seeds: [0, 1]}\n"
     )
     stored = learning / "suite.yaml"
-    for ok in (["train.workers=2"], ["episodes=3"], ["train.seeds=[0, 1, 2]"]):
+    # (more training steps: the trials are trained further)
+    for ok in (["train.workers=2"], ["episodes=3"], ["train.seeds=[0, 1, 2]"], ["train.steps=600"]):
         check_out_dir(learning, load_suite(stored, ok), all_trial_configs)
-    changed = load_suite(stored, ["train.steps=600"])
-    with pytest.raises(
-        RunError, match=r"trial hacman_pp/mujoco/\w+/seed0 .*train.steps: 40 vs 600"
+    for change, diff in (
+        (["train.random_steps=7"], "train.random_steps: 500 vs 7"),
+        (["train.steps=20"], "train.steps: 40 vs 20"),
+        (["train.steps=600", "train.eval_every=50"], "train.eval_every: 500 vs 50"),
     ):
-        check_out_dir(learning, changed, all_trial_configs)
+        with pytest.raises(RunError, match=rf"trial hacman_pp/mujoco/\w+/seed0 .*{diff}"):
+            check_out_dir(learning, load_suite(stored, change), all_trial_configs)
 
 
 def test_unusable_output_folders_and_damaged_files_exit_2(tmp_path, capsys):

@@ -309,3 +309,18 @@ def test_committed_checkpoints_fit_the_suites_that_score_them(name, monkeypatch)
         policy = load_agent(suite, t, Path(folder), transfer=variant != RUN_VARIANT)
         action, _ = policy.act(obs, explore=False)
         assert obs["valid_primitives"][action["primitive"]], (key, action)
+
+
+def test_validate_reports_every_problem_of_a_suite_at_once(tmp_path, capsys):
+    from sgmp_bench.cli import main
+
+    path = tmp_path / "s.yaml"
+    path.write_text(
+        "name: s\ntask: LiftCube-v0\nbackends: [mujoco]\npolicies: [hacman_pp]\n"
+        "episodes: -3\ncolour: blue\ntrain: {steps: lots, updates_per_step: 0.5}\n"
+    )
+    assert main(["validate", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert f"{path}:5: 'episodes' must be >= 1, got -3" in err
+    assert f"{path}:6: unknown key 'colour'" in err
+    assert f"{path}:7: 'train.steps' must be int, got 'lots'" in err

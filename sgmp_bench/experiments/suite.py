@@ -291,27 +291,36 @@ def _check(value: Any, tp: Any, path: str, source: str, lines: dict[str, int]) -
 
 
 def _build(cls: type, data: dict[str, Any], prefix: str, source: str, lines: dict[str, int]):
+    """`cls` from a mapping, every key checked: all the problems found are reported together
+    (one per line), not only the first."""
     hints = typing.get_type_hints(cls)
     fields = {f.name: f for f in dataclasses.fields(cls)}
     kwargs = {}
+    problems: list[str] = []
     for key, value in data.items():
         path = f"{prefix}.{key}" if prefix else key
         if key not in fields:
-            raise SuiteError(
+            problems.append(
                 f"{_where(source, lines, path)}: unknown key {path!r}; allowed: {', '.join(fields)}"
             )
-        kwargs[key] = _check(value, hints[key], path, source, lines)
+            continue
+        try:
+            kwargs[key] = _check(value, hints[key], path, source, lines)
+        except SuiteError as exc:
+            problems.extend(str(exc).splitlines())
     missing = [
         n
         for n, f in fields.items()
-        if n not in kwargs
+        if n not in data
         and f.default is dataclasses.MISSING
         and f.default_factory is dataclasses.MISSING
     ]
     if missing:
-        raise SuiteError(
+        problems.append(
             f"{source}: missing required key(s) {', '.join(missing)} in {prefix or 'suite'}"
         )
+    if problems:
+        raise SuiteError("\n".join(problems))
     return cls(**kwargs)
 
 
