@@ -141,6 +141,18 @@ def _cmd_validate(args) -> int:
     return 0
 
 
+def _cmd_schema(args) -> int:
+    from sgmp_bench.experiments.suite import suite_schema
+
+    text = json.dumps(suite_schema(), indent=1) + "\n"
+    if args.out:
+        Path(args.out).write_text(text)
+        print(f"wrote {args.out}", file=sys.stderr)
+    else:
+        print(text, end="")
+    return 0
+
+
 def _cmd_parity(args) -> int:
     from sgmp_bench.experiments.evaluation import machine_info
     from sgmp_bench.experiments.parity import measure, write_report
@@ -291,6 +303,9 @@ def build_parser() -> argparse.ArgumentParser:
     val.add_argument("suite", help="a suite YAML file")
     _add_set(val)
     val.set_defaults(func=_cmd_validate)
+    sch = sub.add_parser("schema", help="print the JSON Schema of suite files (for editors)")
+    sch.add_argument("--out", help="write it to this file (suites/schema.json is committed)")
+    sch.set_defaults(func=_cmd_schema)
     par = sub.add_parser("parity", help="measure cross-backend parity and write a report")
     par.add_argument("--out", default="results/parity", help="output folder (default %(default)s)")
     par.add_argument(

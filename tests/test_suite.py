@@ -324,3 +324,26 @@ def test_validate_reports_every_problem_of_a_suite_at_once(tmp_path, capsys):
     assert f"{path}:5: 'episodes' must be >= 1, got -3" in err
     assert f"{path}:6: unknown key 'colour'" in err
     assert f"{path}:7: 'train.steps' must be int, got 'lots'" in err
+
+
+def test_the_committed_json_schema_is_current_and_accepts_every_suite():
+    """suites/schema.json (for editors) is what `sgmp-bench schema` writes, every committed
+    suite passes it, and it refuses what the loader refuses by type, range and key."""
+    import jsonschema
+
+    from sgmp_bench.experiments.suite import suite_schema
+
+    committed = json.loads((SUITES / "schema.json").read_text())
+    assert committed == suite_schema(), "run: sgmp-bench schema --out suites/schema.json"
+    check = jsonschema.Draft202012Validator(committed)
+    for path in sorted(SUITES.glob("*.yaml")):
+        errors = [e.message for e in check.iter_errors(yaml.safe_load(path.read_text()))]
+        assert not errors, (path.name, errors)
+    bad = {
+        "name": "s",
+        "task": "LiftCube-v0",
+        "episodes": -3,
+        "colour": "blue",
+        "train": {"steps": "lots"},
+    }
+    assert len(list(check.iter_errors(bad))) == 3

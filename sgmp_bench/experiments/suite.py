@@ -612,3 +612,42 @@ def load_suite(path: str | Path, overrides: typing.Sequence[str] = ()) -> Suite:
         raise
     _check_names(suite, source, lines)
     return suite
+
+
+def suite_schema() -> dict[str, Any]:
+    """A JSON Schema of suite files (for editors: `# yaml-language-server: $schema=...`), from
+    the dataclasses above by pydantic, with the numeric bounds of `_BOUNDS` and no keys beyond
+    the fields. The loader stays the authority (it also checks task and agent options, splits
+    and the relations between keys)."""
+    import pydantic
+
+    schema = pydantic.TypeAdapter(Suite).json_schema()
+    schema["$schema"] = "https://json-schema.org/draft/2020-12/schema"
+    schema["title"] = "sgmp_bench suite"
+
+    def tighten(node: dict[str, Any], path: str) -> None:
+        if node.get("type") == "object" and "properties" in node:
+            node["additionalProperties"] = False
+            for key, sub in node["properties"].items():
+                tighten(sub, f"{path}.{key}" if path else key)
+            return
+        target = node.get("items", node) if node.get("type") == "array" else node
+        lo, hi = _BOUNDS.get(_bound_key(path), (None, None))
+        if target.get("type") in ("integer", "number"):
+            if lo is not None:
+                target["minimum"] = lo
+            if hi is not None:
+                target["maximum"] = hi
+
+    tighten(schema, "")
+    prefixes = {
+        "TrainOptions": "train",
+        "DemoOptions": "train.demos",
+        "ObservationOptions": "observation",
+        "RandomizeOptions": "randomize",
+        "TransferOptions": "transfer",
+        "TaskEntry": "tasks",
+    }
+    for name, sub in schema.get("$defs", {}).items():
+        tighten(sub, prefixes.get(name, ""))
+    return schema
