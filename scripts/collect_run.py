@@ -3,14 +3,15 @@ table of the final success per agent and training seed (for README).
 
 Copies suite.yaml, summary.json, episodes.jsonl and learning_curves.csv, plots
 learning_curves.png, and copies each trial's curve.csv with its plot (as curves/<agent>_seed<k>.*;
-the plots are the report's); with --checkpoints AGENT[,AGENT] also those
-agents' agent.pt (as checkpoints/<agent>_seed<k>.pt, ~4 MB each at the `cpu` size); with
---trials AGENT[,AGENT] those agents' finished trials as trial folders a suite can name in
-`transfer.checkpoints` (train/<agent>/<engine>/<variant>/seed<k>/: agent.pt, done.json,
-trial.json, curve.csv). Trials are those under the run's train/ and those its suite loaded
-through transfer.checkpoints. Replay buffers and TensorBoard logs stay in the run folder.
-Usage: python scripts/collect_run.py RUN_DIR results/NAME [--checkpoints hacman_pp]
-           [--trials hacman_pp,pdqn]
+the plots are the report's); with --agents AGENT[,AGENT] those agents' finished trials as
+trained agents in results/agents/<task>-<agent>-seed<k>/ (agent.pt ~2-4 MB at the `cpu` size,
+trial.json, done.json, curve.csv and card.json with the run's held-out scores of that trial;
+`sgmp-bench list agents`, and a suite can name them in `transfer.checkpoints`); with
+--trials AGENT[,AGENT] the same folders under results/NAME/train/<agent>/<engine>/<variant>/
+seed<k>/ instead, without cards. Trials are those under the run's train/ and those its suite
+loaded through transfer.checkpoints. Replay buffers and TensorBoard logs stay in the run folder.
+Usage: python scripts/collect_run.py RUN_DIR results/NAME [--agents hacman_pp]
+           [--trials hacman_pp,pdqn] [--agents-dir results/agents]
 """
 
 from __future__ import annotations
@@ -36,11 +37,12 @@ def main() -> None:
     ap.add_argument("run", type=Path)
     ap.add_argument("dest", type=Path)
     ap.add_argument(
-        "--checkpoints", default="", help="agents whose agent.pt to copy, comma-separated"
+        "--agents", default="", help="agents whose trials to keep as trained agents, comma-sep."
     )
+    ap.add_argument("--agents-dir", type=Path, default=None, help="default: results/agents")
     ap.add_argument("--trials", default="", help="agents whose trial folders to copy")
     args = ap.parse_args()
-    keep = {a for a in args.checkpoints.split(",") if a}
+    keep = {a for a in args.agents.split(",") if a}
     keep_trials = {a for a in args.trials.split(",") if a}
     args.dest.mkdir(parents=True, exist_ok=True)
     for f in FILES:
@@ -63,9 +65,8 @@ def main() -> None:
         if (trial / "curve.csv").exists():
             shutil.copy(trial / "curve.csv", args.dest / "curves" / f"{name}.csv")
             trial_curve(trial / "curve.csv", args.dest / "curves" / f"{name}.png", name)
-        if agent in keep and (trial / "agent.pt").exists():
-            (args.dest / "checkpoints").mkdir(exist_ok=True)
-            shutil.copy(trial / "agent.pt", args.dest / "checkpoints" / f"{name}.pt")
+        if agent in keep and (trial / "done.json").exists():
+            keep_agent(args.run, trial, agent, args.agents_dir)
     per: dict[tuple, dict] = defaultdict(lambda: defaultdict(list))
     path = args.run / "episodes.jsonl"
     for line in path.read_text().splitlines() if path.exists() else []:
@@ -78,6 +79,49 @@ def main() -> None:
         n = {len(v) for v in by.values()}
         cells = ", ".join(f"{r:.2f}" for r in rates) + f" ({'/'.join(map(str, n))} episodes each)"
         print(f"| {pol} | {be} | {cells} | {np.mean(rates):.3f} |")
+
+
+def keep_agent(run: Path, trial: Path, agent: str, root: Path | None) -> Path:
+    """A finished trial as a trained agent: its files and a card with the run's held-out
+    scores of that trial (per engine: success, interval, return, each episode in seed order)."""
+    from sgmp_bench.experiments.stats import wilson_interval
+    from sgmp_bench.trained import AGENTS_DIR, read_card, write_card
+
+    card = read_card(trial)
+    seed = card["seed"]
+    slug = card["task"].lower().split("-v")[0]
+    to = (root or AGENTS_DIR) / f"{slug}-{agent}-seed{seed}"
+    to.mkdir(parents=True, exist_ok=True)
+    for f in ("agent.pt", "done.json", "trial.json", "curve.csv"):
+        if (trial / f).exists():
+            shutil.copy(trial / f, to / f)
+    recs = [json.loads(x) for x in (run / "episodes.jsonl").read_text().splitlines()]
+    mine = [r for r in recs if r["policy"] == agent and r.get("train_seed") == seed]
+    scores = {}
+    for be in sorted({r["backend"] for r in mine}):
+        rs = sorted((r for r in mine if r["backend"] == be), key=lambda r: r["seed"])
+        wins = sum(r["success"] for r in rs)
+        scores[be] = {
+            "success_rate": wins / len(rs),
+            "success_ci95": list(wilson_interval(wins, len(rs))),
+            "mean_return": float(np.mean([r["return"] for r in rs])),
+            "episodes": len(rs),
+            "sim_errors": sum(1 for r in rs if r.get("error")),
+            "per_episode": "".join("1" if r["success"] else "0" for r in rs),
+        }
+    import yaml
+
+    suite = yaml.safe_load((run / "suite.yaml").read_text())
+    n = {s["episodes"] for s in scores.values()}
+    card["trained_by"] = suite.get("name")
+    card["heldout"] = {
+        "first": suite.get("seed", 0),
+        "episodes": max(n, default=0),
+        "scores": scores,
+    }
+    write_card(to, card)
+    print(f"kept {agent} seed {seed} in {to}")
+    return to
 
 
 def trial_folders(run: Path) -> list[tuple[str, Path]]:

@@ -1,6 +1,7 @@
 """The analysis scripts under scripts/ on a tiny folder: they find the agent the way a user's
 folder holds it and report totals that agree with their own per-episode records."""
 
+import json
 import sys
 from pathlib import Path
 
@@ -135,3 +136,40 @@ def test_collect_run_copies_trials_a_suite_can_score(tmp_path, monkeypatch):
         }
     assert not (dest / "train" / "hacman_pp" / "mujoco" / "suite" / "seed2").exists()
     assert (dest / "curves" / "hacman_pp_seed1.png").exists()
+
+
+def test_collect_run_keeps_finished_trials_as_trained_agents_with_cards(tmp_path, monkeypatch):
+    """--agents: a finished trial becomes a trained agent (results/agents/<task>-<agent>-seed<k>)
+    whose card holds the run's held-out episodes of that trial, as `evaluate` reproduces them."""
+    import collect_run
+
+    from sgmp_bench.cli import main
+    from sgmp_bench.trained import load
+
+    root = Path(__file__).resolve().parents[1]
+    suite = yaml.safe_load((root / "suites" / "smoke-train.yaml").read_text())
+    suite.update(policies=["hacman_pp"], agent_options={"hacman_pp": {"batch_size": 8}})
+    suite["train"]["workers"] = 1
+    (tmp_path / "s.yaml").write_text(yaml.safe_dump(suite))
+    run = tmp_path / "run"
+    assert main(["run", str(tmp_path / "s.yaml"), "--out", str(run), "--quiet"]) == 0
+    agents = tmp_path / "agents"
+    argv = [
+        "collect_run",
+        str(run),
+        str(tmp_path / "res"),
+        "--agents",
+        "hacman_pp",
+        "--agents-dir",
+        str(agents),
+    ]
+    monkeypatch.setattr(sys, "argv", argv)
+    collect_run.main()
+    (folder,) = agents.iterdir()
+    assert folder.name == "doublebin-hacman_pp-seed0"
+    agent = load(folder)
+    h = agent.card["heldout"]
+    assert agent.card["trained_by"] == "smoke-train" and h["episodes"] == suite["episodes"]
+    summary = json.loads((run / "summary.json").read_text())["results"][0]
+    assert h["scores"]["mujoco"]["success_rate"] == summary["success_rate"]
+    assert len(h["scores"]["mujoco"]["per_episode"]) == suite["episodes"]
