@@ -21,13 +21,21 @@ import dataclasses
 from pathlib import Path
 from typing import Any
 
-from sgmp_bench.experiments.rundir import RunError, read_json, write_json_atomic
+from sgmp_bench.experiments.rundir import DONE, TRIAL, RunError, read_json, write_json_atomic
 
 CARD = "card.json"
 CARD_FORMAT = 1
 AGENTS_DIR = Path(__file__).resolve().parents[1] / "results" / "agents"
 # what an env must share with the agent's training env: the network's input depends on them
 FITTED = ("n_object_points", "n_background_points", "hand")
+CARD_FIELDS = {
+    "agent": str,
+    "task": str,
+    "task_options": dict,
+    "observation": dict,
+    "seed": int,
+    "steps": int,
+}
 
 
 def card_from_trial(config: dict[str, Any], steps: int | None = None) -> dict[str, Any]:
@@ -69,17 +77,13 @@ def read_card(folder: Path) -> dict[str, Any]:
             "and card.json), e.g. one that `sgmp-bench list agents` shows"
         )
     if (folder / CARD).exists():
-        card = read_json(folder / CARD, "agent card")
-        missing = [k for k in ("agent", "task", "observation", "seed") if k not in card]
-        if missing:
-            raise RunError(f"{folder / CARD} lacks {missing}: it is no agent card")
-        return card
+        return read_json(folder / CARD, "agent card", CARD_FIELDS)
     if (folder / "trial.json").exists():
-        config = read_json(folder / "trial.json", "trial record").get("config")
+        config = read_json(folder / "trial.json", "trial record", TRIAL)["config"]
         if not isinstance(config, dict):
             raise RunError(f"{folder / 'trial.json'} holds no configuration")
         done = folder / "done.json"
-        steps = read_json(done, "done record").get("step") if done.exists() else None
+        steps = read_json(done, "done record", DONE)["step"] if done.exists() else None
         return card_from_trial(config, steps)
     raise RunError(
         f"{folder} has no {CARD} (nor a trial.json): nothing says which agent, task and "

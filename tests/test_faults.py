@@ -914,3 +914,46 @@ def test_engine_faults_are_shown_with_their_seeds_and_causes(tmp_path, capsys, m
 
     page = write_report(out, gifs=False).read_text()
     assert "<h2>Simulation errors</h2>" in page and "9.9 mm inside" in page
+
+
+@pytest.mark.parametrize(
+    "name, content, why",
+    [
+        ("card.json", "[1, 2]", "a JSON list, not an object"),
+        ("card.json", '{"agent": "hacman_pp"}', "no 'task'"),
+        ("card.json", None, "no 'steps'"),  # the real card without its steps
+        ("trial.json", '["config"]', "a JSON list, not an object"),
+        ("done.json", '{"step": "many", "episodes": 3}', "'step' is 'many'"),
+        ("done.json", '{"step": true, "episodes": 3}', "'step' is True"),
+    ],
+)
+def test_damaged_but_readable_records_are_named(tmp_path, capsys, name, content, why):
+    """Records that parse as JSON but are not what they should be: exit 2 naming the file and
+    what is wrong, not a KeyError or TypeError traceback."""
+    src = ROOT / "results" / "agents" / "doublebin-hacman_pp-seed0"
+    folder = tmp_path / "agent"
+    folder.mkdir()
+    for f in ("agent.pt", "trial.json", "done.json"):
+        (folder / f).write_bytes((src / f).read_bytes())
+    if name == "card.json":
+        card = json.loads((src / "card.json").read_text())
+        card.pop("steps")
+        (folder / name).write_text(content if content is not None else json.dumps(card))
+    else:  # no card: it is read from trial.json and done.json
+        (folder / name).write_text(content)
+    from sgmp_bench.cli import main
+
+    assert main(["evaluate", str(folder), "--episodes", "1"]) == 2
+    err = capsys.readouterr().err
+    assert f"{folder / name}: damaged" in err and why in err, err
+    assert "Traceback" not in err
+
+
+def test_an_oversized_record_is_refused_unread(tmp_path, monkeypatch):
+    from sgmp_bench.experiments import rundir
+
+    path = tmp_path / "summary.json"
+    path.write_text(json.dumps({"results": [0] * 1000}))
+    monkeypatch.setattr(rundir, "MAX_JSON_BYTES", 100)
+    with pytest.raises(RunError, match=r"bytes, more than a run summary can be"):
+        rundir.read_json(path, "run summary")

@@ -46,6 +46,8 @@ from sgmp_bench.experiments.executor import run_jobs
 from sgmp_bench.experiments.progress import bar as progress_bar
 from sgmp_bench.experiments.progress import stage
 from sgmp_bench.experiments.rundir import (
+    DONE,
+    TRIAL,
     RunError,
     append_jsonl,
     describe_difference,
@@ -282,7 +284,7 @@ def train_trial(
         config=config,
         demo_cache=None if out is None else demo_folder(out, ts, t),
     )
-    card = card_from_trial(config, read_json(folder / "done.json", "done record")["step"])
+    card = card_from_trial(config, read_json(folder / "done.json", "done record", DONE)["step"])
     write_card(folder, {**card, "trained_by": suite.name})
 
 
@@ -311,7 +313,7 @@ def check_trained(suite: Suite, t: Trial, folder: Path, transfer: bool) -> None:
     if not path.exists():
         return
     want = trial_config(trial_suite(suite, t, transfer), t.agent, t.seed)
-    stored = read_json(path, "trial record")
+    stored = read_json(path, "trial record", TRIAL)
     if stored.get("fingerprint") != fingerprint(want):
         raise RunError(
             f"{folder} was trained with another configuration than this suite's "
@@ -462,7 +464,7 @@ def _trained(folder: Path, ts: Suite) -> bool:
     """A trial trained to the suite's steps (fewer: it is trained further from its checkpoint,
     `training.check_trial`)."""
     done = folder / "done.json"
-    return done.exists() and read_json(done, "done record").get("step", 0) >= ts.train.steps
+    return done.exists() and read_json(done, "done record", DONE)["step"] >= ts.train.steps
 
 
 def _finished(suite: Suite, job: EvalJob, out: Path) -> bool:

@@ -117,16 +117,45 @@ def write_json_atomic(path: Path, obj: Any) -> None:
     write_text_atomic(path, json.dumps(obj, indent=2) + "\n")
 
 
-def read_json(path: Path, what: str = "file") -> Any:
-    """A JSON file of a run folder, or a RunError naming it when it is damaged."""
+MAX_JSON_BYTES = 256 * 2**20  # a run's records are kilobytes to megabytes
+# the keys (and types) of the records a run folder holds, checked wherever they are read
+TRIAL = {"fingerprint": str, "config": dict}  # train/.../trial.json
+DONE = {"step": int, "episodes": int}  # train/.../done.json
+
+
+def read_json(
+    path: Path, what: str = "file", fields: dict[str, type | tuple[type, ...]] | None = None
+) -> Any:
+    """A JSON file of a run folder, or a RunError naming it when it is damaged: not JSON, larger
+    than MAX_JSON_BYTES, or, with `fields`, not an object holding those keys with those types
+    (None allowed where the type tuple names it)."""
+    path = Path(path)
+
+    def damaged(why: str) -> RunError:
+        return RunError(
+            f"{path}: damaged {what} ({why}); restore it, or delete it to have it rewritten"
+        )
+
     try:
-        return json.loads(Path(path).read_text())
+        if path.stat().st_size > MAX_JSON_BYTES:
+            raise damaged(f"{path.stat().st_size} bytes, more than a {what} can be")
+        data = json.loads(path.read_text())
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise RunError(
-            f"{path}: damaged {what} ({exc}); restore it, or delete it to have it rewritten"
-        ) from None
+        raise damaged(str(exc)) from None
     except OSError as exc:
-        raise _os_error(exc, Path(path), "read") from None
+        raise _os_error(exc, path, "read") from None
+    if fields is not None:
+        if not isinstance(data, dict):
+            raise damaged(f"a JSON {type(data).__name__}, not an object")
+        for key, tp in fields.items():
+            if key not in data:
+                raise damaged(f"no {key!r}")
+            value = data[key]
+            if isinstance(value, bool) and tp in (int, float, (int, float)):
+                raise damaged(f"{key!r} is {value!r}")
+            if not isinstance(value, tp):
+                raise damaged(f"{key!r} is {value!r}")
+    return data
 
 
 def read_jsonl(path: Path, keep: Callable[[dict], bool] | None = None) -> list[dict[str, Any]]:

@@ -189,9 +189,9 @@ def check_trial(run_dir: Path, config: dict[str, Any] | None) -> None:
     path = run_dir / "trial.json"
     fp = fingerprint(config)
     if path.exists():
-        from sgmp_bench.experiments.rundir import describe_difference, read_json
+        from sgmp_bench.experiments.rundir import TRIAL, describe_difference, read_json
 
-        stored = read_json(path, "trial record")
+        stored = read_json(path, "trial record", TRIAL)
         if stored.get("fingerprint") == fp:
             return
         config = json.loads(json.dumps(config))
