@@ -1,6 +1,7 @@
 """Strict suite loading and the command line."""
 
 import json
+import re
 from pathlib import Path
 
 import pytest
@@ -347,3 +348,16 @@ def test_the_committed_json_schema_is_current_and_accepts_every_suite():
         "train": {"steps": "lots"},
     }
     assert len(list(check.iter_errors(bad))) == 3
+
+
+def test_every_committed_run_folder_suite_loads_back():
+    """A run folder's suite.yaml is what `--resume`, `report` and a rerun read: each committed
+    one loads (a suite with `tasks:` once could not: the run wrote a default `task` beside
+    them). Only a transfer.checkpoints folder that lived outside the repository may be gone."""
+    results = SUITES.parent / "results"
+    for path in sorted(results.rglob("suite.yaml")):
+        try:
+            load_suite(path)
+        except SuiteError as exc:
+            gone = re.search(r": (/tmp/\S+) is not a finished training run", str(exc))
+            assert gone, (path, str(exc))

@@ -1,7 +1,5 @@
 name: tasks
 description: scripted solutions of the six tasks on MuJoCo, PyBullet and SAPIEN
-task: DoubleBin-v0
-task_options: {}
 tasks:
 - task: DoubleBin-v0
   task_options:

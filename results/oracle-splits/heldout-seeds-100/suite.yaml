@@ -1,8 +1,6 @@
 name: oracle-splits-heldout
 description: the DoubleBin oracle on the train, unseen-instance and unseen-category
   objects, 50 episodes per cell
-task: DoubleBin-v0
-task_options: {}
 tasks:
 - task: DoubleBin-v0
   task_options:
