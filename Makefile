@@ -11,6 +11,8 @@ export MUJOCO_GL ?= egl
 export PYOPENGL_PLATFORM ?= egl
 
 .PHONY: run test bench lint system-deps venv clean
+ORDER_CHECK := tests/test_agents.py tests/test_stats.py tests/test_seeds.py tests/test_logic.py \
+	tests/test_suite.py tests/test_pointcloud.py tests/test_demos.py
 
 $(STAMP): pyproject.toml scripts/install_system_deps.sh
 	bash scripts/install_system_deps.sh
@@ -32,15 +34,17 @@ run: $(STAMP)
 
 test: $(STAMP)
 	$(VENV)/bin/ruff check sgmp_bench backends policies tests scripts
-	$(PYTHON) -m pytest tests --ignore=tests/bench -rs -n auto --dist loadfile
-	$(PYTHON) -m pytest tests/bench --benchmark-disable -rs -n auto
+	$(PYTHON) -m pytest tests --ignore=tests/bench -rs -n auto --dist loadfile -p no:randomly
+	$(PYTHON) -m pytest tests/bench --benchmark-disable -rs -n auto -p no:randomly
+	# the same tests must pass in any order: the fast ones again, shuffled (seed printed above)
+	$(PYTHON) -m pytest $(ORDER_CHECK) -n auto -p randomly
 
 # one core, as the targets are stated (taskset where it exists)
 TASKSET := $(shell command -v taskset >/dev/null 2>&1 && echo taskset -c 0)
 
 bench: $(STAMP)
 	mkdir -p results/bench
-	$(TASKSET) $(PYTHON) -m pytest tests/bench --benchmark-only --benchmark-json=results/bench/latest.json
+	$(TASKSET) $(PYTHON) -m pytest tests/bench --benchmark-only -p no:randomly --benchmark-json=results/bench/latest.json
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check sgmp_bench backends policies tests scripts
