@@ -2,9 +2,9 @@
 
 What a training round does before any update -- each env's random admissible action drawn by the
 agent, the envs stepped (in worker processes when N > 1), every observation's geometry computed
-for the buffer -- timed over the same number of environment steps for each N, after the envs are
-built and reset (start-up is reported apart). Wall-clock time: the point of N envs is to use more
-cores. Usage:
+for the buffer where its env runs -- timed over the same number of environment steps for each
+N, after the envs are built and reset (start-up is reported apart). Wall-clock time: the point
+of N envs is to use more cores. Usage:
     python scripts/bench_envs.py [--task DoubleBin-v0] [--backend mujoco] [--steps 300]
         [--envs 1,2] [--out results/bench/envs-<date>.json]
 """
@@ -50,22 +50,22 @@ def measure(task: str, backend: str, options: dict, n: int, steps: int) -> dict:
     t0 = time.perf_counter()
     pool = EnvPool(functools.partial(make, task, backend, options), n)
     agent = make_agent("hacman_pp", pool.n_points, {}, 0, task_defaults=pool.agent_defaults)
+    pool.set_post(functools.partial(obs_arrays, cfg=agent.cfg))  # as train_agent does
     started = 0
     obs = [None] * n
     try:
         for i in range(n):
-            obs[i], _ = pool.reset(i, episode_seed("training", started))
+            obs[i], _, _ = pool.reset(i, episode_seed("training", started))
             started += 1
         t1 = time.perf_counter()
         done = 0
         while done < steps:
             active = range(min(n, steps - done))
             acts = {i: agent.random_action(obs[i])[0] for i in active}
-            for i, (o, _, term, trunc, _) in pool.step(acts).items():
-                obs_arrays(o, agent.cfg)
+            for i, (o, _, term, trunc, _, _) in pool.step(acts).items():
                 obs[i] = o
                 if term or trunc:
-                    obs[i], _ = pool.reset(i, episode_seed("training", started))
+                    obs[i], _, _ = pool.reset(i, episode_seed("training", started))
                     started += 1
             done += len(active)
         t2 = time.perf_counter()

@@ -1,9 +1,12 @@
 """N training environments of one trial: in this process, or one worker process each.
 
-`EnvPool(make_env, n, processes)` holds n envs built by `make_env` (in worker processes, a
+`EnvPool(make_env, n, processes, post)` holds n envs built by `make_env` (in worker processes, a
 picklable callable: a class, or functools.partial of a module-level function). `reset(i, seed)`
-resets env i; `step(actions)` steps the envs named in `actions` ({i: action}) at once -- in
-parallel when they live in worker processes -- and returns their results by index. The envs
+resets env i and returns (obs, info, post(obs)); `step(actions)` steps the envs named in
+`actions` ({i: action}) at once -- in parallel when they live in worker processes -- and
+returns their (obs, reward, terminated, truncated, info, post(obs)) by index. `post` (picklable;
+None: nothing) runs where the env runs: the training loop's geometry of each observation, so
+that N envs compute it on N cores. The envs
 are independent and each episode depends only on its reset seed and its actions, so which
 process an env runs in changes nothing in its results (tested). Workers run one torch thread
 and die with their parent.
@@ -16,7 +19,12 @@ from collections.abc import Callable
 from typing import Any
 
 
-def _worker(conn, make_env: Callable[[], Any]) -> None:
+def _run(env, cmd: str, arg: Any, post: Callable[[Any], Any] | None) -> tuple:
+    out = env.reset(seed=arg) if cmd == "reset" else env.step(arg)
+    return (*out, None if post is None else post(out[0]))
+
+
+def _worker(conn, make_env: Callable[[], Any], post: Callable[[Any], Any] | None) -> None:
     import os
     import signal
 
@@ -39,8 +47,12 @@ def _worker(conn, make_env: Callable[[], Any]) -> None:
             cmd, arg = conn.recv()
             if cmd == "close":
                 break
+            if cmd == "post":
+                post = arg
+                conn.send(("ok", None))
+                continue
             try:
-                out = env.reset(seed=arg) if cmd == "reset" else env.step(arg)
+                out = _run(env, cmd, arg, post)
             except Exception as exc:  # noqa: BLE001 - re-raised in the trial's process
                 conn.send(("error", exc))
                 continue
@@ -55,11 +67,18 @@ def _worker(conn, make_env: Callable[[], Any]) -> None:
 
 
 class EnvPool:
-    def __init__(self, make_env: Callable[[], Any], n: int, processes: bool = True):
+    def __init__(
+        self,
+        make_env: Callable[[], Any],
+        n: int,
+        processes: bool = True,
+        post: Callable[[Any], Any] | None = None,
+    ):
         if n < 1:
             raise ValueError(f"a pool needs at least one env, got {n}")
         self.n = n
         self.processes = processes and n > 1
+        self.post = post
         self._envs: list[Any] = []
         self._conns: list[Any] = []
         self._procs: list[Any] = []
@@ -71,7 +90,7 @@ class EnvPool:
             self.agent_defaults = task.agent_defaults() if task is not None else {}
             return
         try:
-            pickle.dumps(make_env)
+            pickle.dumps((make_env, post))
         except Exception as exc:
             raise ValueError(
                 f"train.envs > 1 builds its envs in worker processes, and this env factory "
@@ -83,7 +102,7 @@ class EnvPool:
         ctx = mp.get_context("spawn")
         for _ in range(n):
             here, there = ctx.Pipe()
-            proc = ctx.Process(target=_worker, args=(there, make_env), daemon=True)
+            proc = ctx.Process(target=_worker, args=(there, make_env, post), daemon=True)
             proc.start()
             there.close()
             self._conns.append(here)
@@ -103,15 +122,25 @@ class EnvPool:
             raise value
         return value
 
+    def set_post(self, post: Callable[[Any], Any] | None) -> None:
+        """What runs on each observation where its env runs, from now on."""
+        if self.processes:
+            pickle.dumps(post)
+            for conn in self._conns:
+                conn.send(("post", post))
+            for i in range(self.n):
+                self._receive(i)
+        self.post = post
+
     def reset(self, i: int, seed: int):
         if not self.processes:
-            return self._envs[i].reset(seed=seed)
+            return _run(self._envs[i], "reset", seed, self.post)
         self._conns[i].send(("reset", seed))
         return self._receive(i)
 
     def step(self, actions: dict[int, Any]) -> dict[int, Any]:
         if not self.processes:
-            return {i: self._envs[i].step(a) for i, a in actions.items()}
+            return {i: _run(self._envs[i], "step", a, self.post) for i, a in actions.items()}
         for i, a in actions.items():
             self._conns[i].send(("step", a))
         return {i: self._receive(i) for i in actions}

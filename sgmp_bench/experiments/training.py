@@ -17,6 +17,7 @@ torch is imported here lazily: the core stays importable without it.
 from __future__ import annotations
 
 import csv
+import functools
 import json
 import os
 import signal
@@ -267,6 +268,8 @@ def train_agent(
     n_envs = cfg.envs
     pool = EnvPool(make_env, n_envs, processes=env_processes)
     agent = make_agent(agent_name, pool.n_points, hyper or {}, seed, device, pool.agent_defaults)
+    # each observation's geometry for the buffer, computed where its env runs
+    pool.set_post(functools.partial(obs_arrays, cfg=agent.cfg))
     buffer = ReplayBuffer(min(cfg.buffer_size, max(cfg.steps, 1)), agent.cont_dim)
     rng = np.random.default_rng(seed)
     step, episodes, wall0, pending_updates = 0, 0, 0.0, 0.0
@@ -386,17 +389,17 @@ def train_agent(
         """Env i back where a checkpoint left it: its episode reset from its seed and stepped
         through the actions taken since (an engine's state cannot be saved; an episode depends
         only on its seed and its actions)."""
-        o, _ = pool.reset(i, e["seed"])
+        o, _, arr = pool.reset(i, e["seed"])
         for a in e["actions"]:
             act = {"primitive": a[0], "point": a[1], "params": np.asarray(a[2], np.float32)}
-            o, _, terminated, truncated, _ = pool.step({i: act})[i]
+            o, _, terminated, truncated, _, arr = pool.step({i: act})[i]
             if terminated or truncated:
                 raise RunError(
                     f"{run_dir}: env {i}'s episode (seed {e['seed']}) ended while it was "
                     "replayed from the checkpoint: the engine is not deterministic here; "
                     "delete the trial to train it again"
                 )
-        obs[i], obs_a[i], eps[i] = o, obs_arrays(o, agent.cfg), e
+        obs[i], obs_a[i], eps[i] = o, arr, e
 
     try:
         for i, e in enumerate(running):
@@ -429,8 +432,7 @@ def train_agent(
                 if obs[i] is None:
                     started = episodes + sum(e is not None for e in eps)
                     ep_seed = episode_seed("training", started, stream=seed)
-                    obs[i], reset_info = pool.reset(i, ep_seed)
-                    obs_a[i] = obs_arrays(obs[i], agent.cfg)
+                    obs[i], reset_info, obs_a[i] = pool.reset(i, ep_seed)
                     eps[i] = {"episode": started, "seed": ep_seed, "start_step": step}
                     eps[i]["return"] = 0.0
                     if "randomization" in reset_info:
@@ -451,8 +453,7 @@ def train_agent(
             results = pool.step({i: acts[i][0] for i in active})
             for i in active:
                 action, cont = acts[i]
-                next_obs, reward, terminated, truncated, info = results[i]
-                next_a = obs_arrays(next_obs, agent.cfg)
+                next_obs, reward, terminated, truncated, info, next_a = results[i]
                 done = terminated or (truncated and cfg.truncation == "terminal")
                 buffer.add(
                     obs_a[i], action["primitive"], action["point"], cont, reward, done, next_a
