@@ -354,9 +354,8 @@ def engines_side_by_side(run: Path, out: Path) -> Path | None:
     fig, axes = plt.subplots(1, len(frames), figsize=(3.2 * len(frames), 3.4))
     for ax, backend, frame in zip(axes, suite.backends, frames, strict=True):
         ax.imshow(frame)
-        ax.set_title(backend)
+        ax.set_title(f"{backend}: {suite.entries[0].name}, seed {seed}", fontsize=9)
         ax.axis("off")
-    fig.suptitle(f"{suite.entries[0].name}, episode seed {seed}")
     fig.tight_layout()
     dst = out / "engines.png"
     _savefig(fig, dst)
