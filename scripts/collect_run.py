@@ -84,8 +84,7 @@ def main() -> None:
 def keep_agent(run: Path, trial: Path, agent: str, root: Path | None) -> Path:
     """A finished trial as a trained agent: its files and a card with the run's held-out
     scores of that trial (per engine: success, interval, return, each episode in seed order)."""
-    from sgmp_bench.experiments.stats import wilson_interval
-    from sgmp_bench.trained import AGENTS_DIR, read_card, write_card
+    from sgmp_bench.trained import AGENTS_DIR, read_card, score, write_card
 
     card = read_card(trial)
     seed = card["seed"]
@@ -97,18 +96,10 @@ def keep_agent(run: Path, trial: Path, agent: str, root: Path | None) -> Path:
             shutil.copy(trial / f, to / f)
     recs = [json.loads(x) for x in (run / "episodes.jsonl").read_text().splitlines()]
     mine = [r for r in recs if r["policy"] == agent and r.get("train_seed") == seed]
-    scores = {}
-    for be in sorted({r["backend"] for r in mine}):
-        rs = sorted((r for r in mine if r["backend"] == be), key=lambda r: r["seed"])
-        wins = sum(r["success"] for r in rs)
-        scores[be] = {
-            "success_rate": wins / len(rs),
-            "success_ci95": list(wilson_interval(wins, len(rs))),
-            "mean_return": float(np.mean([r["return"] for r in rs])),
-            "episodes": len(rs),
-            "sim_errors": sum(1 for r in rs if r.get("error")),
-            "per_episode": "".join("1" if r["success"] else "0" for r in rs),
-        }
+    scores = {
+        be: score(sorted((r for r in mine if r["backend"] == be), key=lambda r: r["seed"]))
+        for be in sorted({r["backend"] for r in mine})
+    }
     import yaml
 
     suite = yaml.safe_load((run / "suite.yaml").read_text())

@@ -502,12 +502,12 @@ class SgmpEnv(gym.Env):
         if self.render_mode == "rgb_array_list":
             frames, self._frames = self._frames, []
             return frames
+        if self.render_mode == "rgb_array":
+            return self._lit()
         depth, seg = self.backend.render(self.viewer)
         if self.render_mode == "depth_array":
             return depth.astype(np.float32)
-        if self.render_mode == "segmentation":
-            return self._mark_goal(shaded_frame(depth, seg), depth)
-        return self._mark_goal(lit_frame(depth, seg, self.viewer), depth)
+        return self._mark_goal(shaded_frame(depth, seg), depth)  # segmentation
 
     def _lit(self) -> np.ndarray:
         depth, seg = self.backend.render(self.viewer)

@@ -240,7 +240,6 @@ def evaluate(
     Episodes are the held-out ones of the final evaluation (the card's, for a TrainedAgent),
     or `seeds`."""
     from sgmp_bench.experiments.evaluation import run_episode
-    from sgmp_bench.experiments.stats import wilson_interval
 
     if isinstance(policy, TrainedAgent):
         check_fits(policy, env)
@@ -252,6 +251,14 @@ def evaluate(
     if not seeds:
         raise ValueError("evaluate needs at least one episode")
     records = [run_episode(env, policy, s) for s in seeds]
+    return {**score(records), "records": records}
+
+
+def score(records: list[dict[str, Any]]) -> dict[str, Any]:
+    """What a card records of some episodes (in the order given): success rate and its 95%
+    Wilson interval, mean return, engine faults, each episode's success as 0 and 1."""
+    from sgmp_bench.experiments.stats import wilson_interval
+
     wins = sum(r["success"] for r in records)
     lo, hi = wilson_interval(wins, len(records))
     return {
@@ -261,7 +268,6 @@ def evaluate(
         "mean_return": sum(r["return"] for r in records) / len(records),
         "sim_errors": sum(1 for r in records if r.get("error")),
         "per_episode": "".join("1" if r["success"] else "0" for r in records),
-        "records": records,
     }
 
 

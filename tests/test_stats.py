@@ -88,29 +88,20 @@ def test_probability_of_improvement_counts_run_pairs_per_task():
 def test_report_lists_the_probability_of_improvement_per_pair():
     from sgmp_bench.experiments.report import improvement_rows
 
-    recs = [
-        dict(
-            task="A",
-            backend="mujoco",
-            policy="good",
-            train_backend="mujoco",
-            train_seed=s,
-            success=True,
-        )
-        for s in range(3)
-        for _ in range(2)
-    ]
-    recs += [
-        dict(
-            task="A",
-            backend="mujoco",
-            policy="bad",
-            train_backend="mujoco",
-            train_seed=s,
-            success=False,
-        )
-        for s in range(3)
-        for _ in range(2)
-    ]
+    def runs(policy, success):  # three trained seeds, two episodes each
+        return [
+            dict(
+                task="A",
+                backend="mujoco",
+                policy=policy,
+                train_backend="mujoco",
+                train_seed=s,
+                success=success,
+            )
+            for s in range(3)
+            for _ in range(2)
+        ]
+
+    recs = runs("good", True) + runs("bad", False)
     (row,) = improvement_rows(recs)
     assert row[:3] == ["mujoco", "mujoco", "bad > good"] and row[3].startswith("0.00 [0.00, 0.00]")

@@ -1,15 +1,14 @@
 """N training environments of one trial: in this process, or one worker process each.
 
-`EnvPool(make_env, n, processes, post)` holds n envs built by `make_env` (in worker processes, a
+`EnvPool(make_env, n, processes)` holds n envs built by `make_env` (in worker processes, a
 picklable callable: a class, or functools.partial of a module-level function). `reset(i, seed)`
 resets env i and returns (obs, info, post(obs)); `step(actions)` steps the envs named in
 `actions` ({i: action}) at once -- in parallel when they live in worker processes -- and
-returns their (obs, reward, terminated, truncated, info, post(obs)) by index. `post` (picklable;
-None: nothing) runs where the env runs: the training loop's geometry of each observation, so
-that N envs compute it on N cores. The envs
-are independent and each episode depends only on its reset seed and its actions, so which
-process an env runs in changes nothing in its results (tested). Workers run one torch thread
-and die with their parent.
+returns their (obs, reward, terminated, truncated, info, post(obs)) by index. `post`
+(`set_post`, picklable; None: nothing) runs where the env runs: the training loop's geometry of
+each observation, so that N envs compute it on N cores. The envs are independent and each
+episode depends only on its reset seed and its actions, so which process an env runs in changes
+nothing in its results (tested). Workers run one torch thread and die with their parent.
 """
 
 from __future__ import annotations
@@ -19,12 +18,18 @@ from collections.abc import Callable
 from typing import Any
 
 
+def _meta(env) -> tuple[int, dict[str, Any]]:
+    """What the trial needs of its envs to build the agent: point count, the task's defaults."""
+    task = getattr(env, "task", None)
+    return env.n_points, task.agent_defaults() if task is not None else {}
+
+
 def _run(env, cmd: str, arg: Any, post: Callable[[Any], Any] | None) -> tuple:
     out = env.reset(seed=arg) if cmd == "reset" else env.step(arg)
     return (*out, None if post is None else post(out[0]))
 
 
-def _worker(conn, make_env: Callable[[], Any], post: Callable[[Any], Any] | None) -> None:
+def _worker(conn, make_env: Callable[[], Any]) -> None:
     import os
     import signal
 
@@ -38,11 +43,10 @@ def _worker(conn, make_env: Callable[[], Any], post: Callable[[Any], Any] | None
         torch.set_num_threads(1)
     except ImportError:
         pass
-    env = None
+    env, post = None, None
     try:
         env = make_env()
-        task = getattr(env, "task", None)
-        conn.send(("ok", (env.n_points, task.agent_defaults() if task is not None else {})))
+        conn.send(("ok", _meta(env)))
         while True:
             cmd, arg = conn.recv()
             if cmd == "close":
@@ -67,30 +71,21 @@ def _worker(conn, make_env: Callable[[], Any], post: Callable[[Any], Any] | None
 
 
 class EnvPool:
-    def __init__(
-        self,
-        make_env: Callable[[], Any],
-        n: int,
-        processes: bool = True,
-        post: Callable[[Any], Any] | None = None,
-    ):
+    def __init__(self, make_env: Callable[[], Any], n: int, processes: bool = True):
         if n < 1:
             raise ValueError(f"a pool needs at least one env, got {n}")
         self.n = n
         self.processes = processes and n > 1
-        self.post = post
+        self.post: Callable[[Any], Any] | None = None
         self._envs: list[Any] = []
         self._conns: list[Any] = []
         self._procs: list[Any] = []
         if not self.processes:
             self._envs = [make_env() for _ in range(n)]
-            env = self._envs[0]
-            self.n_points = env.n_points
-            task = getattr(env, "task", None)
-            self.agent_defaults = task.agent_defaults() if task is not None else {}
+            self.n_points, self.agent_defaults = _meta(self._envs[0])
             return
         try:
-            pickle.dumps((make_env, post))
+            pickle.dumps(make_env)
         except Exception as exc:
             raise ValueError(
                 f"train.envs > 1 builds its envs in worker processes, and this env factory "
@@ -102,7 +97,7 @@ class EnvPool:
         ctx = mp.get_context("spawn")
         for _ in range(n):
             here, there = ctx.Pipe()
-            proc = ctx.Process(target=_worker, args=(there, make_env, post), daemon=True)
+            proc = ctx.Process(target=_worker, args=(there, make_env), daemon=True)
             proc.start()
             there.close()
             self._conns.append(here)

@@ -421,20 +421,29 @@ def rollout_gifs(run: Path, out: Path, every: int = 6, max_frames: int = 80) -> 
 
 
 # ---- the document ----------------------------------------------------------------------------
-def aggregate_rows(records: list[dict[str, Any]]) -> list[list[Any]]:
-    """Per (policy, trained on, engine): IQM and mean of the per-run success rates over every
-    task and training seed, each with a stratified-bootstrap 95% interval (rliable's
-    recommendation; a run is one trained seed on one task, or the one run of a fixed policy)."""
+def run_rates(records: list[dict[str, Any]]) -> dict[tuple, dict[str, list[float]]]:
+    """{(policy, trained on, engine): {task: success rate of each run}}, a run being one trained
+    seed on one task, or the one run of a fixed policy (the unit of rliable's statistics)."""
     runs: dict[tuple, dict[str, dict[Any, list[float]]]] = {}
     for r in records:
         pol = r["policy"] + (f" ({r['variant']})" if r.get("variant") else "")
         key = (pol, r.get("train_backend") or "-", r["backend"])
         task = r.get("task", "-")  # transfer runs have one task and do not name it per episode
-        runs.setdefault(key, {}).setdefault(task, {}).setdefault(r.get("train_seed"), [])
-        runs[key][task][r.get("train_seed")].append(float(r["success"]))
+        seeds = runs.setdefault(key, {}).setdefault(task, {})
+        seeds.setdefault(r.get("train_seed"), []).append(float(r["success"]))
+    return {
+        key: {task: [float(np.mean(v)) for v in seeds.values()] for task, seeds in by_task.items()}
+        for key, by_task in runs.items()
+    }
+
+
+def aggregate_rows(records: list[dict[str, Any]]) -> list[list[Any]]:
+    """Per (policy, trained on, engine): IQM and mean of the per-run success rates over every
+    task and training seed, each with a stratified-bootstrap 95% interval (rliable's
+    recommendation)."""
     rows = []
-    for (pol, tb, be), by_task in runs.items():
-        per_task = [[float(np.mean(v)) for v in seeds.values()] for seeds in by_task.values()]
+    for (pol, tb, be), by_task in run_rates(records).items():
+        per_task = list(by_task.values())
         pooled = [x for t in per_task for x in t]
         lo, hi = stratified_bootstrap_ci(per_task)
         mlo, mhi = stratified_bootstrap_ci(per_task, stat=np.mean)
@@ -455,13 +464,9 @@ def improvement_rows(records: list[dict[str, Any]]) -> list[list[Any]]:
     """Per engine (and engine trained on), for every pair of policies: the probability that a
     run of the first beats a run of the second (rliable's probability of improvement over the
     per-run success rates, tasks averaged) with its stratified-bootstrap 95% interval."""
-    runs: dict[tuple, dict[str, dict[str, dict[Any, list[float]]]]] = {}
-    for r in records:
-        pol = r["policy"] + (f" ({r['variant']})" if r.get("variant") else "")
-        where = (r["backend"], r.get("train_backend") or "-")
-        task = r.get("task", "-")
-        seeds = runs.setdefault(where, {}).setdefault(pol, {}).setdefault(task, {})
-        seeds.setdefault(r.get("train_seed"), []).append(float(r["success"]))
+    runs: dict[tuple, dict[str, dict[str, list[float]]]] = {}
+    for (pol, tb, be), by_task in run_rates(records).items():
+        runs.setdefault((be, tb), {})[pol] = by_task
     rows = []
     for (be, tb), by_pol in runs.items():
         names = sorted(by_pol)
@@ -470,8 +475,8 @@ def improvement_rows(records: list[dict[str, Any]]) -> list[list[Any]]:
                 tasks = sorted(set(by_pol[a]) & set(by_pol[b]))
                 if not tasks:
                     continue
-                xa = [[float(np.mean(v)) for v in by_pol[a][t].values()] for t in tasks]
-                xb = [[float(np.mean(v)) for v in by_pol[b][t].values()] for t in tasks]
+                xa = [by_pol[a][t] for t in tasks]
+                xb = [by_pol[b][t] for t in tasks]
                 p = probability_of_improvement(xa, xb)
                 lo, hi = probability_of_improvement_ci(xa, xb, n_boot=500)
                 n = sum(map(len, xa)), sum(map(len, xb))

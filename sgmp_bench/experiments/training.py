@@ -116,10 +116,6 @@ def evaluate_agent(
     }
 
 
-def _save_atomic(obj: Any, path: Path) -> None:
-    save_tensors(obj, path)
-
-
 def _damaged(path: Path, exc: BaseException, run_dir: Path) -> RunError:
     return RunError(
         f"{path} is damaged ({type(exc).__name__}: {exc}); delete {run_dir} to train that "
@@ -140,7 +136,7 @@ def save_checkpoint(run_dir: Path, step: int, state: dict[str, Any], buffer) -> 
     shutil.rmtree(work, ignore_errors=True)
     work.mkdir()
     try:
-        _save_atomic(state, work / "state.pt")
+        save_tensors(state, work / "state.pt")
         guarded_write(work / "buffer.npz", buffer.save)
         if final.exists():
             shutil.rmtree(final)
@@ -433,8 +429,12 @@ def train_agent(
                     started = episodes + sum(e is not None for e in eps)
                     ep_seed = episode_seed("training", started, stream=seed)
                     obs[i], reset_info, obs_a[i] = pool.reset(i, ep_seed)
-                    eps[i] = {"episode": started, "seed": ep_seed, "start_step": step}
-                    eps[i]["return"] = 0.0
+                    eps[i] = {
+                        "episode": started,
+                        "seed": ep_seed,
+                        "start_step": step,
+                        "return": 0.0,
+                    }
                     if "randomization" in reset_info:
                         eps[i]["randomization"] = reset_info["randomization"]
                     eps[i]["actions"] = []
@@ -501,7 +501,7 @@ def train_agent(
                     )
         if saved_at != step:
             checkpoint()
-        _save_atomic(agent.state_dict(), run_dir / "agent.pt")
+        save_tensors(agent.state_dict(), run_dir / "agent.pt")
         write_json_atomic(run_dir / "done.json", {"step": step, "episodes": episodes})
     finally:
         ep_log.close()
