@@ -42,6 +42,31 @@ from sgmp_bench.spec import (
 _X, _Y, _Z, _YAW, _LEFT, _LEFT_PAD, _RIGHT, _RIGHT_PAD = range(8)
 _HAND_JOINTS = (_X, _Y, _Z, _YAW)
 
+# pybullet 3.2.7's createCollisionShape and createVisualShape keep a reference to every element
+# of the vertex and index lists they are given, so new lists for each scene grew the process
+# ~73 KB per rebuild (tracemalloc: every float of them still alive). Each convex part's lists
+# are made once and scaled to the part by `meshScale`, so the references pybullet keeps are to
+# the same objects every time.
+_PART_LISTS: dict[bytes, tuple[list, list, float, float]] = {}
+_PART_LISTS_MAX = 4096  # distinct convex parts (the object set has 170); cleared when full
+
+
+def _part_lists(verts: np.ndarray) -> tuple[list, list, float]:
+    """(vertex list, triangle index list, meshScale) for a convex part (M, 3), shared by every
+    uniformly scaled copy of it: the vertices of the first copy seen divided by a power of two,
+    so that the same part at the same size gets its vertices back exactly (another size: to
+    rounding, a scaled copy's hull has the same triangles)."""
+    size = float(np.abs(verts).max())
+    key = (np.round(verts / size, 9) + 0.0).tobytes()  # + 0.0: no negative zeros in the key
+    if key not in _PART_LISTS:
+        if len(_PART_LISTS) >= _PART_LISTS_MAX:
+            _PART_LISTS.clear()
+        unit = 2.0 ** math.ceil(math.log2(size))
+        triangles = outward_hull(verts).triangles.reshape(-1).tolist()
+        _PART_LISTS[key] = ((verts / unit).tolist(), triangles, unit, size)
+    vlist, triangles, unit, first_size = _PART_LISTS[key]
+    return vlist, triangles, unit * (size / first_size)
+
 
 def _xyzw(q) -> list[float]:
     w, x, y, z = q
@@ -56,7 +81,7 @@ def _wxyz(q) -> np.ndarray:
 class _Snapshot:
     """A saved PyBullet state, freed in the engine when the snapshot is dropped."""
 
-    def __init__(self, client, state_id: int, targets: np.ndarray):
+    def __init__(self, client, state_id: int, targets: tuple[float, ...]):
         self.state_id = state_id
         self.targets = targets
         self._finalizer = weakref.finalize(self, _remove_state, weakref.ref(client), state_id)
@@ -128,7 +153,7 @@ class PybulletBackend:
         self._group["left_pad"] = [(self.hand_id, _LEFT_PAD)]
         self._group["right_pad"] = [(self.hand_id, _RIGHT_PAD)]
         self._labels = label_table(self._label_of)
-        self._targets = np.r_[scene.hand.home, scene.hand.finger_range]
+        self._targets = tuple(float(v) for v in np.r_[scene.hand.home, scene.hand.finger_range])
         self._pd_joints = [*_HAND_JOINTS, _LEFT, _RIGHT]
         self._hand_drives()
         self._cams = {c.name: self._camera_matrices(c) for c in scene.cameras}
@@ -187,9 +212,10 @@ class PybulletBackend:
         for part in o.convex_parts:
             verts = np.asarray(part.vertices, float)
             hull = outward_hull(verts)
-            col = p.createCollisionShape(pb.GEOM_MESH, vertices=verts.tolist())
+            vlist, triangles, scale = _part_lists(verts)
+            col = p.createCollisionShape(pb.GEOM_MESH, vertices=vlist, meshScale=[scale] * 3)
             vis = p.createVisualShape(
-                pb.GEOM_MESH, vertices=verts.tolist(), indices=hull.triangles.reshape(-1).tolist()
+                pb.GEOM_MESH, vertices=vlist, indices=triangles, meshScale=[scale] * 3
             )
             out.append((col, vis, hull.volume, hull.centroid))
         return out
@@ -422,7 +448,8 @@ class PybulletBackend:
             pb.stepSimulation(physicsClientId=cid)
 
     def set_hand_target(self, pose: np.ndarray, width: float) -> None:
-        self._targets = np.r_[np.asarray(pose, float), float(width)]
+        x, y, z, yaw = (float(v) for v in pose)  # plain floats: it runs every physics step
+        self._targets = (x, y, z, yaw, float(width))
 
     def hand_state(self) -> tuple[np.ndarray, float]:
         states = self.p.getJointStates(self.hand_id, self._pd_joints)
@@ -504,11 +531,11 @@ class PybulletBackend:
         return clear_invalid_depth(depth, labels, camera), labels
 
     def save_state(self):
-        return _Snapshot(self.p, self.p.saveState(), self._targets.copy())
+        return _Snapshot(self.p, self.p.saveState(), tuple(self._targets))
 
     def restore_state(self, state) -> None:
         self.p.restoreState(stateId=state.state_id)
-        self._targets = state.targets.copy()
+        self._targets = tuple(state.targets)
 
     def close(self) -> None:
         if self.p.isConnected():
