@@ -350,9 +350,13 @@ class SapienBackend:
             step()
 
     def set_hand_target(self, pose: np.ndarray, width: float) -> None:
-        self._targets = np.r_[np.asarray(pose, float), float(width), float(width)][:6]
-        for j, v in zip(self._joints, self._targets, strict=True):
-            j.set_drive_target(float(v))
+        # plain floats (it runs every physics step of a servo: np.r_ was ~30 us of it)
+        w = float(width)
+        x, y, z, yaw = (float(v) for v in pose)
+        targets = (x, y, z, yaw, w, w)
+        self._targets = np.array(targets)
+        for j, v in zip(self._joints, targets, strict=True):
+            j.set_drive_target(v)
 
     def hand_state(self) -> tuple[np.ndarray, float]:
         q = self.hand.get_qpos()[self._qidx]

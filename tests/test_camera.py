@@ -54,6 +54,28 @@ def test_depth_image_back_projection_skips_empty_pixels():
     assert np.allclose(uv[0], [20, 10]) and d[0] == pytest.approx(0.7)
 
 
+def test_back_projection_is_unproject_of_every_valid_pixel_at_random_cameras(rng):
+    # depth_to_world uses per-camera cached rays; unproject is the formula
+    for _ in range(20):
+        cam = CameraSpec(
+            "c",
+            tuple(rng.uniform(-1, 1, 3) + [0, 0, 1.5]),
+            tuple(rng.uniform(-0.2, 0.2, 3)),
+            width=int(rng.integers(8, 160)),
+            height=int(rng.integers(8, 160)),
+            fovy_deg=float(rng.uniform(30, 80)),
+        )
+        depth = rng.uniform(0.3, 2.0, (cam.height, cam.width)).astype(np.float32)
+        depth[rng.random(depth.shape) < 0.3] = 0.0
+        depth[0, 0] = np.nan
+        pts, flat = depth_to_world(depth, cam)
+        want = np.flatnonzero(np.isfinite(depth) & (depth > 0))
+        assert flat.tolist() == want.tolist()
+        v, u = np.divmod(flat, cam.width)
+        ref = unproject(np.stack([u, v], 1), depth.reshape(-1)[flat], cam)
+        assert np.abs(pts - ref).max() < 1e-12
+
+
 def _box_surface_distance(p_local: np.ndarray, half: np.ndarray) -> np.ndarray:
     q = np.abs(p_local) - half
     outside = np.linalg.norm(np.maximum(q, 0), axis=1)

@@ -1,6 +1,8 @@
 import numpy as np
+import open3d as o3d
+import pytest
 
-from sgmp_bench.camera import PointCloudConfig, make_point_cloud
+from sgmp_bench.camera import PointCloudConfig, make_point_cloud, normals_at
 from sgmp_bench.spec import SEG_BIN, SEG_HAND, SEG_OBJECT, SEG_TABLE
 
 
@@ -63,3 +65,23 @@ def test_invisible_object_is_flagged(rng):
     pc = make_point_cloud(pts[keep], labels[keep], SEG_OBJECT, PointCloudConfig(), rng)
     assert pc.n_object_observed == 0
     assert pc.points.shape == (1400, 3)
+
+
+@pytest.mark.parametrize("radius", [0.02, 0.05])
+def test_normals_at_the_sampled_points_are_open3d_estimate(rng, radius):
+    # open3d's hybrid-search estimate on the whole cloud, then the sampled rows: the same
+    # normals up to sign (positions at random, so no two neighbours tie in distance)
+    for _ in range(5):
+        plane = np.c_[rng.uniform(-0.2, 0.2, (600, 2)), rng.normal(0, 0.003, 600)]
+        d = rng.normal(size=(400, 3))
+        ball = 0.04 * d / np.linalg.norm(d, axis=1, keepdims=True) + [0.1, 0.0, 0.1]
+        far = rng.uniform(2, 3, (3, 3))  # isolated: fewer than three neighbours
+        cloud = np.concatenate([plane, ball, far])
+        pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(cloud))
+        pcd.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=radius, max_nn=16))
+        at = np.r_[rng.choice(1000, 200), 1000, 1001, 1002]
+        ours = normals_at(cloud, at, radius)
+        ref = np.asarray(pcd.normals)[at]
+        assert np.allclose(np.linalg.norm(ours, axis=1), 1.0)
+        cos = np.abs(np.einsum("ij,ij->i", ours, ref))
+        assert cos.min() > 1 - 1e-6, cos.min()
