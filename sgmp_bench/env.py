@@ -29,7 +29,9 @@ reverse) -- are a documented no-op: nothing moves, the step counts, and the rewa
 and step) holds the admissible pairs, and `sample_admissible()` draws a random action among
 them. A simulation that blows up ends the episode
 (terminated, info["sim_error"] set) instead of crashing the run; so does an object left more
-than 5 mm inside the table, a bin or a fixture (`sgmp_bench.penetration`).
+than 5 mm inside the table, a bin or a fixture (`sgmp_bench.penetration`). An object pushed off
+the table's edge ends the episode as a failure, not a fault (terminated, info["off_table"]
+naming it).
 """
 
 from __future__ import annotations
@@ -451,6 +453,7 @@ class SgmpEnv(gym.Env):
                 self.grasped = res.grasped
             object_pose(self.backend, self.object.name)  # raises if the engine blew up
             penetration.check(self.backend, self.scene)  # or let an object through the world
+            lost = penetration.off_table(self.backend, self.scene)
             obs = self._observe()
             out = self.task.evaluate(self.backend, self.episode, self.grasped)
         except SimulationError as exc:
@@ -467,6 +470,8 @@ class SgmpEnv(gym.Env):
             return obs, -1.0, True, False, info
         success = out.success
         reward = out.reward - penalty
+        if lost:  # fell off the table's edge: nothing more can happen in this episode
+            info["off_table"] = lost
         # under gymnasium.make the TimeLimit wrapper truncates (max_episode_steps, the task's
         # horizon unless the caller gives another); built directly, the task's episode_length
         truncated = (
@@ -485,7 +490,7 @@ class SgmpEnv(gym.Env):
         )
         if self.render_mode == "rgb_array_list":
             self._frames.append(self._lit())  # where the primitive ended
-        return obs, float(reward), bool(success), bool(truncated), info
+        return obs, float(reward), bool(success or lost), bool(truncated and not lost), info
 
     def render(self):
         """The viewer camera's picture (`spec.viewer_camera`: the same view on every engine,

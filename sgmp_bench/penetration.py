@@ -59,12 +59,32 @@ def penetration(
     return 0.0, None
 
 
+def _outside_table(pos: np.ndarray, scene: SceneSpec) -> bool:
+    """Whether a point's (x, y) lies outside the table top (centred at the world origin)."""
+    tx, ty, _ = scene.table_size
+    return bool(abs(pos[0]) > tx / 2 or abs(pos[1]) > ty / 2)
+
+
+def off_table(backend: Backend, scene: SceneSpec, limit: float = LIMIT) -> list[str]:
+    """The free objects that fell off the table's edge: centre more than `limit` below the table
+    top and outside its footprint."""
+    out = []
+    for o in scene.objects:
+        pos, _ = backend.get_object_pose(o.name)
+        if pos[2] < -limit and _outside_table(pos, scene):
+            out.append(o.name)
+    return out
+
+
 def check(backend: Backend, scene: SceneSpec, limit: float = LIMIT) -> None:
     """SimulationError naming the object and the box when a free object is more than `limit`
-    inside the static world, or its centre has sunk below the table top."""
+    inside the static world, or its centre has sunk below the table top within the table's
+    footprint (an object that fell off the edge is `off_table`'s, not a fault)."""
     boxes = scene.static_boxes()
     for o in scene.objects:
         pos, quat = backend.get_object_pose(o.name)
+        if pos[2] < -limit and _outside_table(pos, scene):
+            continue
         if pos[2] < -limit:
             raise SimulationError(
                 f"object {o.name!r} fell through the table (centre at z = {pos[2]:.3f} m)"

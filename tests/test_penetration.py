@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from sgmp_bench import penetration
+from sgmp_bench.backend import SimulationError
 from sgmp_bench.env import SgmpEnv
 from sgmp_bench.objects import SPLITS, get_object, split_objects
 from sgmp_bench.primitives import PRIMITIVE_NAMES, PrimitiveExecutor
@@ -155,3 +156,61 @@ def test_the_wedge_mujoco_kept_inside_a_bin_floor_now_resets():
         assert d <= penetration.LIMIT
     finally:
         env.close()
+
+
+def test_an_object_pushed_off_the_table_is_a_failed_episode_not_a_fault():
+    # MuJoCo DoubleBin seed 19 under the random policy: a poke sent the cube over the table's
+    # edge (y > 0.5 m), which was reported as "fell through the table"
+    from sgmp_bench.experiments.evaluation import run_episode
+
+    env = SgmpEnv(
+        task="LiftCube-v0",
+        backend="fake",
+        camera_size=48,
+        n_object_points=32,
+        n_background_points=96,
+    )
+    try:
+        obs, _ = env.reset(seed=0)
+        _, quat = env.backend.get_object_pose("object")
+        half_y = env.scene.table_size[1] / 2
+        env.backend.set_object_pose("object", np.array([0.0, half_y + 0.1, -0.3]), quat)
+        assert penetration.off_table(env.backend, env.scene) == ["object"]
+        penetration.check(env.backend, env.scene)  # not a fault
+        i = int(np.flatnonzero(obs["mask"])[0])
+        _, r, term, trunc, info = env.step({"primitive": 4, "point": i, "params": np.zeros(5)})
+        assert term and not trunc and not info["success"]
+        assert info["sim_error"] is None and info["off_table"] == ["object"]
+        # inside the footprint the same depth is still the engine's fault
+        env.reset(seed=0)
+        env.backend.set_object_pose("object", np.array([0.0, half_y - 0.1, -0.3]), quat)
+        assert penetration.off_table(env.backend, env.scene) == []
+        with pytest.raises(SimulationError, match="fell through the table"):
+            penetration.check(env.backend, env.scene)
+    finally:
+        env.close()
+
+    class PushOff:  # a policy whose first action is followed by the object leaving the table
+        name = "push_off"
+
+        def reset(self, seed):
+            pass
+
+        def act(self, obs, env):
+            pos, q = env.backend.get_object_pose("object")
+            env.backend.set_object_pose("object", np.array([0.0, half_y + 0.1, -0.3]), q)
+            return {"primitive": 4, "point": 0, "params": np.zeros(5)}
+
+    env = SgmpEnv(
+        task="LiftCube-v0",
+        backend="fake",
+        camera_size=48,
+        n_object_points=32,
+        n_background_points=96,
+    )
+    try:
+        rec = run_episode(env, PushOff(), seed=0)
+    finally:
+        env.close()
+    assert rec["error"] is None and rec["off_table"] == ["object"] and not rec["success"]
+    assert rec["steps"] == 1

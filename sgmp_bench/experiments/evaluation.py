@@ -57,7 +57,7 @@ def run_episode(env, policy, seed: int) -> dict[str, Any]:
     obj = {"object": info.get("object"), "category": info.get("category")}
     registrations = [info["registration"]] if "registration" in info else []
     policy.reset(seed)
-    ret, prims, step_wall, error = 0.0, [], 0.0, None
+    ret, prims, step_wall, error, off_table = 0.0, [], 0.0, None, None
     steps = 0
     done = False
     while not done:
@@ -89,6 +89,7 @@ def run_episode(env, policy, seed: int) -> dict[str, Any]:
         ret += reward
         prims.append(info["primitive"] if info["invalid"] is None else f"{info['primitive']}!")
         error = info["sim_error"]
+        off_table = info.get("off_table")
         if "registration" in info:
             registrations.append(info["registration"])
         done = terminated or truncated
@@ -102,6 +103,7 @@ def run_episode(env, policy, seed: int) -> dict[str, Any]:
         "steps": steps,
         "primitives": prims,
         "error": error,
+        **({"off_table": off_table} if off_table else {}),
         "step_wall_s": step_wall,
         "wall_s": time.perf_counter() - t0,
         **({"randomization": randomization} if randomization else {}),
