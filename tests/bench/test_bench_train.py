@@ -53,3 +53,23 @@ def test_train_step(benchmark, agent_name, size, points):
         benchmark.extra_info["gflop_per_update"] = round(flops.get_total_flops() / n / 1e9, 3)
         assert benchmark.extra_info["gflop_per_update"] > 0
     assert torch.get_num_threads() >= 1
+
+
+# (rows, in, out) of the `cpu` HACMan++ update's largest Linear layers at batch 64 (set
+# abstraction over 64 x 64 x 8 neighbours and 64 x 16 x 8, propagation over 64 x 256 points),
+# and a square one: the GEMM throughput an update's matmuls could reach on this core
+GEMM_SHAPES = [(32768, 32, 32), (8192, 64, 64), (16384, 64, 64), (1024, 1024, 1024)]
+
+
+@pytest.mark.parametrize("shape", GEMM_SHAPES, ids=["x".join(map(str, s)) for s in GEMM_SHAPES])
+def test_gemm_reference(benchmark, shape):
+    """fp32 x @ W.T + b of one update's shapes, forward only: the update's efficiency is its
+    GFLOP per update over its time, against this throughput measured in the same run
+    (`extra_info["gflop"]`: FLOPs per call)."""
+    rows, n_in, n_out = shape
+    g = torch.Generator().manual_seed(0)
+    x = torch.randn(rows, n_in, generator=g)
+    w, b = torch.randn(n_out, n_in, generator=g), torch.randn(n_out, generator=g)
+    out = benchmark.pedantic(torch.nn.functional.linear, args=(x, w, b), rounds=20, warmup_rounds=2)
+    benchmark.extra_info["gflop"] = 2 * rows * n_in * n_out / 1e9
+    assert out.shape == (rows, n_out) and torch.isfinite(out).all()
