@@ -181,6 +181,11 @@ def test_an_object_pushed_off_the_table_is_a_failed_episode_not_a_fault():
         _, r, term, trunc, info = env.step({"primitive": 4, "point": i, "params": np.zeros(5)})
         assert term and not trunc and not info["success"]
         assert info["sim_error"] is None and info["off_table"] == ["object"]
+        # fallen past the world's limit (2 m) during the primitive: still off the table
+        env.reset(seed=0)
+        env.backend.set_object_pose("object", np.array([0.0, half_y + 0.1, -12.5]), quat)
+        _, _, term, _, info = env.step({"primitive": 4, "point": i, "params": np.zeros(5)})
+        assert term and info["sim_error"] is None and info["off_table"] == ["object"]
         # inside the footprint the same depth is still the engine's fault
         env.reset(seed=0)
         env.backend.set_object_pose("object", np.array([0.0, half_y - 0.1, -0.3]), quat)
