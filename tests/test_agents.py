@@ -556,3 +556,35 @@ def test_pos_feature_tells_apart_points_of_a_flat_floor():
         agent = make_agent(name, 48, {"pos_feature": True}, seed=0)
         assert agent.cfg.pos_feature
         assert agent.critic.backbone.sa1[0].in_features == 4 + 3 + 3
+
+
+def test_farthest_point_sampling_picks_the_farthest_point_each_time():
+    """Each pick is the (first) point farthest from the picks so far, the first the farthest
+    from the (member) mean; non-members never picked while members remain; duplicated points
+    (ties) break to the lowest index. Checked against the definition, written out per pick."""
+    from policies.networks import farthest_point_sample
+
+    rng = np.random.default_rng(0)
+    for t in range(20):
+        b, n_pts, n = (1, 256, 64) if t % 2 else (3, 100, 30)
+        pos = rng.normal(size=(b, n_pts, 3)).astype(np.float32)
+        pos[:, 10] = pos[:, 3]  # a duplicate: a tie
+        member = rng.random((b, n_pts)) < 0.5 if t % 4 < 2 else None
+        if member is not None:
+            member[:, 0] = True
+        got = farthest_point_sample(
+            torch.from_numpy(pos), n, None if member is None else torch.from_numpy(member)
+        )
+        assert got.dtype == torch.long and got.shape == (b, n)
+        for r in range(b):
+            ok = np.ones(n_pts, bool) if member is None else member[r]
+            p = pos[r]
+            mean = p[ok].mean(0)
+            dist = np.where(ok, np.inf, -np.inf).astype(np.float32)
+            want = [int(np.argmax(np.minimum(((p - mean) ** 2).sum(-1), dist)))]
+            for _ in range(n - 1):
+                dist = np.minimum(dist, ((p - p[want[-1]]) ** 2).sum(-1))
+                want.append(int(np.argmax(dist)))
+            assert got[r].tolist() == want
+            if ok.sum() >= n:
+                assert ok[got[r].numpy()].all() and len(set(want)) == n
