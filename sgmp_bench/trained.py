@@ -28,13 +28,32 @@ CARD_FORMAT = 1
 AGENTS_DIR = Path(__file__).resolve().parents[1] / "results" / "agents"
 # what an env must share with the agent's training env: the network's input depends on them
 FITTED = ("n_object_points", "n_background_points", "hand")
+_POINTS = {"n_object_points": int, "n_background_points": int}
+# what is read of a card (the schema `read_json` checks; a key ending in "?" may be absent)
 CARD_FIELDS = {
     "agent": str,
     "task": str,
     "task_options": dict,
-    "observation": dict,
+    "observation": _POINTS,
+    "train_backend": str,
     "seed": int,
     "steps": int,
+    "randomize?": dict,
+    "hyper?": dict,
+    "heldout?": {"first?": int, "episodes?": int, "scores?": {str: {"success_rate": (int, float)}}},
+}
+# what `card_from_trial` reads of a trial.json configuration
+TRIAL_CARD = {
+    **TRIAL,
+    "config": {
+        "agent": str,
+        "seed": int,
+        "task": {"task": str, "task_options?": dict},
+        "observation": _POINTS,
+        "train": {"backend": str, "steps": int},
+        "randomize?": dict,
+        "hyper?": dict,
+    },
 }
 
 
@@ -79,9 +98,7 @@ def read_card(folder: Path) -> dict[str, Any]:
     if (folder / CARD).exists():
         return read_json(folder / CARD, "agent card", CARD_FIELDS)
     if (folder / "trial.json").exists():
-        config = read_json(folder / "trial.json", "trial record", TRIAL)["config"]
-        if not isinstance(config, dict):
-            raise RunError(f"{folder / 'trial.json'} holds no configuration")
+        config = read_json(folder / "trial.json", "trial record", TRIAL_CARD)["config"]
         done = folder / "done.json"
         steps = read_json(done, "done record", DONE)["step"] if done.exists() else None
         return card_from_trial(config, steps)

@@ -590,6 +590,7 @@ BOMB = "name: bomb\na: &a [x, x, x, x, x, x, x, x, x]\n" + "".join(
 )
 
 LEARNING = SUITE.replace("policies: [scripted]", "policies: [pdqn]")
+DEEP = "[" * 900 + "]" * 900  # deeper than Python's recursion limit lets PyYAML compose
 # the same in one --set value: a flow mapping of nested aliases
 BOMB_SET = (
     "description={a: &a [x, x, x, x, x, x, x, x, x], "
@@ -624,7 +625,11 @@ BOMB_SET = (
         (SUITE + "executor: !!float abc\n", [], r"'executor' is 'abc' tagged 'float'"),
         (SUITE + "description: 2001-13-45\n", [], r"tagged 'timestamp'.*month must be"),
         (SUITE + "description: !custom x\n", [], r"tagged '!custom'"),
+        (SUITE + "description: !foo x\n", [], r"'description' is 'x' tagged '!foo'"),
         (SUITE + "? [a, b]\n: 1\n", [], r"line \d+: a key must be a plain name, got a list"),
+        (SUITE + "? {a: 1}\n: 2\n", [], r"line \d+: a key must be a plain name, got a mapping"),
+        (SUITE + f"description: {DEEP}\n", [], "suite.yaml: lists or mappings nested too deeply"),
+        (SUITE, [f"description={DEEP}"], "--set 'description=.*: lists or mappings nested too"),
         (SUITE, ["episodes=!!int abc"], r"--set 'episodes=!!int abc': .*tagged 'int'"),
         (SUITE, [BOMB_SET], "more than 100000 YAML nodes once aliases are expanded"),
         # what validate passed and run refused or mishandled later
@@ -921,8 +926,14 @@ def test_engine_faults_are_shown_with_their_seeds_and_causes(tmp_path, capsys, m
     [
         ("card.json", "[1, 2]", "a JSON list, not an object"),
         ("card.json", '{"agent": "hacman_pp"}', "no 'task'"),
-        ("card.json", None, "no 'steps'"),  # the real card without its steps
+        # the real card, changed
+        ("card.json", lambda c: c.pop("steps"), "no 'steps'"),
+        ("card.json", lambda c: c.pop("train_backend"), "no 'train_backend'"),
+        ("card.json", lambda c: c["observation"].update(n_object_points="x"), "points' is 'x'"),
+        ("card.json", lambda c: c.update(heldout=[]), "'heldout' is a JSON list, not an"),
         ("trial.json", '["config"]', "a JSON list, not an object"),
+        ("trial.json", '{"fingerprint": "0", "config": {}}', "no 'config.agent'"),
+        ("trial.json", b"\xff\xfe{}", "not UTF-8 text, byte 0"),
         ("done.json", '{"step": "many", "episodes": 3}', "'step' is 'many'"),
         ("done.json", '{"step": true, "episodes": 3}', "'step' is True"),
     ],
@@ -935,12 +946,12 @@ def test_damaged_but_readable_records_are_named(tmp_path, capsys, name, content,
     folder.mkdir()
     for f in ("agent.pt", "trial.json", "done.json"):
         (folder / f).write_bytes((src / f).read_bytes())
-    if name == "card.json":
+    if callable(content):
         card = json.loads((src / "card.json").read_text())
-        card.pop("steps")
-        (folder / name).write_text(content if content is not None else json.dumps(card))
-    else:  # no card: it is read from trial.json and done.json
-        (folder / name).write_text(content)
+        content(card)
+        content = json.dumps(card)
+    # (without a card, it is read from trial.json and done.json)
+    (folder / name).write_bytes(content if isinstance(content, bytes) else content.encode())
     from sgmp_bench.cli import main
 
     assert main(["evaluate", str(folder), "--episodes", "1"]) == 2
@@ -949,11 +960,186 @@ def test_damaged_but_readable_records_are_named(tmp_path, capsys, name, content,
     assert "Traceback" not in err
 
 
-def test_an_oversized_record_is_refused_unread(tmp_path, monkeypatch):
+@pytest.mark.parametrize(
+    "read, what",
+    [
+        (lambda rundir, path: rundir.read_json(path, "run summary"), "run summary"),
+        (lambda rundir, path: rundir.read_jsonl(path), "log"),
+        (lambda rundir, path: rundir.read_csv(path, "learning curve", {}), "learning curve"),
+    ],
+    ids=["json", "jsonl", "csv"],
+)
+def test_an_oversized_record_is_refused_unread(tmp_path, monkeypatch, read, what):
     from sgmp_bench.experiments import rundir
 
     path = tmp_path / "summary.json"
     path.write_text(json.dumps({"results": [0] * 1000}))
     monkeypatch.setattr(rundir, "MAX_JSON_BYTES", 100)
-    with pytest.raises(RunError, match=r"bytes, more than a run summary can be"):
-        rundir.read_json(path, "run summary")
+    with pytest.raises(RunError, match=rf"summary.json: damaged {what} \(\d+ bytes, more than a "):
+        read(rundir, path)
+
+
+# ---- damaged files of a run folder: named, with the fix, exit 2, no traceback ---------------
+FAKE_RUN = """
+name: damaged
+task: LiftCube-v0
+observation: {camera_size: 64, n_object_points: 32, n_background_points: 64}
+backends: [fake]
+policies: [pdqn]
+episodes: 2
+train: {backend: fake, steps: 12, random_steps: 6, eval_every: 6, eval_episodes: 1,
+        checkpoint_every: 6, seeds: [0]}
+agent_options: {pdqn: {batch_size: 8}}
+"""
+TRIAL = "train/pdqn/fake/suite/seed0"
+
+
+@pytest.fixture(scope="module")
+def trained_run(tmp_path_factory) -> Path:
+    """A finished run of one trained agent on the fake engine (each test damages a copy)."""
+    folder = tmp_path_factory.mktemp("trained")
+    (folder / "suite.yaml").write_text(FAKE_RUN)
+    assert _cli("run", str(folder / "suite.yaml"), "--out", str(folder / "run")) == 0
+    return folder / "run"
+
+
+def _halve(path: Path) -> None:
+    data = path.read_bytes()
+    path.write_bytes(data[: len(data) // 2])
+
+
+def _prepend(line: bytes):
+    return lambda path: path.write_bytes(line + path.read_bytes())
+
+
+def _write(data: str | bytes):
+    return lambda path: path.write_bytes(data if isinstance(data, bytes) else data.encode())
+
+
+NOT_UTF8 = bytes(range(128, 256))
+PREPARE = {  # what makes --resume read the file again
+    "retrain": lambda run: (run / TRIAL / "done.json").unlink(),  # from the last checkpoint
+    "reevaluate": lambda run: [p.unlink() for p in (run / "eval").iterdir()],  # loads agent.pt
+}
+COMMANDS = {
+    "resume": lambda run: ("run", "--resume", str(run)),
+    "report": lambda run: ("report", str(run), "--no-gifs"),
+    "evaluate": lambda run: ("evaluate", str(run / TRIAL), "--episodes", "1"),
+}
+
+
+@pytest.mark.parametrize(
+    "prepare, victim, damage, command, message",
+    [
+        # training: the agent, the checkpoint, the trial's records
+        ("reevaluate", f"{TRIAL}/agent.pt", _halve, "resume", r"agent\.pt is damaged \(Runtime"),
+        (None, f"{TRIAL}/agent.pt", _halve, "evaluate", r"agent\.pt is damaged \(RuntimeError"),
+        (
+            "reevaluate",
+            f"{TRIAL}/agent.pt",
+            lambda p: torch.save({"weights": {}}, p),
+            "resume",
+            r"agent\.pt is damaged \(ValueError: not an agent's state .*delete .*seed0 to train",
+        ),
+        (
+            "retrain",
+            f"{TRIAL}/checkpoints/latest",
+            _write(b"\x80\xfe\x00garbage"),
+            "resume",
+            r"latest: damaged checkpoint pointer .*; write step-0+12 into it to resume from",
+        ),
+        (
+            "retrain",
+            f"{TRIAL}/checkpoints/step-*/state.pt",
+            lambda p: torch.save({"step": 12}, p),
+            "resume",
+            r"state\.pt is damaged \(ValueError: no 'agent'\); delete .*seed0 to train",
+        ),
+        (None, f"{TRIAL}/trial.json", _write("[1, 2]"), "resume", "a JSON list, not an object"),
+        ("retrain", f"{TRIAL}/train_episodes.jsonl", _prepend(b"5\n"), "resume", ":1: damaged"),
+        ("retrain", f"{TRIAL}/curve.csv", _write(NOT_UTF8), "resume", "not UTF-8 text, byte 0"),
+        (None, f"{TRIAL}/curve.csv", _write(NOT_UTF8), "resume", "damaged learning curve"),
+        (None, f"{TRIAL}/curve.csv", _write("a,b\n1,2\n"), "resume", "no column 'step'"),
+        (None, f"{TRIAL}/curve.csv", _write("step,episodes\nx,1\n"), "resume", "no column 'succ"),
+        # evaluation logs
+        (None, "eval/*.jsonl", _prepend(b"5\n"), "resume", r":1: damaged record \(a JSON number"),
+        (None, "eval/*.jsonl", _prepend(b'{"seed": 1}\n'), "resume", r":1: .*\(no 'policy'\)"),
+        (
+            None,
+            "eval/*.jsonl",
+            lambda p: p.write_bytes(p.read_bytes() + b"\xff\n"),
+            "resume",
+            "UTF",
+        ),
+        # what the report reads
+        (None, "summary.json", _write("[1]"), "report", r"damaged run summary \(a JSON list"),
+        (None, "summary.json", _write('{"results": [{"task": "x"}]}'), "report", "results\\[0\\]"),
+        (None, "summary.json", _write('{"results": [], "machine": 3}'), "report", "'machine' is 3"),
+        (None, "episodes.jsonl", _prepend(b"5\n"), "report", r":1: damaged record .* report again"),
+        (None, "episodes.jsonl", _prepend(NOT_UTF8 + b"\n"), "report", r"\(not UTF-8 text\)"),
+        (
+            None,
+            "learning_curves.csv",
+            _write(NOT_UTF8),
+            "report",
+            "rewrite it with `sgmp-bench run",
+        ),
+        (None, "learning_curves.csv", _write(""), "report", r"curves \(no column 'agent'\)"),
+        (
+            None,
+            "transfer.json",
+            _write('{"matrix": {"pdqn": 1}, "gap": {}, "ranking": {}}'),
+            "report",
+            r"transfer summary \('matrix.pdqn' is a JSON number",
+        ),
+    ],
+    ids=lambda v: None,
+)
+def test_a_damaged_run_folder_file_is_named(
+    trained_run, tmp_path, capsys, prepare, victim, damage, command, message
+):
+    import shutil
+
+    run = tmp_path / "run"
+    shutil.copytree(trained_run, run)
+    if prepare:
+        PREPARE[prepare](run)
+    path = next(run.glob(victim)) if "*" in victim else run / victim
+    damage(path)
+    capsys.readouterr()
+    assert _cli(*COMMANDS[command](run)) == 2
+    err = capsys.readouterr().err
+    assert str(path) in err and re.search(message, err), err
+    assert "Traceback" not in err
+
+
+def _two_gigabytes() -> None:  # a reader without a bound fails here, not by filling the machine
+    import resource
+
+    resource.setrlimit(resource.RLIMIT_AS, (2**31, 2**31))
+
+
+@pytest.mark.parametrize(
+    "content, message",
+    [
+        (None, "/dev/zero: more than 1048576 bytes; a suite is a YAML text file"),
+        (bytes(range(256)), "not UTF-8 text (byte 128)"),
+        (b"name: x\x00\n", "unacceptable character #x0000"),
+    ],
+    ids=["/dev/zero", "binary", "NUL"],
+)
+def test_validate_refuses_what_is_no_suite_without_reading_it_all(tmp_path, content, message):
+    path = Path("/dev/zero") if content is None else tmp_path / "suite.yaml"
+    if content is not None:
+        path.write_bytes(content)
+    proc = subprocess.run(
+        [sys.executable, "-m", "sgmp_bench", "validate", str(path)],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=120,
+        preexec_fn=_two_gigabytes,
+        env={**os.environ, "OPENBLAS_NUM_THREADS": "1"},
+    )
+    assert proc.returncode == 2 and message in proc.stderr, proc.stderr
+    assert "Traceback" not in proc.stderr

@@ -46,13 +46,17 @@ from sgmp_bench.experiments.executor import run_jobs
 from sgmp_bench.experiments.progress import bar as progress_bar
 from sgmp_bench.experiments.progress import stage
 from sgmp_bench.experiments.rundir import (
+    CURVE,
+    CURVE_FIX,
     DONE,
+    EPISODE,
     TRIAL,
     RunError,
     append_jsonl,
     describe_difference,
     fingerprint,
     guarded_write,
+    read_csv,
     read_json,
     read_jsonl,
     without_execution_keys,
@@ -354,7 +358,7 @@ def evaluate_job(
     fp = job_fingerprint(suite, job)
     path = out / "eval" / f"{fp}.jsonl"
     path.parent.mkdir(exist_ok=True)
-    done = {r["seed"]: r for r in read_jsonl(path)}
+    done = {r["seed"]: r for r in read_jsonl(path, EPISODE)}
     seeds = evaluation_seeds(suite)
     if all(s in done for s in seeds):
         return [done[s] for s in seeds]
@@ -471,7 +475,7 @@ def _finished(suite: Suite, job: EvalJob, out: Path) -> bool:
     path = out / "eval" / f"{job_fingerprint(suite, job)}.jsonl"
     if not path.exists():
         return False
-    have = {r.get("seed") for r in read_jsonl(path)}
+    have = {r["seed"] for r in read_jsonl(path, EPISODE)}
     return all(s in have for s in evaluation_seeds(suite))
 
 
@@ -486,17 +490,16 @@ def write_learning_curves(
         path = folders[t] / "curve.csv"
         if not path.exists():
             continue
-        with open(path) as f:
-            for r in csv.DictReader(f):
-                rows.append(
-                    {
-                        "agent": label,
-                        "seed": t.seed,
-                        "step": int(float(r["step"])),
-                        "success_rate": float(r["success_rate"]),
-                        "mean_return": float(r["mean_return"]),
-                    }
-                )
+        for r in read_csv(path, "learning curve", CURVE, CURVE_FIX):
+            rows.append(
+                {
+                    "agent": label,
+                    "seed": t.seed,
+                    "step": r["step"],
+                    "success_rate": r["success_rate"],
+                    "mean_return": r["mean_return"],
+                }
+            )
     fields = ["agent", "seed", "step", "success_rate", "mean_return"]
 
     def write(tmp: Path) -> None:

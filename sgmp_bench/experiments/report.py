@@ -13,9 +13,7 @@ The HTML embeds every image (base64), so the one file can be mailed or archived.
 from __future__ import annotations
 
 import base64
-import csv
 import html
-import json
 import re
 from pathlib import Path
 from typing import Any
@@ -24,7 +22,19 @@ from urllib.parse import quote
 import numpy as np
 
 from sgmp_bench import registry
-from sgmp_bench.experiments.rundir import guarded_write, write_text_atomic
+from sgmp_bench.experiments.rundir import (
+    CURVE,
+    CURVE_FIX,
+    EPISODE,
+    LEARNING_CURVES,
+    SUMMARY,
+    TRANSFER,
+    guarded_write,
+    read_csv,
+    read_json,
+    read_jsonl,
+    write_text_atomic,
+)
 from sgmp_bench.experiments.stats import (
     bootstrap_ci,
     iqm,
@@ -56,26 +66,16 @@ def _savefig(fig, dst: Path, **kw: Any) -> None:
     guarded_write(dst, lambda tmp: fig.savefig(tmp, format="png", dpi=110, **kw))
 
 
-def _records(run: Path) -> list[dict[str, Any]]:
-    from sgmp_bench.experiments.rundir import RunError
+def _rewrite(run: Path) -> str:
+    """How to have a run's summaries rewritten from its evaluation logs (eval/*.jsonl)."""
+    command = "transfer" if (run / "transfer.json").exists() else "run"
+    return f"rewrite it with `sgmp-bench {command} --resume {run}`"
 
-    path = run / "episodes.jsonl"
-    if not path.exists():
-        return []
-    out = []
-    lines = path.read_text().splitlines()
-    for n, line in enumerate(lines, 1):
-        if not line.strip():
-            continue
-        try:
-            out.append(json.loads(line))
-        except json.JSONDecodeError:
-            if n == len(lines):  # torn by an interrupted run: the report shows the rest
-                continue
-            raise RunError(
-                f"{path}:{n}: damaged record; delete the line and report again"
-            ) from None
-    return out
+
+def _records(run: Path) -> list[dict[str, Any]]:
+    """episodes.jsonl (written whole: a torn last line is from an older version and left out)."""
+    fix = f"delete the line and report again, or {_rewrite(run)}"
+    return read_jsonl(run / "episodes.jsonl", EPISODE, rewrite=False, fix=fix)
 
 
 # ---- escaping: every string from a run folder reaches HTML or Markdown through these ---------
@@ -107,8 +107,7 @@ def learning_curves(run: Path, out: Path) -> Path | None:
     path = run / "learning_curves.csv"
     if not path.exists():
         return None
-    with open(path) as f:
-        rows = list(csv.DictReader(f))
+    rows = read_csv(path, "learning curves", LEARNING_CURVES, _rewrite(run))
     plt = _plt()
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.6))
     for ax, key in zip(axes, ("success_rate", "mean_return"), strict=True):
@@ -134,8 +133,7 @@ def learning_curves(run: Path, out: Path) -> Path | None:
 
 def trial_curve(curve_csv: Path, dst: Path, title: str) -> Path:
     """One training trial's held-out success (curve.csv) with its Wilson 95% band."""
-    with open(curve_csv) as f:
-        rows = [{k: float(v) for k, v in r.items()} for r in csv.DictReader(f)]
+    rows = read_csv(curve_csv, "learning curve", CURVE, CURVE_FIX)
     plt = _plt()
     fig, ax = plt.subplots(figsize=(5, 3.2))
     x = [r["step"] for r in rows]
@@ -523,14 +521,11 @@ def write_report(run: Path, critic_step: int = 0, gifs: bool = True) -> Path:
     out = run / "report"
     out.mkdir(exist_ok=True)
     suite = _suite(run)
-    from sgmp_bench.experiments.rundir import read_json
-
-    t = (
-        read_json(run / "transfer.json", "transfer summary")
-        if (run / "transfer.json").exists()
-        else {}
-    )
-    s = read_json(run / "summary.json", "run summary") if (run / "summary.json").exists() else {}
+    t, s = ({}, {})
+    if (run / "transfer.json").exists():
+        t = read_json(run / "transfer.json", "transfer summary", TRANSFER, _rewrite(run))
+    if (run / "summary.json").exists():
+        s = read_json(run / "summary.json", "run summary", SUMMARY, _rewrite(run))
     records = _records(run)
     _say(f"tables and figures of {len(records)} episodes")
     sections: list[tuple[str, str, str, list[Path]]] = []  # title, html text, md text, images

@@ -9,8 +9,9 @@
   refused, and so is a path that is a file.
 - Atomic writes (`write_json_atomic`, `write_text_atomic`): a temporary file in the same folder,
   flushed to disk, then renamed over the target; a full disk leaves the old file whole.
-- `read_jsonl`: the records of an append-only log, without a torn last line (a SIGKILL while
-  writing), and the log rewritten without it.
+- Reading (`read_json`, `read_jsonl`, `read_csv`): at most MAX_JSON_BYTES, as UTF-8, each record
+  checked against its schema (TRIAL, DONE, EPISODE, CURVE, SUMMARY, ...); `read_jsonl` drops a
+  torn last line (a SIGKILL while writing) and rewrites the log without it.
 
 Every failure here is a `RunError` naming the file and what to do; the command line prints it and
 exits 2.
@@ -18,9 +19,11 @@ exits 2.
 
 from __future__ import annotations
 
+import csv
 import errno
 import fcntl
 import hashlib
+import io
 import json
 import os
 from collections.abc import Callable, Iterable
@@ -117,72 +120,226 @@ def write_json_atomic(path: Path, obj: Any) -> None:
     write_text_atomic(path, json.dumps(obj, indent=2) + "\n")
 
 
-MAX_JSON_BYTES = 256 * 2**20  # a run's records are kilobytes to megabytes
-# the keys (and types) of the records a run folder holds, checked wherever they are read
+MAX_JSON_BYTES = 256 * 2**20  # a run's records, logs and curves are kilobytes to megabytes
+REWRITTEN = "restore it, or delete it to have it rewritten"
+NUMBER = (int, float)
+OPTIONAL_STR = (str, type(None))
+# The schemas of what a run folder holds, checked wherever it is read (`schema_problem`).
 TRIAL = {"fingerprint": str, "config": dict}  # train/.../trial.json
 DONE = {"step": int, "episodes": int}  # train/.../done.json
+TRAIN_EPISODE = {"episode": int}  # a line of train/.../train_episodes.jsonl
+# a line of eval/<job>.jsonl and of episodes.jsonl (what aggregate and the report use)
+EPISODE = {
+    "policy": str,
+    "backend": str,
+    "seed": int,
+    "success": bool,
+    "return": NUMBER,
+    "steps": int,
+}
+CURVE = {  # train/.../curve.csv
+    "step": int,
+    "episodes": int,
+    "success_rate": float,
+    "ci_lo": float,
+    "ci_hi": float,
+    "mean_return": float,
+    "wall_s": float,
+}
+CURVE_FIX = "restore it, or delete it (losing the trial's learning curve so far)"
+LEARNING_CURVES = {"agent": str, "step": int, "success_rate": float, "mean_return": float}
+RESULT = {  # a row of summary.json's results
+    "task": OPTIONAL_STR,
+    "backend": str,
+    "policy": str,
+    "train_backend": OPTIONAL_STR,
+    "success_rate": NUMBER,
+    "success_ci95": [NUMBER],
+    "episodes": int,
+    "mean_return": NUMBER,
+}
+SUMMARY = {"results": [RESULT], "machine?": dict}
+_CELL = {"success_rate": NUMBER, "success_ci95": [NUMBER]}
+TRANSFER = {  # transfer.json, as far as the report reads it
+    "machine?": dict,
+    "budget?": dict,
+    "matrix": {str: {str: {str: {str: _CELL}}}},  # policy -> variant -> train -> eval backend
+    "gap": {str: {str: {str: NUMBER}}},
+    "ranking": {
+        str: {
+            "mean_kendall_tau": (*NUMBER, type(None)),
+            "mean_max_rank_violation": (*NUMBER, type(None)),
+            "order": {str: [str]},
+            "order_text?": {str: str},
+        }
+    },
+    "cells?": [
+        {
+            "policy": str,
+            "eval_backend": str,
+            "split": OPTIONAL_STR,
+            "train_backend": OPTIONAL_STR,
+            "variant": OPTIONAL_STR,
+            "success_at?": {str: {"success_rate": NUMBER}},
+        }
+    ],
+}
 
 
-def read_json(
-    path: Path, what: str = "file", fields: dict[str, type | tuple[type, ...]] | None = None
-) -> Any:
-    """A JSON file of a run folder, or a RunError naming it when it is damaged: not JSON, larger
-    than MAX_JSON_BYTES, or, with `fields`, not an object holding those keys with those types
-    (None allowed where the type tuple names it)."""
-    path = Path(path)
+def _kind(value: Any) -> str:
+    names = {dict: "object", list: "list", str: "string", bool: "boolean", type(None): "null"}
+    return names.get(type(value), "number")
 
-    def damaged(why: str) -> RunError:
-        return RunError(
-            f"{path}: damaged {what} ({why}); restore it, or delete it to have it rewritten"
-        )
 
+def _shown(value: Any) -> str:
+    text = repr(value)
+    return text if len(text) <= 80 else text[:77] + "..."
+
+
+def schema_problem(value: Any, schema: Any, at: str = "") -> str | None:
+    """What keeps JSON `value` from matching `schema`, None when nothing does. A schema is a dict
+    of keys and their schemas (an object holding those keys; a key ending in "?" may be absent),
+    {str: schema} (an object whose every value matches it), [schema] (a list whose every item
+    matches it), or a type or tuple of types (type(None) allows null; a boolean is no number)."""
+    if isinstance(schema, dict):
+        if not isinstance(value, dict):
+            return f"{f'{at!r} is ' if at else ''}a JSON {_kind(value)}, not an object"
+        if list(schema) == [str]:
+            checks = [(k, schema[str]) for k in value]
+        else:
+            checks = [
+                (k.removesuffix("?"), sub)
+                for k, sub in schema.items()
+                if not k.endswith("?") or k[:-1] in value
+            ]
+        for key, sub in checks:
+            where = f"{at}.{key}" if at else key
+            if key not in value:
+                return f"no {where!r}"
+            if why := schema_problem(value[key], sub, where):
+                return why
+        return None
+    if isinstance(schema, list):
+        if not isinstance(value, list):
+            return f"{at!r} is {_shown(value)}, not a list"
+        for i, item in enumerate(value):
+            if why := schema_problem(item, schema[0], f"{at}[{i}]"):
+                return why
+        return None
+    types = schema if isinstance(schema, tuple) else (schema,)
+    if not isinstance(value, types) or (isinstance(value, bool) and bool not in types):
+        return f"{at!r} is {_shown(value)}"
+    return None
+
+
+def damaged(path: Path, what: str, why: str, fix: str = REWRITTEN) -> RunError:
+    return RunError(f"{path}: damaged {what} ({why}); {fix}")
+
+
+def read_bytes(
+    path: Path, what: str = "file", fix: str = REWRITTEN, limit: int | None = None
+) -> bytes:
+    """The bytes of a file of a run folder, at most `limit` (MAX_JSON_BYTES): a larger file is
+    refused unread, and what never ends (/dev/zero, a pipe) is refused after that many."""
+    path, limit = Path(path), limit or MAX_JSON_BYTES
     try:
-        if path.stat().st_size > MAX_JSON_BYTES:
-            raise damaged(f"{path.stat().st_size} bytes, more than a {what} can be")
-        data = json.loads(path.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise damaged(str(exc)) from None
+        with open(path, "rb") as f:
+            size = os.fstat(f.fileno()).st_size
+            data = b"" if size > limit else f.read(limit + 1)
     except OSError as exc:
         raise _os_error(exc, path, "read") from None
-    if fields is not None:
-        if not isinstance(data, dict):
-            raise damaged(f"a JSON {type(data).__name__}, not an object")
-        for key, tp in fields.items():
-            if key not in data:
-                raise damaged(f"no {key!r}")
-            value = data[key]
-            if isinstance(value, bool) and tp in (int, float, (int, float)):
-                raise damaged(f"{key!r} is {value!r}")
-            if not isinstance(value, tp):
-                raise damaged(f"{key!r} is {value!r}")
+    if size > limit or len(data) > limit:
+        too_big = f"{size} bytes" if size > limit else f"over {limit} bytes"
+        raise damaged(path, what, f"{too_big}, more than a {what} can be", fix)
     return data
 
 
-def read_jsonl(path: Path, keep: Callable[[dict], bool] | None = None) -> list[dict[str, Any]]:
-    """The records of an append-only JSON-lines log (none when it does not exist). A torn last
-    line (the writer was killed mid-line) is dropped; with `keep`, so is every record it
-    rejects; the file is rewritten atomically when anything was dropped. A damaged line before
-    the last is a RunError: that is not what an interruption leaves."""
+def read_text(path: Path, what: str = "file", fix: str = REWRITTEN) -> str:
+    """`read_bytes`, as UTF-8 text."""
+    try:
+        return read_bytes(path, what, fix).decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise damaged(path, what, f"not UTF-8 text, byte {exc.start}", fix) from None
+
+
+def read_json(path: Path, what: str = "file", fields: Any = None, fix: str = REWRITTEN) -> Any:
+    """A JSON file of a run folder, or a RunError naming it when it is damaged: not JSON, larger
+    than MAX_JSON_BYTES, or, with `fields`, not matching that schema (`schema_problem`)."""
+    text = read_text(path, what, fix)
+    try:
+        data = json.loads(text)
+    except (ValueError, RecursionError) as exc:  # JSONDecodeError, an int of 5000 digits, [[[[
+        raise damaged(path, what, str(exc) or "nested too deeply", fix) from None
+    if fields is not None and (why := schema_problem(data, fields)):
+        raise damaged(path, what, why, fix)
+    return data
+
+
+def read_csv(
+    path: Path, what: str, columns: dict[str, type], fix: str = REWRITTEN
+) -> list[dict[str, Any]]:
+    """The rows of a CSV file of a run folder whose header names `columns` (others are left
+    out), each value converted to its column's type (int, float or str); a RunError naming the
+    file and line of the first problem."""
+    reader = csv.DictReader(io.StringIO(read_text(path, what, fix)))
+    rows = []
+    try:
+        missing = [c for c in columns if c not in (reader.fieldnames or ())]
+        if missing:
+            raise damaged(path, what, f"no column {missing[0]!r}", fix)
+        for row in reader:
+            out = {}
+            for col, tp in columns.items():
+                value = row[col]
+                try:
+                    if value is None:
+                        raise ValueError
+                    out[col] = int(float(value)) if tp is int else tp(value)
+                except (ValueError, OverflowError):
+                    why = f"line {reader.line_num}: {col!r} is {_shown(value)}"
+                    raise damaged(path, what, why, fix) from None
+            rows.append(out)
+    except csv.Error as exc:  # a NUL byte, an unterminated quote, a huge field
+        raise damaged(path, what, f"line {reader.line_num}: {exc}", fix) from None
+    return rows
+
+
+def read_jsonl(
+    path: Path,
+    fields: Any = None,
+    keep: Callable[[dict], bool] | None = None,
+    rewrite: bool = True,
+    fix: str = "delete the line (or the file, to redo its work)",
+) -> list[dict[str, Any]]:
+    """The records of an append-only JSON-lines log (none when it does not exist), each an
+    object matching the schema `fields`. A torn last line (the writer was killed mid-line: no
+    newline ends it) is dropped; with `keep`, so is every record it rejects; the file is
+    rewritten atomically (unless not `rewrite`) when anything was dropped. Any other damaged
+    line is a RunError naming it: that is not what an interruption leaves."""
     path = Path(path)
     if not path.exists():
         return []
-    lines = path.read_text().splitlines(keepends=True)
+    lines = read_bytes(path, "log", "delete it, to redo its work").splitlines(keepends=True)
     records, dropped = [], False
     for n, line in enumerate(lines, 1):
+        torn = n == len(lines) and not line.endswith(b"\n")
+        dropped |= torn  # kept when whole, but rewritten with its newline
+        if not line.strip():
+            continue
         try:
-            rec = json.loads(line)
-        except json.JSONDecodeError:
-            if n == len(lines):
-                dropped = True  # torn by an interruption
+            rec = json.loads(line.decode("utf-8"))
+        except (ValueError, RecursionError) as exc:  # JSONDecodeError, UnicodeDecodeError, ...
+            if torn:
                 continue
-            raise RunError(
-                f"{path}:{n}: damaged record; delete the line (or the file, to redo its work)"
-            ) from None
+            why = "not UTF-8 text" if isinstance(exc, UnicodeDecodeError) else "not JSON"
+            raise RunError(f"{path}:{n}: damaged record ({why}); {fix}") from None
+        if why := schema_problem(rec, fields or {}):
+            raise RunError(f"{path}:{n}: damaged record ({why}); {fix}")
         if keep is not None and not keep(rec):
             dropped = True
             continue
         records.append(rec)
-    if dropped:
+    if dropped and rewrite:
         write_text_atomic(path, "".join(json.dumps(r) + "\n" for r in records))
     return records
 

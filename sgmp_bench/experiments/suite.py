@@ -172,6 +172,8 @@ _DISTINCT = {"backends", "policies", "train.seeds", "transfer.train_backends"}
 # names that become folder names in a run folder: plain, so that nothing is written outside it
 PLAIN_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,99}")
 MAX_NODES = 100_000  # YAML nodes after alias expansion (a "billion laughs" file is refused)
+MAX_SUITE_BYTES = 2**20  # a suite is a few kilobytes
+TOO_DEEP = "lists or mappings nested too deeply; a suite nests a few levels"
 
 
 def _bound_key(path: str) -> str:
@@ -339,6 +341,8 @@ def _apply_override(data: dict[str, Any], lines: dict[str, Any], text: str) -> N
         node[parts[-1]] = None if root is None else _plain(root, key.strip(), {}, [MAX_NODES])
     except SuiteError as exc:  # the value's own problem, as a suite file's would be
         raise SuiteError(f"--set {text[:200]!r}: {exc}") from None
+    except RecursionError:
+        raise SuiteError(f"--set {text[:200]!r}: {TOO_DEEP}") from None
     except yaml.YAMLError as exc:
         problem = getattr(exc, "problem", None) or "not valid YAML"
         raise SuiteError(
@@ -584,20 +588,29 @@ def load_suite(path: str | Path, overrides: typing.Sequence[str] = ()) -> Suite:
     path = Path(path)
     source = str(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        with open(path, "rb") as f:  # at most MAX_SUITE_BYTES: /dev/zero is refused, not read
+            raw = f.read(MAX_SUITE_BYTES + 1)
     except OSError as exc:
         raise SuiteError(f"cannot read suite file {source}: {exc.strerror}") from exc
+    if len(raw) > MAX_SUITE_BYTES:
+        raise SuiteError(
+            f"{source}: more than {MAX_SUITE_BYTES} bytes; a suite is a YAML text file of a few "
+            "kilobytes"
+        )
+    try:
+        text = raw.decode("utf-8")
     except UnicodeDecodeError as exc:
         raise SuiteError(
             f"{source}: not UTF-8 text (byte {exc.start}); a suite is a YAML text file"
         ) from None
-    try:
-        node = yaml.compose(text, Loader=_Loader)
-    except yaml.YAMLError as exc:
-        raise SuiteError(f"{source}: not valid YAML: {exc}") from exc
     lines: dict[str, Any] = {}
     try:
+        node = yaml.compose(text, Loader=_Loader)
         data = _plain(node, "", lines, [MAX_NODES]) if node is not None else {}
+    except yaml.YAMLError as exc:
+        raise SuiteError(f"{source}: not valid YAML: {exc}") from exc
+    except RecursionError:
+        raise SuiteError(f"{source}: {TOO_DEEP}") from None
     except SuiteError as exc:
         raise SuiteError(f"{source}: {exc}") from None
     if not isinstance(data, dict):

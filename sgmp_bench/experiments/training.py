@@ -20,6 +20,7 @@ import csv
 import functools
 import json
 import os
+import re
 import signal
 import time
 from collections import Counter
@@ -33,11 +34,18 @@ import numpy as np
 from sgmp_bench import registry
 from sgmp_bench.experiments.progress import bar as progress_bar
 from sgmp_bench.experiments.rundir import (
+    CURVE,
+    CURVE_FIX,
+    TRAIN_EPISODE,
     RunError,
+    damaged,
     fingerprint,
     guarded_write,
+    read_bytes,
+    read_csv,
     read_jsonl,
     save_tensors,
+    schema_problem,
     trains_further,
     write_json_atomic,
 )
@@ -46,7 +54,7 @@ from sgmp_bench.experiments.suite import TrainOptions
 from sgmp_bench.primitives import PRIMITIVE_NAMES
 from sgmp_bench.seeds import Purpose, episode_seed
 
-CURVE_FIELDS = ("step", "episodes", "success_rate", "ci_lo", "ci_hi", "mean_return", "wall_s")
+CURVE_FIELDS = tuple(CURVE)
 
 
 class TrainingInterrupted(KeyboardInterrupt):
@@ -117,8 +125,10 @@ def evaluate_agent(
 
 
 def _damaged(path: Path, exc: BaseException, run_dir: Path) -> RunError:
+    why = (str(exc).splitlines() or [""])[0]  # torch's are paragraphs: the first sentences
+    why = why if len(why) <= 160 else why[:157] + "..."
     return RunError(
-        f"{path} is damaged ({type(exc).__name__}: {exc}); delete {run_dir} to train that "
+        f"{path} is damaged ({type(exc).__name__}: {why}); delete {run_dir} to train that "
         "trial again"
     )
 
@@ -150,14 +160,41 @@ def save_checkpoint(run_dir: Path, step: int, state: dict[str, Any], buffer) -> 
             shutil.rmtree(old, ignore_errors=True)
 
 
-def load_checkpoint(run_dir: Path, buffer) -> dict[str, Any] | None:
-    """The newest complete checkpoint's state (and `buffer` filled from it); None when there is
-    none. Run folders of earlier versions (checkpoint.pt + buffer.npz at the top) are read too."""
+def _checkpoint_named(latest: Path) -> Path:
+    """The checkpoint folder that checkpoints/latest names, or a RunError saying how to go on."""
+    steps = sorted(p.name for p in latest.parent.glob("step-*") if p.is_dir())
+    fix = "delete it to train the trial from the start"
+    if steps:
+        fix = f"write {steps[-1]} into it to resume from that checkpoint, or {fix}"
+    data = read_bytes(latest, "checkpoint pointer", fix, limit=64)
+    name = data.decode("ascii", "replace").strip()
+    if not re.fullmatch(r"step-[0-9]+", name):
+        why = f"{data[:40]!r} is not the name of a checkpoint folder, step-<n>"
+        raise damaged(latest, "checkpoint pointer", why, fix)
+    return latest.parent / name
+
+
+# what a checkpoint's state.pt holds (train_agent's `checkpoint`), checked when it is read
+STATE = {
+    "agent": dict,
+    "step": int,
+    "episodes": int,
+    "wall_s": (int, float),
+    "rng": dict,
+    "running?": list,
+    "usage?": dict,
+}
+
+
+def load_checkpoint(run_dir: Path, buffer, agent=None) -> dict[str, Any] | None:
+    """The newest complete checkpoint's state (`buffer` filled from it, and `agent`'s weights
+    when given); None when there is none. Run folders of earlier versions (checkpoint.pt +
+    buffer.npz at the top) are read too."""
     import torch
 
     latest = run_dir / "checkpoints" / "latest"
     if latest.exists():
-        folder = run_dir / "checkpoints" / latest.read_text().strip()
+        folder = _checkpoint_named(latest)
         state_path, buf_path = folder / "state.pt", folder / "buffer.npz"
     elif (run_dir / "checkpoint.pt").exists():
         state_path, buf_path = run_dir / "checkpoint.pt", run_dir / "buffer.npz"
@@ -170,6 +207,14 @@ def load_checkpoint(run_dir: Path, buffer) -> dict[str, Any] | None:
         # tensors and plain containers only: a pickle that would run code is refused
         state = torch.load(state_path, weights_only=True)
     except Exception as exc:  # torch raises RuntimeError, EOFError, pickle errors, ...
+        raise _damaged(state_path, exc, run_dir) from None
+    why = schema_problem(state, {**STATE, "torch_rng": torch.Tensor})
+    try:
+        if why:
+            raise ValueError(why)
+        if agent is not None:
+            agent.load_state_dict(state["agent"])
+    except (KeyError, RuntimeError, ValueError, TypeError) as exc:  # another agent's weights
         raise _damaged(state_path, exc, run_dir) from None
     try:
         buffer.load(buf_path)
@@ -212,11 +257,7 @@ def _plain(obj: Any) -> Any:
 def _read_curve(path: Path, upto: int) -> list[dict]:
     if not path.exists():
         return []
-    with open(path) as f:
-        rows = [
-            {k: int(float(v)) if k in ("step", "episodes") else float(v) for k, v in r.items()}
-            for r in csv.DictReader(f)
-        ]
+    rows = read_csv(path, "learning curve", CURVE, CURVE_FIX)
     return [r for r in rows if r["step"] <= upto]
 
 
@@ -272,9 +313,8 @@ def train_agent(
     usage: Counter[str] = Counter()
     running: list[dict | None] = [None] * n_envs  # the episodes in progress at a checkpoint
     curve_path = run_dir / "curve.csv"
-    state = load_checkpoint(run_dir, buffer) if resume else None
+    state = load_checkpoint(run_dir, buffer, agent) if resume else None
     if state is not None:
-        agent.load_state_dict(state["agent"])
         step, episodes, wall0 = state["step"], state["episodes"], state["wall_s"]
         pending_updates = state.get("pending_updates", 0.0)
         usage.update(state.get("usage", {}))
@@ -291,7 +331,9 @@ def train_agent(
             run_dir, make_env, agent, demo_opts, cfg.truncation, shared=demo_cache
         )
     # what was written after the checkpoint is cut: it is done again from there
-    read_jsonl(run_dir / "train_episodes.jsonl", keep=lambda r: r.get("episode", 0) < episodes)
+    read_jsonl(
+        run_dir / "train_episodes.jsonl", TRAIN_EPISODE, keep=lambda r: r["episode"] < episodes
+    )
     curve = _read_curve(curve_path, upto=step) if state is not None else []
     # on a resume, TensorBoard hides what the interrupted attempt logged after the checkpoint:
     # every step-`step` point was logged before the checkpoint was written, so events from
