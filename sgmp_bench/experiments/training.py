@@ -11,6 +11,8 @@ is deleted only after that); curve.csv (success versus environment steps on held
 `train_agent(..., resume=True)` continues from the last checkpoint: the episode log, the curve and
 TensorBoard are cut back to it, and as checkpoints fall on episode ends and hold every random
 state, an interrupted-then-resumed run gives the weights and curve of an uninterrupted one.
+The loop itself is `_Trial`'s, one method per part: collection (N envs), learning (the agent on
+its device), evaluation, checkpointing.
 torch is imported here lazily: the core stays importable without it.
 """
 
@@ -293,268 +295,336 @@ def train_agent(
     `demo_cache`: a folder where the oracle's demonstration episodes are played once and shared
     with other trials (None: played for this one). `cfg.envs` > 1 collects from that many envs,
     each in a worker process (`env_processes`; False: all in this process, the same results)."""
-    import torch
-    from torch.utils.tensorboard import SummaryWriter
-
-    from policies.common import ReplayBuffer, mixed_sample, obs_arrays
-
     run_dir.mkdir(parents=True, exist_ok=True)
     check_trial(run_dir, config)
-    from sgmp_bench.experiments.envpool import EnvPool
+    trial = _Trial(agent_name, make_env, cfg, run_dir, hyper, seed, device, env_processes)
+    try:
+        trial.restore(resume, demo_cache, progress)
+        trial.pretrain()
+        while trial.step < cfg.steps:
+            trial.collect_round()
+        trial.finish()
+    finally:
+        trial.close()
+    return trial.agent
 
-    n_envs = cfg.envs
-    pool = EnvPool(make_env, n_envs, processes=env_processes)
-    agent = make_agent(agent_name, pool.n_points, hyper or {}, seed, device, pool.agent_defaults)
-    # each observation's geometry for the buffer, computed where its env runs
-    pool.set_post(functools.partial(obs_arrays, cfg=agent.cfg))
-    buffer = ReplayBuffer(min(cfg.buffer_size, max(cfg.steps, 1)), agent.cont_dim)
-    rng = np.random.default_rng(seed)
-    step, episodes, wall0, pending_updates = 0, 0, 0.0, 0.0
-    usage: Counter[str] = Counter()
-    running: list[dict | None] = [None] * n_envs  # the episodes in progress at a checkpoint
-    curve_path = run_dir / "curve.csv"
-    state = load_checkpoint(run_dir, buffer, agent) if resume else None
-    if state is not None:
-        step, episodes, wall0 = state["step"], state["episodes"], state["wall_s"]
-        pending_updates = state.get("pending_updates", 0.0)
-        usage.update(state.get("usage", {}))
-        running = state.get("running", [None] * n_envs)
-        rng.bit_generator.state = state["rng"]
-        torch.set_rng_state(state["torch_rng"])
-    elif resume:
-        buffer = ReplayBuffer(buffer.capacity, agent.cont_dim)  # nothing to resume: start over
-    demos, demo_opts = None, cfg.demos
-    if demo_opts.episodes:
-        from sgmp_bench.experiments.demos import load_or_collect
 
-        demos, _ = load_or_collect(
-            run_dir, make_env, agent, demo_opts, cfg.truncation, shared=demo_cache
+class _Trial:
+    """One trial of `train_agent`, in its parts: collection (`collect_round`: every env acts and
+    steps once, each transition stored and learned from), learning (`learn`), evaluation
+    (`evaluate`: a point of the learning curve), checkpointing (`checkpoint`; `restore` and
+    `replay` on resume). The envs are `pool`'s (one, or N in worker processes); the learner is
+    `agent`, on the device it was made for."""
+
+    def __init__(self, agent_name, make_env, cfg, run_dir, hyper, seed, device, env_processes):
+        from policies.common import ReplayBuffer, obs_arrays
+        from sgmp_bench.experiments.envpool import EnvPool
+
+        self.agent_name, self.make_env, self.cfg, self.run_dir = agent_name, make_env, cfg, run_dir
+        self.seed, self.n_envs = seed, cfg.envs
+        self.writer = self.bar = self.ep_log = self.eval_env = None
+        self.signals: dict = {}  # the handlers this trial replaced
+        self.pool = EnvPool(make_env, self.n_envs, processes=env_processes)
+        self.agent = make_agent(
+            agent_name, self.pool.n_points, hyper or {}, seed, device, self.pool.agent_defaults
         )
-    # what was written after the checkpoint is cut: it is done again from there
-    read_jsonl(
-        run_dir / "train_episodes.jsonl", TRAIN_EPISODE, keep=lambda r: r["episode"] < episodes
-    )
-    curve = _read_curve(curve_path, upto=step) if state is not None else []
-    # on a resume, TensorBoard hides what the interrupted attempt logged after the checkpoint:
-    # every step-`step` point was logged before the checkpoint was written, so events from
-    # step + 1 on are redone (from 0 when no checkpoint was reached)
-    purge = None
-    if resume and (run_dir / "tb").exists():
-        purge = step + 1 if state is not None else 0
-    writer = SummaryWriter(str(run_dir / "tb"), purge_step=purge)
-    if not step:  # the resolved configuration, once per run
-        config = {
-            "agent": agent_name,
-            "seed": seed,
-            "hyper": asdict(agent.hp),
-            "train": asdict(cfg),
-        }
-        writer.add_text("config", "```\n" + json.dumps(config, indent=2, default=str) + "\n```", 0)
-    eval_env = None
-    stop = {"signal": None}
-    previous = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+        # each observation's geometry for the buffer, computed where its env runs
+        self.pool.set_post(functools.partial(obs_arrays, cfg=self.agent.cfg))
+        self.buffer = ReplayBuffer(min(cfg.buffer_size, max(cfg.steps, 1)), self.agent.cont_dim)
+        self.rng = np.random.default_rng(seed)
+        self.step, self.episodes, self.wall0, self.pending_updates = 0, 0, 0.0, 0.0
+        self.usage: Counter[str] = Counter()
+        self.curve: list[dict] = []
+        self.demos = None
+        self.resumed = False
+        self.stop: int | None = None  # the signal that asked the trial to stop
+        self.checkpoint_due, self.saved_at = False, 0
+        self.obs: list[dict | None] = [None] * self.n_envs  # each env's observation (None: reset)
+        self.obs_a: list[dict | None] = [None] * self.n_envs  # and its geometry
+        self.eps: list[dict | None] = [None] * self.n_envs  # each env's episode and its actions
 
-    def on_signal(signum, frame):
-        stop["signal"] = signum
+    # ---- checkpointing -----------------------------------------------------------------------
+    def restore(self, resume: bool, demo_cache: Path | None, progress: bool | str) -> None:
+        """The trial where its last checkpoint left it (or from the start), its logs cut back to
+        that point, the demonstrations loaded and the episodes in progress replayed."""
+        import torch
+        from torch.utils.tensorboard import SummaryWriter
 
-    for s in previous:
-        signal.signal(s, on_signal)
+        cfg, run_dir = self.cfg, self.run_dir
+        running: list[dict | None] = [None] * self.n_envs  # the episodes in progress
+        state = load_checkpoint(run_dir, self.buffer, self.agent) if resume else None
+        if state is not None:
+            self.step, self.episodes, self.wall0 = state["step"], state["episodes"], state["wall_s"]
+            self.pending_updates = state.get("pending_updates", 0.0)
+            self.usage.update(state.get("usage", {}))
+            running = state.get("running", running)
+            self.rng.bit_generator.state = state["rng"]
+            torch.set_rng_state(state["torch_rng"])
+            self.resumed = True
+        elif resume:  # nothing to resume: start over
+            self.buffer = type(self.buffer)(self.buffer.capacity, self.agent.cont_dim)
+        if cfg.demos.episodes:
+            from sgmp_bench.experiments.demos import load_or_collect
 
-    def evaluate_row() -> None:
-        """The learning curve's point at this step: held-out validation episodes."""
-        nonlocal eval_env
-        eval_env = eval_env or make_env()
-        row = evaluate_agent(
-            agent,
-            eval_env,
-            cfg.eval_episodes,
-            cfg.eval_seed,
-            desc=f"evaluate {agent_name} s{seed} at step {step}",
-            progress=mode,
-            purpose="validation",
+            self.demos, _ = load_or_collect(
+                run_dir, self.make_env, self.agent, cfg.demos, cfg.truncation, shared=demo_cache
+            )
+        # what was written after the checkpoint is cut: it is done again from there
+        read_jsonl(
+            run_dir / "train_episodes.jsonl",
+            TRAIN_EPISODE,
+            keep=lambda r: r["episode"] < self.episodes,
         )
-        row.update(step=step, episodes=episodes, wall_s=wall0 + time.perf_counter() - t_start)
-        curve.append(row)
-        _write_curve(curve_path, curve)
-        writer.add_scalar("eval/success_rate", row["success_rate"], step)
-        writer.add_scalar("eval/mean_return", row["mean_return"], step)
-        total = sum(usage.values()) or 1
-        for name in PRIMITIVE_NAMES:
-            writer.add_scalar(f"usage/{name}", usage[name] / total, step)
-        usage.clear()
-        bar.set_postfix(held_out_success=f"{row['success_rate']:.2f}")
+        if self.resumed:
+            self.curve = _read_curve(run_dir / "curve.csv", upto=self.step)
+        # on a resume, TensorBoard hides what the interrupted attempt logged after the
+        # checkpoint: every step-`step` point was logged before the checkpoint was written, so
+        # events from step + 1 on are redone (from 0 when no checkpoint was reached)
+        purge = None
+        if resume and (run_dir / "tb").exists():
+            purge = self.step + 1 if self.resumed else 0
+        self.writer = SummaryWriter(str(run_dir / "tb"), purge_step=purge)
+        if not self.step:  # the resolved configuration, once per run
+            config = {
+                "agent": self.agent_name,
+                "seed": self.seed,
+                "hyper": asdict(self.agent.hp),
+                "train": asdict(cfg),
+            }
+            text = "```\n" + json.dumps(config, indent=2, default=str) + "\n```"
+            self.writer.add_text("config", text, 0)
 
-    def checkpoint() -> None:
-        nonlocal saved_at
-        state = {
-            # each env's episode in progress (none with one env: its checkpoints fall on
-            # episode ends), replayed from its seed and actions on resume
-            "running": [None if e is None else _plain(e) for e in eps],
-            "agent": agent.state_dict(),
-            "step": step,
-            "episodes": episodes,
-            "wall_s": wall0 + time.perf_counter() - t_start,
-            "rng": rng.bit_generator.state,
-            "torch_rng": torch.get_rng_state(),
-            "pending_updates": pending_updates,
-            "usage": dict(usage),
-            "agent_name": agent_name,
-        }
-        save_checkpoint(run_dir, step, state, buffer)
-        saved_at = step
+        def on_signal(signum, frame):
+            self.stop = signum
 
-    def sample():
-        if demos is None:
-            return buffer.sample(agent.hp.batch_size, rng, agent.device)
-        return mixed_sample(buffer, demos, agent.hp.batch_size, demo_opts.ratio, rng, agent.device)
+        for s in (signal.SIGINT, signal.SIGTERM):
+            self.signals[s] = signal.getsignal(s)
+            signal.signal(s, on_signal)
+        self.t_start = time.perf_counter()
+        self.saved_at = self.step
+        self.mode = {True: "auto", False: "off"}.get(progress, progress)
+        self.bar = progress_bar(
+            cfg.steps, f"train {self.agent_name} s{self.seed}", self.mode, initial=self.step
+        )
+        self.ep_log = open(run_dir / "train_episodes.jsonl", "a")  # a line per training episode
+        for i, e in enumerate(running):
+            if e is not None:
+                self.replay(i, e)
 
-    def log_losses(losses: dict[str, float]) -> None:
-        if agent.updates % 50 == 0:
-            for k, v in losses.items():
-                writer.add_scalar("q/mean_taken" if k == "q_mean" else f"loss/{k}", v, step)
-
-    t_start = time.perf_counter()
-    checkpoint_due = False
-    saved_at = step
-    mode = {True: "auto", False: "off"}.get(progress, progress)
-    bar = progress_bar(cfg.steps, f"train {agent_name} s{seed}", mode, initial=step)
-    obs: list[dict | None] = [None] * n_envs  # each env's observation (None: to reset)
-    obs_a: list[dict | None] = [None] * n_envs
-    eps: list[dict | None] = [None] * n_envs  # each env's episode record and its actions
-    ep_log = open(run_dir / "train_episodes.jsonl", "a")  # one line per training episode
-
-    def replay(i: int, e: dict) -> None:
+    def replay(self, i: int, e: dict) -> None:
         """Env i back where a checkpoint left it: its episode reset from its seed and stepped
         through the actions taken since (an engine's state cannot be saved; an episode depends
         only on its seed and its actions)."""
-        o, _, arr = pool.reset(i, e["seed"])
+        o, _, arr = self.pool.reset(i, e["seed"])
         for a in e["actions"]:
             act = {"primitive": a[0], "point": a[1], "params": np.asarray(a[2], np.float32)}
-            o, _, terminated, truncated, _, arr = pool.step({i: act})[i]
+            o, _, terminated, truncated, _, arr = self.pool.step({i: act})[i]
             if terminated or truncated:
                 raise RunError(
-                    f"{run_dir}: env {i}'s episode (seed {e['seed']}) ended while it was "
+                    f"{self.run_dir}: env {i}'s episode (seed {e['seed']}) ended while it was "
                     "replayed from the checkpoint: the engine is not deterministic here; "
                     "delete the trial to train it again"
                 )
-        obs[i], obs_a[i], eps[i] = o, arr, e
+        self.obs[i], self.obs_a[i], self.eps[i] = o, arr, e
 
-    try:
-        for i, e in enumerate(running):
-            if e is not None:
-                replay(i, e)
-        if demos is not None and state is None and demo_opts.pretrain:
-            # updates on the demonstrations alone, before the first step (no checkpoint falls
-            # inside: an interrupted pretraining starts again, from the same random state)
-            pre = progress_bar(demo_opts.pretrain, f"pretrain {agent_name} s{seed}", mode)
-            for _ in range(demo_opts.pretrain):
-                log_losses(
-                    agent.update(
-                        mixed_sample(None, demos, agent.hp.batch_size, 1.0, rng, agent.device)
-                    )
-                )
-                pre.update(1)
-                if stop["signal"] is not None:
-                    pre.close()
-                    raise TrainingInterrupted(
-                        f"stopped by signal {stop['signal']} while pretraining on the "
-                        "demonstrations (it starts again); resume with --resume"
-                    )
-            pre.close()
-            evaluate_row()
-        while step < cfg.steps:
-            # one round: every env (the first ones, at the very end) takes one step; all act
-            # on their observations first, then step together (in parallel in workers)
-            active = range(min(n_envs, cfg.steps - step))
-            for i in active:
-                if obs[i] is None:
-                    started = episodes + sum(e is not None for e in eps)
-                    ep_seed = episode_seed("training", started, stream=seed)
-                    obs[i], reset_info, obs_a[i] = pool.reset(i, ep_seed)
-                    eps[i] = {
-                        "episode": started,
-                        "seed": ep_seed,
-                        "start_step": step,
-                        "return": 0.0,
-                    }
-                    if "randomization" in reset_info:
-                        eps[i]["randomization"] = reset_info["randomization"]
-                    eps[i]["actions"] = []
-            acts: dict[int, tuple[dict, np.ndarray]] = {}
-            learned = []
-            for j, i in enumerate(active):
-                if step + j < cfg.random_steps:
-                    acts[i] = agent.random_action(obs[i])
-                else:
-                    learned.append(i)
-            if learned:
-                batch = agent.act_batch(
-                    [obs[i] for i in learned], explore=True, arrays=[obs_a[i] for i in learned]
-                )
-                acts.update(zip(learned, batch, strict=True))
-            results = pool.step({i: acts[i][0] for i in active})
-            for i in active:
-                action, cont = acts[i]
-                next_obs, reward, terminated, truncated, info, next_a = results[i]
-                done = terminated or (truncated and cfg.truncation == "terminal")
-                buffer.add(
-                    obs_a[i], action["primitive"], action["point"], cont, reward, done, next_a
-                )
-                usage[PRIMITIVE_NAMES[action["primitive"]]] += 1
-                step += 1
-                bar.update(1)
-                obs[i], obs_a[i] = next_obs, next_a
-                e = eps[i]
-                e["return"] += float(reward)
-                e["actions"].append(
-                    [
-                        int(action["primitive"]),
-                        int(action["point"]),
-                        np.asarray(action["params"], np.float32).tolist(),
-                    ]
-                )
-                if terminated or truncated:
-                    rec = {k: v for k, v in e.items() if k != "actions"}
-                    rec.update(steps=len(e["actions"]), success=bool(info["success"]))
-                    ep_log.write(json.dumps(rec) + "\n")
-                    ep_log.flush()
-                    writer.add_scalar("train/episode_return", rec["return"], step)
-                    writer.add_scalar("train/episode_success", float(rec["success"]), step)
-                    obs[i], eps[i] = None, None
-                    episodes += 1
-                if step >= cfg.random_steps and buffer.size >= agent.hp.batch_size:
-                    pending_updates += cfg.updates_per_step
-                    while pending_updates >= 1.0:
-                        pending_updates -= 1.0
-                        log_losses(agent.update(sample()))
-                if step % cfg.eval_every == 0 or step == cfg.steps:
-                    evaluate_row()
-                checkpoint_due = checkpoint_due or step % cfg.checkpoint_every == 0
-            # with one env, checkpoints fall on episode ends: a resumed run starts the episode
-            # an uninterrupted one would; with several, at the end of a round, the episodes in
-            # progress replayed on resume
-            at_rest = n_envs > 1 or obs[0] is None
-            if at_rest and (checkpoint_due or stop["signal"] is not None):
-                checkpoint()
-                checkpoint_due = False
-                if stop["signal"] is not None:
-                    raise TrainingInterrupted(
-                        f"stopped by signal {stop['signal']} at step {step}; resume with --resume"
-                    )
-        if saved_at != step:
-            checkpoint()
-        save_tensors(agent.state_dict(), run_dir / "agent.pt")
-        write_json_atomic(run_dir / "done.json", {"step": step, "episodes": episodes})
-    finally:
-        ep_log.close()
-        bar.close()
-        writer.close()
-        for s, h in previous.items():
+    def checkpoint(self) -> None:
+        import torch
+
+        state = {
+            # each env's episode in progress (none with one env: its checkpoints fall on
+            # episode ends), replayed from its seed and actions on resume
+            "running": [None if e is None else _plain(e) for e in self.eps],
+            "agent": self.agent.state_dict(),
+            "step": self.step,
+            "episodes": self.episodes,
+            "wall_s": self._wall(),
+            "rng": self.rng.bit_generator.state,
+            "torch_rng": torch.get_rng_state(),
+            "pending_updates": self.pending_updates,
+            "usage": dict(self.usage),
+            "agent_name": self.agent_name,
+        }
+        save_checkpoint(self.run_dir, self.step, state, self.buffer)
+        self.saved_at = self.step
+
+    def finish(self) -> None:
+        """The last checkpoint, the trained weights and done.json."""
+        if self.saved_at != self.step:
+            self.checkpoint()
+        save_tensors(self.agent.state_dict(), self.run_dir / "agent.pt")
+        write_json_atomic(
+            self.run_dir / "done.json", {"step": self.step, "episodes": self.episodes}
+        )
+
+    def close(self) -> None:
+        for f in (self.ep_log, self.bar, self.writer):
+            if f is not None:
+                f.close()
+        for s, h in self.signals.items():
             signal.signal(s, h)
-        pool.close()
-        if eval_env is not None:
-            eval_env.close()
-    return agent
+        self.pool.close()
+        if self.eval_env is not None:
+            self.eval_env.close()
+
+    def _wall(self) -> float:
+        return self.wall0 + time.perf_counter() - self.t_start
+
+    def _interrupted(self, where: str) -> TrainingInterrupted:
+        return TrainingInterrupted(f"stopped by signal {self.stop} {where}")
+
+    # ---- learning ----------------------------------------------------------------------------
+    def _sample(self):
+        from policies.common import mixed_sample
+
+        a = self.agent
+        if self.demos is None:
+            return self.buffer.sample(a.hp.batch_size, self.rng, a.device)
+        ratio = self.cfg.demos.ratio
+        return mixed_sample(self.buffer, self.demos, a.hp.batch_size, ratio, self.rng, a.device)
+
+    def _log_losses(self, losses: dict[str, float]) -> None:
+        if self.agent.updates % 50 == 0:
+            for k, v in losses.items():
+                tag = "q/mean_taken" if k == "q_mean" else f"loss/{k}"
+                self.writer.add_scalar(tag, v, self.step)
+
+    def pretrain(self) -> None:
+        """Updates on the demonstrations alone, before the first step (no checkpoint falls
+        inside: an interrupted pretraining starts again, from the same random state)."""
+        from policies.common import mixed_sample
+
+        n, a = self.cfg.demos.pretrain, self.agent
+        if self.demos is None or self.resumed or not n:
+            return
+        pre = progress_bar(n, f"pretrain {self.agent_name} s{self.seed}", self.mode)
+        try:
+            for _ in range(n):
+                batch = mixed_sample(None, self.demos, a.hp.batch_size, 1.0, self.rng, a.device)
+                self._log_losses(a.update(batch))
+                pre.update(1)
+                if self.stop is not None:
+                    raise self._interrupted(
+                        "while pretraining on the demonstrations (it starts again); resume "
+                        "with --resume"
+                    )
+        finally:
+            pre.close()
+        self.evaluate()
+
+    def learn(self) -> None:
+        """`updates_per_step` updates per environment step once the random phase is over and
+        the buffer holds a batch (fractions carried over to the next step)."""
+        if self.step < self.cfg.random_steps or self.buffer.size < self.agent.hp.batch_size:
+            return
+        self.pending_updates += self.cfg.updates_per_step
+        while self.pending_updates >= 1.0:
+            self.pending_updates -= 1.0
+            self._log_losses(self.agent.update(self._sample()))
+
+    # ---- evaluation --------------------------------------------------------------------------
+    def evaluate(self) -> None:
+        """The learning curve's point at this step: held-out validation episodes."""
+        self.eval_env = self.eval_env or self.make_env()
+        row = evaluate_agent(
+            self.agent,
+            self.eval_env,
+            self.cfg.eval_episodes,
+            self.cfg.eval_seed,
+            desc=f"evaluate {self.agent_name} s{self.seed} at step {self.step}",
+            progress=self.mode,
+            purpose="validation",
+        )
+        row.update(step=self.step, episodes=self.episodes, wall_s=self._wall())
+        self.curve.append(row)
+        _write_curve(self.run_dir / "curve.csv", self.curve)
+        self.writer.add_scalar("eval/success_rate", row["success_rate"], self.step)
+        self.writer.add_scalar("eval/mean_return", row["mean_return"], self.step)
+        total = sum(self.usage.values()) or 1
+        for name in PRIMITIVE_NAMES:
+            self.writer.add_scalar(f"usage/{name}", self.usage[name] / total, self.step)
+        self.usage.clear()
+        self.bar.set_postfix(held_out_success=f"{row['success_rate']:.2f}")
+
+    # ---- collection --------------------------------------------------------------------------
+    def collect_round(self) -> None:
+        """Every env (the first ones, at the very end) takes one step: all act on their
+        observations first (the learned ones in one batched pass), then step together (in
+        parallel in workers); each transition is stored, learned from and counted in turn."""
+        cfg = self.cfg
+        active = range(min(self.n_envs, cfg.steps - self.step))
+        for i in active:
+            if self.obs[i] is None:
+                self._start_episode(i)
+        acts: dict[int, tuple[dict, np.ndarray]] = {}
+        learned = []
+        for j, i in enumerate(active):
+            if self.step + j < cfg.random_steps:
+                acts[i] = self.agent.random_action(self.obs[i])
+            else:
+                learned.append(i)
+        if learned:
+            batch = self.agent.act_batch(
+                [self.obs[i] for i in learned],
+                explore=True,
+                arrays=[self.obs_a[i] for i in learned],
+            )
+            acts.update(zip(learned, batch, strict=True))
+        results = self.pool.step({i: acts[i][0] for i in active})
+        for i in active:
+            self._store(i, *acts[i], results[i])
+            self.learn()
+            if self.step % cfg.eval_every == 0 or self.step == cfg.steps:
+                self.evaluate()
+            self.checkpoint_due = self.checkpoint_due or self.step % cfg.checkpoint_every == 0
+        # with one env, checkpoints fall on episode ends: a resumed run starts the episode an
+        # uninterrupted one would; with several, at the end of a round, the episodes in progress
+        # replayed on resume
+        at_rest = self.n_envs > 1 or self.obs[0] is None
+        if at_rest and (self.checkpoint_due or self.stop is not None):
+            self.checkpoint()
+            self.checkpoint_due = False
+            if self.stop is not None:
+                raise self._interrupted(f"at step {self.step}; resume with --resume")
+
+    def _start_episode(self, i: int) -> None:
+        started = self.episodes + sum(e is not None for e in self.eps)
+        ep_seed = episode_seed("training", started, stream=self.seed)
+        self.obs[i], reset_info, self.obs_a[i] = self.pool.reset(i, ep_seed)
+        e = {"episode": started, "seed": ep_seed, "start_step": self.step, "return": 0.0}
+        if "randomization" in reset_info:
+            e["randomization"] = reset_info["randomization"]
+        e["actions"] = []
+        self.eps[i] = e
+
+    def _store(self, i: int, action: dict, cont: np.ndarray, result: tuple) -> None:
+        """Env i's transition into the buffer and its episode; a finished episode logged."""
+        next_obs, reward, terminated, truncated, info, next_a = result
+        done = terminated or (truncated and self.cfg.truncation == "terminal")
+        self.buffer.add(
+            self.obs_a[i], action["primitive"], action["point"], cont, reward, done, next_a
+        )
+        self.usage[PRIMITIVE_NAMES[action["primitive"]]] += 1
+        self.step += 1
+        self.bar.update(1)
+        self.obs[i], self.obs_a[i] = next_obs, next_a
+        e = self.eps[i]
+        e["return"] += float(reward)
+        e["actions"].append(
+            [
+                int(action["primitive"]),
+                int(action["point"]),
+                np.asarray(action["params"], np.float32).tolist(),
+            ]
+        )
+        if terminated or truncated:
+            rec = {k: v for k, v in e.items() if k != "actions"}
+            rec.update(steps=len(e["actions"]), success=bool(info["success"]))
+            self.ep_log.write(json.dumps(rec) + "\n")
+            self.ep_log.flush()
+            self.writer.add_scalar("train/episode_return", rec["return"], self.step)
+            self.writer.add_scalar("train/episode_success", float(rec["success"]), self.step)
+            self.obs[i], self.eps[i] = None, None
+            self.episodes += 1
 
 
 def load_trained(

@@ -1,0 +1,106 @@
+"""Whether two runs of one agent learned alike: per training seed, its final held-out success
+(the run's summary), the mean of its learning curve (every evaluation point: how fast it
+learned) and of the curve's last quarter; then, per statistic, the two runs' means over seeds,
+their difference, and the seeds' spread (the larger of the two runs' standard deviations over
+seeds). "Within the spread" is |difference| <= spread. Written for `train.envs` N against 1
+on the same suite; any two run folders of the same agent and seeds compare.
+
+    python scripts/compare_runs.py RUN_A RUN_B [--agent hacman_pp] [--json OUT]
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+from pathlib import Path
+
+import numpy as np
+
+
+def per_seed(run: Path, agent: str) -> dict[int, dict[str, float]]:
+    """{training seed: {final, curve_mean, curve_last}} of `agent`'s trials in `run`: final is
+    its success over the run's final held-out episodes (episodes.jsonl, every engine)."""
+    finals: dict[int, list[bool]] = {}
+    with open(run / "episodes.jsonl") as f:
+        for line in f:
+            r = json.loads(line)
+            if r["policy"] == agent and r.get("train_seed") is not None:
+                finals.setdefault(int(r["train_seed"]), []).append(bool(r["success"]))
+    out: dict[int, dict[str, float]] = {}
+    for curve in sorted(run.glob(f"train/{agent}/*/*/seed*/curve.csv")):
+        seed = int(curve.parent.name.removeprefix("seed"))
+        with open(curve) as f:
+            rates = [float(r["success_rate"]) for r in csv.DictReader(f)]
+        last = rates[-max(1, len(rates) // 4) :]
+        out[seed] = {
+            "final": float(np.mean(finals[seed])),
+            "curve_mean": float(np.mean(rates)),
+            "curve_last": float(np.mean(last)),
+        }
+    if not out:
+        raise SystemExit(f"{run}: no finished {agent} trials (train/{agent}/.../seed*/curve.csv)")
+    return out
+
+
+def compare(a: dict, b: dict) -> dict[str, dict[str, float]]:
+    rows = {}
+    for stat in ("final", "curve_mean", "curve_last"):
+        va = np.array([a[s][stat] for s in sorted(a)])
+        vb = np.array([b[s][stat] for s in sorted(b)])
+        spread = float(
+            max(va.std(ddof=1) if len(va) > 1 else 0, vb.std(ddof=1) if len(vb) > 1 else 0)
+        )
+        diff = float(vb.mean() - va.mean())
+        rows[stat] = {
+            "a_mean": float(va.mean()),
+            "b_mean": float(vb.mean()),
+            "difference": diff,
+            "spread": spread,
+            "within_spread": abs(diff) <= spread,
+        }
+    return rows
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("run_a", type=Path)
+    ap.add_argument("run_b", type=Path)
+    ap.add_argument("--agent", default="hacman_pp")
+    ap.add_argument("--json", type=Path)
+    args = ap.parse_args()
+    a, b = per_seed(args.run_a, args.agent), per_seed(args.run_b, args.agent)
+    print(f"| seed | {args.run_a.name} final / curve mean / last quarter | {args.run_b.name} |")
+    print("|---|---|---|")
+    for s in sorted(set(a) | set(b)):
+        cells = [
+            " / ".join(f"{r[k]:.2f}" for k in ("final", "curve_mean", "curve_last")) if r else "-"
+            for r in (a.get(s), b.get(s))
+        ]
+        print(f"| {s} | {cells[0]} | {cells[1]} |")
+    rows = compare(a, b)
+    print("\n| statistic | A mean | B mean | B - A | seeds' spread | within |")
+    print("|---|---|---|---|---|---|")
+    for k, r in rows.items():
+        print(
+            f"| {k} | {r['a_mean']:.3f} | {r['b_mean']:.3f} | {r['difference']:+.3f} | "
+            f"{r['spread']:.3f} | {'yes' if r['within_spread'] else 'no'} |"
+        )
+    if args.json:
+        args.json.write_text(
+            json.dumps(
+                {
+                    "a": str(args.run_a),
+                    "b": str(args.run_b),
+                    "agent": args.agent,
+                    "per_seed": {"a": a, "b": b},
+                    "compare": rows,
+                },
+                indent=1,
+            )
+            + "\n"
+        )
+
+
+if __name__ == "__main__":
+    main()
