@@ -38,7 +38,11 @@ def test_penetration_depth_of_the_hull_into_static_boxes(pos, quat, depth, where
 
 @pytest.mark.parametrize(
     "z, message",
-    [(0.01, "is 10.0 mm inside 'table'"), (-0.3, "fell through the table")],  # a 4 cm cube
+    [
+        (0.01, "is 10.0 mm inside 'table'"),
+        (-0.3, "fell through the table"),
+        (-12.5, "fell through the table"),  # past the world's limit, below the table
+    ],  # a 4 cm cube
 )
 def test_a_sunken_object_ends_the_episode_as_a_simulation_fault(z, message):
     env = SgmpEnv(

@@ -34,7 +34,9 @@ import numpy as np
 from sgmp_bench.backend import Backend, SimulationError
 from sgmp_bench.spec import CameraSpec, ObjectSpec, SceneSpec, quat_to_matrix
 
-WORLD_LIMIT = 2.0  # metres from the origin; beyond it an object has left the world
+# metres from the origin; beyond it, above the table top, an object has left the world (below it,
+# it fell through the table or off its edge: `sgmp_bench.penetration` tells which)
+WORLD_LIMIT = 2.0
 
 Workspace = tuple[tuple[float, float, float], tuple[float, float, float]]
 
@@ -295,11 +297,12 @@ class TaskBase:
 
 
 def object_pose(backend: Backend, name: str) -> Pose:
-    """The object's pose, checked: a NaN or an object outside the world is a SimulationError."""
+    """The object's pose, checked: a NaN, or an object flung out of the world above the table
+    top, is a SimulationError."""
     pos, quat = backend.get_object_pose(name)
     if not (np.all(np.isfinite(pos)) and np.all(np.isfinite(quat))):
         raise SimulationError(f"object {name!r} pose is not finite: {pos}, {quat}")
-    if np.linalg.norm(pos) > WORLD_LIMIT:
+    if np.linalg.norm(pos) > WORLD_LIMIT and pos[2] >= 0.0:
         raise SimulationError(f"object {name!r} left the world: position {pos}")
     return Pose(np.asarray(pos, float), np.asarray(quat, float))
 
