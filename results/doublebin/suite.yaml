@@ -37,6 +37,7 @@ train:
   device: auto
   torch_threads: 1
   workers: 2
+  envs: 1
   eval_seed: 0
   truncation: bootstrap
   demos:
