@@ -106,6 +106,22 @@ def test_an_interrupt_mid_episode_resumes_to_the_uninterrupted_run(tmp_path, ref
     _assert_same_run(run, reference)
 
 
+def test_a_resume_within_the_same_second_is_read_after_the_attempt_it_continues(
+    tmp_path, reference
+):
+    """TensorBoard orders a run's event files by name (creation second, host, process id): the
+    interrupted attempt's file named as a process of higher id would name it this second (a
+    SIGKILLed worker whose run is resumed at once) must still be read first."""
+    run = tmp_path / "run"
+    with pytest.raises(TrainingInterrupted):
+        train_agent("pdqn", lambda: ThreeStepToy(17), CFG, run, HYPER, progress=False)
+    (old,) = (run / "tb").glob("events.out.tfevents.*")
+    m = re.match(r"(events\.out\.tfevents\.)\d+(\..+\.)\d+(\.\d+.*)$", old.name)
+    old.rename(old.with_name(f"{m[1]}{int(time.time()):010d}{m[2]}99999999{m[3]}"))
+    train_agent("pdqn", ThreeStepToy, CFG, run, HYPER, resume=True, progress=False)
+    _assert_same_run(run, reference)
+
+
 TRAIN_SCRIPT = """
 import sys, torch
 sys.path.insert(0, {root!r})

@@ -309,6 +309,23 @@ def train_agent(
     return trial.agent
 
 
+def _after_event_files(tb: Path) -> None:
+    """Wait, if need be, into the second after the newest TensorBoard event file's. TensorBoard
+    reads a run's event files in name order, and a name is its creation time in whole seconds,
+    then host and process id: a resume started within the same second as the attempt it
+    continues, by a process of lower id (a killed worker's run resumed by its parent), was read
+    first, and its purge then hid the wrong events."""
+    stamps = [
+        int(m.group(1))
+        for f in tb.glob("events.out.tfevents.*")
+        if (m := re.match(r"events\.out\.tfevents\.(\d+)\.", f.name))
+    ]
+    if stamps:
+        wait = max(stamps) + 1 - time.time()
+        if 0 < wait <= 2:  # a clock set back further is not waited out
+            time.sleep(wait)
+
+
 class _Trial:
     """One trial of `train_agent`, in its parts: collection (`collect_round`: every env acts and
     steps once, each transition stored and learned from), learning (`learn`), evaluation
@@ -383,6 +400,7 @@ class _Trial:
         purge = None
         if resume and (run_dir / "tb").exists():
             purge = self.step + 1 if self.resumed else 0
+            _after_event_files(run_dir / "tb")
         self.writer = SummaryWriter(str(run_dir / "tb"), purge_step=purge)
         if not self.step:  # the resolved configuration, once per run
             config = {
