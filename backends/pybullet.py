@@ -51,18 +51,19 @@ _PART_LISTS: dict[bytes, tuple[list, list, float, float]] = {}
 _PART_LISTS_MAX = 4096  # distinct convex parts (the object set has 170); cleared when full
 
 
-def _part_lists(verts: np.ndarray) -> tuple[list, list, float]:
-    """(vertex list, triangle index list, meshScale) for a convex part (M, 3), shared by every
-    uniformly scaled copy of it: the vertices of the first copy seen divided by a power of two,
-    so that the same part at the same size gets its vertices back exactly (another size: to
-    rounding, a scaled copy's hull has the same triangles)."""
+def _part_lists(verts: np.ndarray, hull) -> tuple[list, list, float]:
+    """(vertex list, triangle index list, meshScale) for a convex part (M, 3) and its hull
+    (`outward_hull(verts)`), shared by every uniformly scaled copy of it: the vertices of the
+    first copy seen divided by a power of two, so that the same part at the same size gets its
+    vertices back exactly (another size: to rounding, a scaled copy's hull has the same
+    triangles)."""
     size = float(np.abs(verts).max())
     key = (np.round(verts / size, 9) + 0.0).tobytes()  # + 0.0: no negative zeros in the key
     if key not in _PART_LISTS:
         if len(_PART_LISTS) >= _PART_LISTS_MAX:
             _PART_LISTS.clear()
         unit = 2.0 ** math.ceil(math.log2(size))
-        triangles = outward_hull(verts).triangles.reshape(-1).tolist()
+        triangles = hull.triangles.reshape(-1).tolist()
         _PART_LISTS[key] = ((verts / unit).tolist(), triangles, unit, size)
     vlist, triangles, unit, first_size = _PART_LISTS[key]
     return vlist, triangles, unit * (size / first_size)
@@ -212,7 +213,7 @@ class PybulletBackend:
         for part in o.convex_parts:
             verts = np.asarray(part.vertices, float)
             hull = outward_hull(verts)
-            vlist, triangles, scale = _part_lists(verts)
+            vlist, triangles, scale = _part_lists(verts, hull)
             col = p.createCollisionShape(pb.GEOM_MESH, vertices=vlist, meshScale=[scale] * 3)
             vis = p.createVisualShape(
                 pb.GEOM_MESH, vertices=vlist, indices=triangles, meshScale=[scale] * 3

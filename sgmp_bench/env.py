@@ -451,11 +451,9 @@ class SgmpEnv(gym.Env):
                 info["physics_steps"] = res.physics_steps
                 info["notes"] = res.notes
                 self.grasped = res.grasped
-            # an object that fell off the table's edge may be anywhere below it by now
-            lost = penetration.off_table(self.backend, self.scene)
-            if not lost:
-                object_pose(self.backend, self.object.name)  # raises if the engine blew up
-                penetration.check(self.backend, self.scene)  # or let an object through the world
+            object_pose(self.backend, self.object.name)  # raises if the engine blew up
+            penetration.check(self.backend, self.scene)  # or let an object through the world
+            lost = penetration.off_table(self.backend, self.scene)  # an outcome, not a fault
             obs = self._observe()
             out = self.task.evaluate(self.backend, self.episode, self.grasped)
         except SimulationError as exc:

@@ -59,21 +59,18 @@ def penetration(
     return 0.0, None
 
 
-def _outside_table(pos: np.ndarray, scene: SceneSpec) -> bool:
-    """Whether a point's (x, y) lies outside the table top (centred at the world origin)."""
+def _fell_off(pos: np.ndarray, scene: SceneSpec, limit: float) -> bool:
+    """Whether a centre is more than `limit` below the table top and outside its footprint (the
+    table is centred at the world origin): the object fell off the table's edge."""
     tx, ty, _ = scene.table_size
-    return bool(abs(pos[0]) > tx / 2 or abs(pos[1]) > ty / 2)
+    return bool(pos[2] < -limit and (abs(pos[0]) > tx / 2 or abs(pos[1]) > ty / 2))
 
 
 def off_table(backend: Backend, scene: SceneSpec, limit: float = LIMIT) -> list[str]:
-    """The free objects that fell off the table's edge: centre more than `limit` below the table
-    top and outside its footprint."""
-    out = []
-    for o in scene.objects:
-        pos, _ = backend.get_object_pose(o.name)
-        if pos[2] < -limit and _outside_table(pos, scene):
-            out.append(o.name)
-    return out
+    """The free objects that fell off the table's edge."""
+    return [
+        o.name for o in scene.objects if _fell_off(backend.get_object_pose(o.name)[0], scene, limit)
+    ]
 
 
 def check(backend: Backend, scene: SceneSpec, limit: float = LIMIT) -> None:
@@ -83,7 +80,7 @@ def check(backend: Backend, scene: SceneSpec, limit: float = LIMIT) -> None:
     boxes = scene.static_boxes()
     for o in scene.objects:
         pos, quat = backend.get_object_pose(o.name)
-        if pos[2] < -limit and _outside_table(pos, scene):
+        if _fell_off(pos, scene, limit):
             continue
         if pos[2] < -limit:
             raise SimulationError(

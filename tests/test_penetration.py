@@ -36,6 +36,17 @@ def test_penetration_depth_of_the_hull_into_static_boxes(pos, quat, depth, where
     assert d == pytest.approx(depth, abs=1e-9) and name == where
 
 
+def _fake_lift() -> SgmpEnv:
+    """LiftCube on the kinematic test engine, small: poses are set by hand there."""
+    return SgmpEnv(
+        task="LiftCube-v0",
+        backend="fake",
+        camera_size=48,
+        n_object_points=32,
+        n_background_points=96,
+    )
+
+
 @pytest.mark.parametrize(
     "z, message",
     [
@@ -45,13 +56,7 @@ def test_penetration_depth_of_the_hull_into_static_boxes(pos, quat, depth, where
     ],  # a 4 cm cube
 )
 def test_a_sunken_object_ends_the_episode_as_a_simulation_fault(z, message):
-    env = SgmpEnv(
-        task="LiftCube-v0",
-        backend="fake",
-        camera_size=48,
-        n_object_points=32,
-        n_background_points=96,
-    )
+    env = _fake_lift()
     try:
         obs, _ = env.reset(seed=0)
         pos, quat = env.backend.get_object_pose("object")
@@ -167,13 +172,7 @@ def test_an_object_pushed_off_the_table_is_a_failed_episode_not_a_fault():
     # edge (y > 0.5 m), which was reported as "fell through the table"
     from sgmp_bench.experiments.evaluation import run_episode
 
-    env = SgmpEnv(
-        task="LiftCube-v0",
-        backend="fake",
-        camera_size=48,
-        n_object_points=32,
-        n_background_points=96,
-    )
+    env = _fake_lift()
     try:
         obs, _ = env.reset(seed=0)
         _, quat = env.backend.get_object_pose("object")
@@ -210,13 +209,7 @@ def test_an_object_pushed_off_the_table_is_a_failed_episode_not_a_fault():
             env.backend.set_object_pose("object", np.array([0.0, half_y + 0.1, -0.3]), q)
             return {"primitive": 4, "point": 0, "params": np.zeros(5)}
 
-    env = SgmpEnv(
-        task="LiftCube-v0",
-        backend="fake",
-        camera_size=48,
-        n_object_points=32,
-        n_background_points=96,
-    )
+    env = _fake_lift()
     try:
         rec = run_episode(env, PushOff(), seed=0)
     finally:

@@ -46,8 +46,6 @@ from sgmp_bench.experiments.executor import run_jobs
 from sgmp_bench.experiments.progress import bar as progress_bar
 from sgmp_bench.experiments.progress import stage
 from sgmp_bench.experiments.rundir import (
-    CURVE,
-    CURVE_FIX,
     DONE,
     EPISODE,
     TRIAL,
@@ -56,7 +54,7 @@ from sgmp_bench.experiments.rundir import (
     describe_difference,
     fingerprint,
     guarded_write,
-    read_csv,
+    read_curve,
     read_json,
     read_jsonl,
     without_execution_keys,
@@ -490,7 +488,7 @@ def write_learning_curves(
         path = folders[t] / "curve.csv"
         if not path.exists():
             continue
-        for r in read_csv(path, "learning curve", CURVE, CURVE_FIX):
+        for r in read_curve(path):
             rows.append(
                 {
                     "agent": label,

@@ -23,14 +23,13 @@ import numpy as np
 
 from sgmp_bench import registry
 from sgmp_bench.experiments.rundir import (
-    CURVE,
-    CURVE_FIX,
     EPISODE,
     LEARNING_CURVES,
     SUMMARY,
     TRANSFER,
     guarded_write,
     read_csv,
+    read_curve,
     read_json,
     read_jsonl,
     write_text_atomic,
@@ -133,7 +132,7 @@ def learning_curves(run: Path, out: Path) -> Path | None:
 
 def trial_curve(curve_csv: Path, dst: Path, title: str) -> Path:
     """One training trial's held-out success (curve.csv) with its Wilson 95% band."""
-    rows = read_csv(curve_csv, "learning curve", CURVE, CURVE_FIX)
+    rows = read_curve(curve_csv)
     plt = _plt()
     fig, ax = plt.subplots(figsize=(5, 3.2))
     x = [r["step"] for r in rows]

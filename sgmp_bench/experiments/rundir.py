@@ -304,6 +304,11 @@ def read_csv(
     return rows
 
 
+def read_curve(path: Path) -> list[dict[str, Any]]:
+    """A trial's learning curve (curve.csv), its rows typed as CURVE says."""
+    return read_csv(path, "learning curve", CURVE, CURVE_FIX)
+
+
 def read_jsonl(
     path: Path,
     fields: Any = None,

@@ -37,14 +37,13 @@ from sgmp_bench import registry
 from sgmp_bench.experiments.progress import bar as progress_bar
 from sgmp_bench.experiments.rundir import (
     CURVE,
-    CURVE_FIX,
     TRAIN_EPISODE,
     RunError,
     damaged,
     fingerprint,
     guarded_write,
     read_bytes,
-    read_csv,
+    read_curve,
     read_jsonl,
     save_tensors,
     schema_problem,
@@ -259,7 +258,7 @@ def _plain(obj: Any) -> Any:
 def _read_curve(path: Path, upto: int) -> list[dict]:
     if not path.exists():
         return []
-    rows = read_csv(path, "learning curve", CURVE, CURVE_FIX)
+    rows = read_curve(path)
     return [r for r in rows if r["step"] <= upto]
 
 
