@@ -92,14 +92,18 @@ class SapienBackend:
         if not _KEEP_RENDERER:
             _KEEP_RENDERER.append(sapien.render.RenderSystem())
         self.scene = scene
+        self._mat_cache: dict[float, sapien.physx.PhysxMaterial] = {}
+        self._new_scene()
+
+    def _new_scene(self) -> None:
+        """A fresh PhysX scene holding `self.scene` (a few ms)."""
         sapien.physx.set_scene_config(
-            gravity=np.asarray(scene.physics.gravity, np.float32),
+            gravity=np.asarray(self.scene.physics.gravity, np.float32),
             enable_enhanced_determinism=True,
         )
         self.s = sapien.Scene()
-        self._mat_cache: dict[float, sapien.physx.PhysxMaterial] = {}
         self._cams: dict[str, tuple[CameraSpec, sapien.render.RenderCameraComponent]] = {}
-        self._populate(scene)
+        self._populate(self.scene)
 
     def _populate(self, scene: SceneSpec) -> None:
         self.scene = scene
@@ -427,7 +431,11 @@ class SapienBackend:
         return (self.s.physx_system.pack(), self._targets.copy())
 
     def restore_state(self, state) -> None:
+        """Into a fresh scene: PhysX keeps more than `pack` holds (contact and solver caches), and
+        unpacked into the scene that ran, an episode repeated from the same state drifted from
+        its first run by micrometres after a few primitives (DoubleBin seed 1)."""
         packed, targets = state
+        self._new_scene()
         self.s.physx_system.unpack(packed)
         self.set_hand_target(targets[:4], float(targets[4]))
 

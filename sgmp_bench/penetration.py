@@ -34,9 +34,12 @@ def penetration(
 ) -> tuple[float, str | None]:
     """How far (metres) the object's collision vertices have gone past the face of a static box
     they entered by, the deepest over `boxes` (world frame), and that box's name (0 and None when
-    none has). The entry face is the one the object's centre lies beyond (the side it came from),
-    so a vertex that went through a thin floor still counts in full. All boxes at once: it runs
-    after every primitive, and at every servo update in the contact tests."""
+    none has). The entry face is one the object's centre lies beyond (the side it came from), so
+    a vertex that went through a thin floor still counts in full; where the centre lies beyond
+    two or three faces (an object at a box's edge, e.g. a cube's corner resting on a wall's top)
+    the shallowest of them, the one an engine pushes it back out of: measured only sideways,
+    a corner 1 mm into a wall's top read 12 mm into its side. All boxes at once: it runs after
+    every primitive, and at every servo update in the contact tests."""
     boxes = tuple(boxes)
     if not boxes:
         return 0.0, None
@@ -45,14 +48,19 @@ def penetration(
     v = obj.local_vertices() @ quat_to_matrix(quat).T + pos
     local = (v[None] - centre[:, None]) @ rot  # (B, N, 3): the vertices in each box's frame
     c = ((pos[None] - centre)[:, None] @ rot)[:, 0]  # the object's centre, (B, 3)
-    axis = np.argmax(np.abs(c) - half, axis=1)  # the face the centre lies beyond, per box
-    rows = np.arange(len(boxes))
-    sign = np.where(c[rows, axis] >= 0, 1.0, -1.0)
-    other = np.ones((len(boxes), 3), bool)
-    other[rows, axis] = False
-    within = np.all((np.abs(local) <= half[:, None]) | ~other[:, None], axis=2)  # (B, N)
-    d = half[rows, axis][:, None] - sign[:, None] * local[rows, :, axis]
-    depth = np.where(within, d, -np.inf).max(axis=1)
+    beyond = np.abs(c) - half  # (B, 3): how far the centre lies beyond each pair of faces
+    inside = np.abs(local) <= half[:, None]  # (B, N, 3)
+    sign = np.where(c >= 0, 1.0, -1.0)
+    per_axis = np.empty((len(boxes), 3))
+    for a in range(3):  # depth past the face on axis a of the vertices within the other two
+        within = np.delete(inside, a, axis=2).all(axis=2)
+        d = half[:, a, None] - sign[:, a, None] * local[:, :, a]
+        per_axis[:, a] = np.where(within, d, -np.inf).max(axis=1)
+    entry = beyond > 0
+    deepest = np.argmax(beyond, axis=1)  # a centre inside the box: the face it is nearest
+    none = ~entry.any(axis=1)
+    entry[none, deepest[none]] = True
+    depth = np.where(entry, per_axis, np.inf).min(axis=1)
     k = int(np.argmax(depth))
     if depth[k] > 0.0:
         return float(depth[k]), boxes[k].name

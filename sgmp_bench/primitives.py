@@ -102,6 +102,11 @@ class MotionConfig:
     guard_lag: float = 0.004  # (16 N of the xyz servo: kp_xyz 4000 N/m)
     guard_below: float = -0.5  # z of the unit direction at or below which a segment is guarded
     guard_speed: float = 0.4  # m/s of the target on guarded segments
+    # held moves (move_to, move_delta with the object grasped) are guarded in every direction,
+    # at their own speed: a segment stops where the held object, touching the table, a bin, a
+    # fixture or another object, makes the hand lag its target by guard_lag more than when that
+    # touch began. Unguarded, the servo pressed a held cube into a bin's floor or wall with its
+    # full force until the settle ended, and PyBullet let it sink 5-10 mm.
     gripper_time: float = 0.24  # for the fingers to close or open
     finger_ramp: float = 0.75  # the fraction of it over which their target moves
     workspace_lo: tuple[float, float, float] = (-0.35, -0.35, 0.0)
@@ -167,21 +172,28 @@ class PrimitiveExecutor:
         settle: bool = True,
         speed: float | None = None,
         guard: ObjectSpec | None = None,
+        held: ObjectSpec | None = None,
     ) -> bool:
         """Drive the TCP to `pose` (x, y, z, yaw; yaw is a joint angle, not wrapped) in a straight
         line at `speed` (default: the configured speed near objects); fingers go to `width` at
         the same time. With `guard` (an object) a segment heading into the table is guarded: it
         runs at guard_speed and stops early where the hand touches the object and is blocked
-        (`MotionConfig.guard_lag`), holding where it is. Returns False when stopped so."""
+        (`MotionConfig.guard_lag`), holding where it is. With `held` (the object in the hand) a
+        segment in any direction stops so where that object touches the world and is blocked.
+        Returns False when stopped so."""
         goal = self._clamp(np.asarray(pose, dtype=float))
         start, w0 = self._target.copy(), self._width
         w1 = self._width if width is None else float(width)
         direction = goal[:3] - start[:3]
         direction = direction / max(float(np.linalg.norm(direction)), 1e-9)
-        if direction[2] > self.cfg.guard_below:
-            guard = None  # not heading into the table: not guarded
-        elif guard is not None:
+        touching: Callable[[], bool] | None = None
+        if held is not None:
+            touching = self._touch_test(held)
+            if direction[2] <= self.cfg.guard_below:
+                speed = self.cfg.guard_speed
+        elif guard is not None and direction[2] <= self.cfg.guard_below:
             speed = self.cfg.guard_speed
+            touching = self._touch_test(guard, hand=True)
         dt = self.backend.timestep * self._control_steps
         duration = max(
             np.linalg.norm(goal[:3] - start[:3]) / (speed or self.cfg.speed),
@@ -198,8 +210,8 @@ class PrimitiveExecutor:
             self._run(self._control_steps)
             if self.frame_hook is not None:
                 self.frame_hook()
-            if guard is not None:
-                lag0, blocked = self._blocked(direction, guard, lag0)
+            if touching is not None:
+                lag0, blocked = self._blocked(direction, touching, lag0)
                 if blocked:
                     completed = False
                     break
@@ -207,14 +219,29 @@ class PrimitiveExecutor:
             self._settle()
         return completed
 
+    def _touch_test(self, obj: ObjectSpec, hand: bool = False) -> Callable[[], bool]:
+        """Whether the hand touches `obj` (`hand`), or else whether `obj` touches the table, a
+        bin, a fixture or another object: what can block a guarded or a held move."""
+        if hand:
+            return lambda: self.backend.in_contact("hand", obj.name)
+        others = [o.name for o in self.scene.objects if o.name != obj.name]
+        others += [
+            a.name
+            for a in self.scene.articulations
+            if obj.name != a.name and all(link.name != obj.name for link in a.links)
+        ]
+        groups = {self.scene.static_group(b.name) for b in self.scene.static_boxes()}
+        names = sorted(groups) + others
+        return lambda: any(self.backend.in_contact(obj.name, g) for g in names)
+
     def _blocked(
-        self, direction: np.ndarray, obj: ObjectSpec, lag0: float | None
+        self, direction: np.ndarray, touching: Callable[[], bool], lag0: float | None
     ) -> tuple[float | None, bool]:
-        """Whether the hand, touching `obj`, now lags its target along the move by guard_lag
-        more than when the touch began (the servo's own tracking lag in free motion does not
-        count): it is blocked, and the target is pulled back to where the hand is. Returns the
-        lag at the touch (None before it) and that verdict."""
-        if not self.backend.in_contact("hand", obj.name):
+        """Whether, `touching` the obstacle, the hand now lags its target along the move by
+        guard_lag more than when the touch began (the servo's own tracking lag in free motion
+        does not count): it is blocked, and the target is pulled back to where the hand is.
+        Returns the lag at the touch (None before it) and that verdict."""
+        if not touching():
             return None, False
         tcp, _ = self.backend.hand_state()
         lag = float((self._target[:3] - np.asarray(tcp[:3], float)) @ direction)
@@ -348,17 +375,26 @@ class PrimitiveExecutor:
     def _move_to(self, p, obj, loc, normal, res) -> None:
         yaw = self.yaw_target(yaw_from_params(p[3], p[4]), symmetric=False)
         target = self._clamp(np.r_[np.asarray(loc, dtype=float) + obj.max_dimension * p[:3], yaw])
+        held = obj if is_grasped(self.backend, obj) else None
         # travel at the higher of the start and goal heights, so a held object clears bin walls
         travel_z = max(self._target[2], target[2])
+        legs = [np.r_[target[:2], travel_z, yaw], target]
         if self._target[2] < travel_z:
-            self.move(np.r_[self._target[:2], travel_z, self._target[3]], settle=False)
-        self.move(np.r_[target[:2], travel_z, yaw], settle=False)
-        self.move(target)
+            legs.insert(0, np.r_[self._target[:2], travel_z, self._target[3]])
+        for j, leg in enumerate(legs):
+            last = j == len(legs) - 1
+            if not self.move(leg, settle=last, held=held):
+                res.notes.append("held object blocked")
+                if not last:
+                    self._settle()
+                return
 
     def _move_delta(self, p, obj, loc, normal, res) -> None:
         t = self._target
         yaw = t[3] + yaw_from_params(p[3], p[4])
-        self.move(np.r_[t[:3] + self.cfg.move_delta_scale * p[:3], yaw])
+        held = obj if is_grasped(self.backend, obj) else None
+        if not self.move(np.r_[t[:3] + self.cfg.move_delta_scale * p[:3], yaw], held=held):
+            res.notes.append("held object blocked")
 
     def _open_gripper(self, p, obj, loc, normal, res) -> None:
         self.set_fingers(self.hand.finger_range)

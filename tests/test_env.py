@@ -55,9 +55,17 @@ def test_goal_flow_points_to_the_goal_pose(env):
 
 
 def test_same_seed_same_rollout(env):
-    a, ra = _rollout(env, 5)
-    b, rb = _rollout(env, 5)
-    assert ra == rb
+    """An episode repeated in the same process is its first run exactly, whatever ran between:
+    SAPIEN's scene kept contact and solver caches across a restored state, and seed 1 drifted
+    by micrometres after a grasp."""
+    for seed in range(6):
+        _same_rollout_twice(env, seed)
+
+
+def _same_rollout_twice(env, seed):
+    a, ra = _rollout(env, seed)
+    b, rb = _rollout(env, seed)
+    assert ra == rb, seed
     for oa, ob in zip(a, b, strict=True):
         for k in oa:
             np.testing.assert_array_equal(oa[k], ob[k])

@@ -27,6 +27,14 @@ UP = np.array([1.0, 0.0, 0.0, 0.0])
         ((0.0, -0.135, 0.035 - 0.007), UP, 0.007, "bin0_floor"),
         ((0.0, -0.135, 0.035 - 0.018), UP, 0.018, "bin0_floor"),  # through the 1 cm floor
         ((0.0, 0.26 + 0.005 + 0.025 - 0.005, 0.04), UP, 0.005, "bin1_wall_y1"),  # into a wall
+        # a corner resting 1 mm into a wall's top, 5 mm past its inner face: the centre lies
+        # beyond both faces, and the shallower is the depth (sideways it read 5 mm)
+        (
+            (0.0, 0.255 + 0.005 - 0.025 * 2**0.5, 0.06 + 0.025 - 0.001),
+            yaw_quat(0.7854),
+            0.001,
+            "bin1_wall_y1",
+        ),
     ],
 )
 def test_penetration_depth_of_the_hull_into_static_boxes(pos, quat, depth, where):
@@ -216,3 +224,53 @@ def test_an_object_pushed_off_the_table_is_a_failed_episode_not_a_fault():
         env.close()
     assert rec["error"] is None and rec["off_table"] == ["object"] and not rec["success"]
     assert rec["steps"] == 1
+
+
+@pytest.mark.parametrize("backend_name", BACKENDS)
+def test_a_held_object_is_not_pressed_into_the_bins(backend_name):
+    """A cube held by a top grasp and moved by move_to to random points on a bin floor
+    (commanded 5 cm below it) and low on a bin's side, towards a wall: the held move stops
+    where the cube is blocked, and the cube is at most 3 mm inside the static world at every
+    servo update and at the end (the faults are at 5 mm). Unguarded, the servo pressed it on
+    until the settle ended: PyBullet left it 5.0 and 6.2 mm inside a wall in these 16 moves,
+    and the default suite's main job had 6 such faults in 360 episodes (up to 9.7 mm)."""
+    from sgmp_bench.experiments.parity import place_flat_cube, top_grasp
+
+    move_to = PRIMITIVE_NAMES.index("move_to")
+    scene = SceneSpec(cameras=())
+    obj, boxes = scene.objects[0], scene.static_boxes()
+    b = make_backend(backend_name, scene)
+    rng = np.random.default_rng(0)
+    worst, blocked = [], 0
+    try:
+        ex = PrimitiveExecutor(b, scene)
+        for t in range(16):
+            ex.reset()
+            pos, yaw = place_flat_cube(b, scene, rng)
+            assert top_grasp(ex, scene, pos, yaw).grasped, t
+            depth = [0.0]
+
+            def record(depth=depth):
+                p, q = b.get_object_pose(obj.name)
+                depth.append(penetration.penetration(obj, p, q, boxes)[0])
+
+            ex.frame_hook = record
+            bn = scene.bins[rng.integers(len(scene.bins))]
+            lo, hi = bn.inner_bounds(0.0)
+            if t % 2 == 0:  # onto the floor
+                loc = np.r_[rng.uniform(lo, hi), bn.floor_z]
+                params = np.r_[rng.uniform(-0.3, 0.3, 2), -1.0, rng.uniform(-1, 1, 2)]
+            else:  # low, towards a wall
+                loc = np.r_[rng.uniform(lo, hi), bn.floor_z + 0.03]
+                d = np.zeros(2)
+                d[rng.integers(2)] = rng.choice([-1, 1])
+                params = np.r_[d, rng.uniform(-0.6, 0.0), rng.uniform(-1, 1, 2)]
+            res = ex.execute(move_to, params, obj, loc, np.array([0.0, 0.0, 1.0]))
+            ex.frame_hook = None
+            record()
+            worst.append(round(max(depth) * 1000, 1))
+            blocked += "held object blocked" in res.notes
+    finally:
+        b.close()
+    assert max(worst) <= 3.0, f"{backend_name}: held cube pressed in (mm per move): {worst}"
+    assert blocked >= 4, f"only {blocked} of 16 held moves were stopped by the guard"
