@@ -189,8 +189,6 @@ class PrimitiveExecutor:
         touching: Callable[[], bool] | None = None
         if held is not None:
             touching = self._touch_test(held)
-            if direction[2] <= self.cfg.guard_below:
-                speed = self.cfg.guard_speed
         elif guard is not None and direction[2] <= self.cfg.guard_below:
             speed = self.cfg.guard_speed
             touching = self._touch_test(guard, hand=True)
