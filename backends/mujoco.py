@@ -358,7 +358,16 @@ class MujocoBackend:
         key = (cam.height, cam.width)
         if key not in self._renderers:
             first = not self._renderers
-            self._renderers[key] = mujoco.Renderer(self.model, cam.height, cam.width)
+            # no multisampled buffer: the segmentation pass that render() draws disables
+            # GL_MULTISAMPLE, so its 4 samples per pixel all held the same colour and depth
+            # and only cost clearing and resolving 4x the pixels (a third of the render time
+            # on llvmpipe); tests/test_cloud_speed_equivalence.py checks the pictures are equal
+            samples = self.model.vis.quality.offsamples
+            self.model.vis.quality.offsamples = 0
+            try:
+                self._renderers[key] = mujoco.Renderer(self.model, cam.height, cam.width)
+            finally:
+                self.model.vis.quality.offsamples = samples
             if first:
                 # registered after MuJoCo's own EGL atexit hook, so it runs first: contexts are
                 # freed while the display still exists (otherwise EGL raises from __del__)

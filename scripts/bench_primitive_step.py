@@ -8,17 +8,21 @@ so another process on the other core moves it less.
     python scripts/bench_primitive_step.py --steps 60 --out results/bench/primitive-step-DATE.json
 
 `--repeat R` alternates the engines R times and keeps every round, so that two trees can be
-interleaved (run this script from each, in turn).
+interleaved (run this script from each, in turn, with PYTHONPATH=<that tree>: run as a script,
+it otherwise imports whichever tree the editable install points at; the JSON's "tree" and the
+printed lines say which one it timed).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
 import time
 from collections import defaultdict
 
+import sgmp_bench
 from policies.random import RandomPolicy
 from sgmp_bench import env as env_mod
 from sgmp_bench import primitives as prim_mod
@@ -45,14 +49,15 @@ def time_engine(backend: str, steps: int, seed: int = 0) -> dict:
     b = env.backend
     b.step = _timed(spent, "physics", b.step)
     b.render = _timed(spent, "render", b.render)
+    # the cloud: rig_point_cloud, or fuse_rig + make_point_cloud in a tree from before it
+    clouds = [n for n in ("rig_point_cloud", "fuse_rig", "make_point_cloud") if hasattr(env_mod, n)]
     patched = [
-        (env_mod, "fuse_rig"),
-        (env_mod, "make_point_cloud"),
+        *((env_mod, n) for n in clouds),
         (env_mod.penetration, "check"),
         (env_mod, "is_grasped"),
         (prim_mod, "is_grasped"),
     ]
-    keys = ["cloud", "cloud", "penetration", "grasp", "grasp"]
+    keys = ["cloud"] * len(clouds) + ["penetration", "grasp", "grasp"]
     saved = [(m, n, getattr(m, n)) for m, n in patched]
     for (m, n), k in zip(patched, keys, strict=True):
         setattr(m, n, _timed(spent, k, getattr(m, n)))
@@ -97,6 +102,8 @@ def main(argv=None) -> int:
     ap.add_argument("--label", default="")
     ap.add_argument("--out", default=None)
     args = ap.parse_args(argv)
+    tree = os.path.dirname(os.path.dirname(os.path.abspath(sgmp_bench.__file__)))
+    print(f"{args.label} timing the tree {tree}", flush=True)
     rounds = []
     for r in range(args.repeat):
         for backend in args.backends:
@@ -112,6 +119,7 @@ def main(argv=None) -> int:
             json.dump(
                 {
                     "label": args.label,
+                    "tree": tree,
                     "date": time.strftime("%Y-%m-%d"),
                     "machine": platform.platform(),
                     "timer": "process_time",

@@ -44,9 +44,13 @@ def label_table(label_of: dict[int, int]) -> np.ndarray:
 
 def lookup_labels(table: np.ndarray, ids: np.ndarray) -> np.ndarray:
     """Labels of an id picture; negative or unknown ids (nothing hit) are 0."""
+    ids = np.asarray(ids)
+    n = len(table)
+    padded = np.append(table, 0).astype(np.int32, copy=False)  # index n: nothing
+    if ids.dtype.kind == "u":  # SAPIEN's ids: no negatives, one pass
+        return padded[np.minimum(ids, n)]
     ids = np.asarray(ids, np.int64)
-    known = (ids >= 0) & (ids < len(table))
-    return np.where(known, table[np.clip(ids, 0, len(table) - 1)], 0).astype(np.int32)
+    return padded[np.where((ids >= 0) & (ids < n), ids, n)]
 
 
 def clear_invalid_depth(depth: np.ndarray, labels: np.ndarray, cam: CameraSpec) -> np.ndarray:
@@ -201,12 +205,19 @@ def depth_to_world(depth: np.ndarray, cam: CameraSpec) -> tuple[np.ndarray, np.n
     return origin + rays[flat] * d[:, None], flat
 
 
-_RAYS: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
+_RAYS: dict[tuple, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
 
 
 def _pixel_rays(cam: CameraSpec) -> tuple[np.ndarray, np.ndarray]:
     """The camera's position (3,) and, per pixel in row-major order, the world-frame offset of
     the point at depth 1 along the optical axis (H x W, 3)."""
+    origin, rays, _ = _camera_rays(cam)
+    return origin, rays
+
+
+def _camera_rays(cam: CameraSpec) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """`_pixel_rays` and the same rays as three contiguous columns (3, H x W), computed once
+    per camera: a column gathered by pixel index is a cheap 1-D take."""
     key = (
         tuple(cam.position),
         tuple(cam.look_at),
@@ -222,7 +233,8 @@ def _pixel_rays(cam: CameraSpec) -> tuple[np.ndarray, np.ndarray]:
         v, u = np.divmod(np.arange(cam.width * cam.height), cam.width)
         dirs = np.stack([(u - k[0, 2]) / k[0, 0], (v - k[1, 2]) / k[1, 1], np.ones(len(u))], 1)
         t = camera_to_world(cam)
-        _RAYS[key] = (t[:3, 3].copy(), dirs @ t[:3, :3].T)
+        rays = dirs @ t[:3, :3].T
+        _RAYS[key] = (t[:3, 3].copy(), rays, np.ascontiguousarray(rays.T))
     return _RAYS[key]
 
 
@@ -277,13 +289,137 @@ def crop(points: np.ndarray, lo, hi) -> np.ndarray:
 
 
 def voxel_down(points: np.ndarray, voxel: float) -> np.ndarray:
-    """open3d voxel downsampling: the centroid of each occupied voxel."""
-    import open3d as o3d
-
+    """open3d's voxel downsampling (`voxel_down_sample`): the centroid of each occupied voxel,
+    in open3d's order (see `_voxel_centroids`)."""
     if len(points) == 0:
         return np.zeros((0, 3))
+    return _voxel_centroids(np.asarray(points, np.float64).T, voxel)
+
+
+def _voxel_down_open3d(points: np.ndarray, voxel: float) -> np.ndarray:
+    import open3d as o3d
+
     pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points.astype(np.float64)))
     return np.asarray(pcd.voxel_down_sample(voxel).points)
+
+
+# The bucket counts a libstdc++ std::unordered_map goes through when filled from empty (max
+# load factor 1): 13 while it holds at most 13 keys, 29 up to 29 keys, ... (rehashed when a
+# key beyond the count arrives). Read off std::unordered_map::bucket_count(); the system's
+# libstdc++ is the one open3d's voxel_down_sample runs on (its rehash policy is not inlined).
+_MAP_BUCKETS = (
+    13, 29, 59, 127, 257, 541, 1109, 2357, 5087, 10273, 20753, 42043, 85229, 172933,
+    351061, 712697, 1447153, 2938679, 5967347,
+)  # fmt: skip
+
+
+# below this many points open3d's own call is the cheaper (its cost grows by ~40 ns a point,
+# this module's numpy version's by ~20 ns from ~0.2 ms): the object and the hand
+_OPEN3D_BELOW = 10_000
+
+
+def _hash_eigen(kx: np.ndarray, ky: np.ndarray, kz: np.ndarray) -> np.ndarray:
+    """open3d's utility::hash_eigen of Vector3i keys (a boost-style hash_combine of the
+    components, std::hash<int> being the identity), in 64-bit wrapping arithmetic."""
+    seed = np.zeros(len(kx), np.uint64)
+    six, two, golden = np.uint64(6), np.uint64(2), np.uint64(0x9E3779B9)
+    for k in (kx, ky, kz):
+        seed ^= k.astype(np.uint64) + golden + (seed << six) + (seed >> two)
+    return seed
+
+
+def _map_order(hashes: np.ndarray) -> np.ndarray:
+    """The order in which a libstdc++ std::unordered_map iterates keys with these hash codes
+    (bucket = hash mod bucket count), inserted in this order into an empty map.
+
+    libstdc++ keeps one list of nodes. A new key whose bucket is empty goes to the front of
+    the list, otherwise to the front of its bucket's run; a rehash re-links the nodes in list
+    order by the same rule. So with B buckets, a sequence of nodes ends up as: buckets in the
+    order they were first filled, newest first, and within a bucket newest first. Applied
+    once per bucket count, to the list so far followed by the keys inserted under that count.
+    """
+    order = np.zeros(0, np.intp)
+    start = 0
+    for b in _MAP_BUCKETS:
+        stop = min(b, len(hashes))
+        seq = np.concatenate([order, np.arange(start, stop)])
+        bucket = (hashes[seq] % np.uint64(b)).astype(np.intp)
+        filled = np.full(b, len(seq))
+        np.minimum.at(filled, bucket, np.arange(len(seq)))
+        when = filled[bucket]
+        if len(seq) < 2**15:
+            when = when.astype(np.int16)  # a stable sort of 16-bit keys is a radix sort
+        # oldest bucket first, oldest first within it (a stable sort), then reversed
+        order = seq[np.argsort(when, kind="stable")[::-1]]
+        if stop == len(hashes):
+            return order
+        start = stop
+    raise ValueError(f"more than {_MAP_BUCKETS[-1]} keys")
+
+
+def _voxel_centroids(xyz: np.ndarray, voxel: float) -> np.ndarray:
+    """open3d's voxel_down_sample of the points with coordinates `xyz` (3, N), without open3d,
+    bit for bit and in the same order (the observation samples from it by index).
+
+    open3d: the voxel of a point is floor((p - origin) / voxel), origin = the cloud's min bound
+    minus half a voxel; each point is added, in input order, to its voxel's sum in a
+    std::unordered_map; the output is sum / count per voxel in the map's iteration order.
+    Here: the same keys, the same sums (np.bincount adds in input order), and the iteration
+    order from the keys' hash codes (`_map_order`). Calls open3d itself for clouds of fewer
+    than `_OPEN3D_BELOW` points (cheaper there), where its result is an error or ill-defined
+    (non-finite points, voxel <= 0, keys past int32) and where the map would outgrow
+    `_MAP_BUCKETS`."""
+    xyz = np.ascontiguousarray(xyz, np.float64)  # rows: x, y and z
+    n = xyz.shape[1]
+    if n == 0:
+        return np.zeros((0, 3))
+    if n < _OPEN3D_BELOW or not voxel > 0:  # (voxel <= 0: open3d's error)
+        return _voxel_down_open3d(xyz.T, voxel)
+    with np.errstate(invalid="ignore", over="ignore"):
+        lo = xyz.min(axis=1) - voxel * 0.5
+        # the largest key per axis, from the largest coordinate (subtraction and division
+        # round monotonically)
+        top = np.floor((xyz.max(axis=1) - lo) / voxel)
+    if not (np.isfinite(lo).all() and np.isfinite(top).all() and top.max() < 2**31 - 1):
+        return _voxel_down_open3d(xyz.T, voxel)
+    q = xyz - lo[:, None]
+    q /= voxel
+    kx, ky, kz = q.astype(np.int64)  # q >= 0: truncation is open3d's floor
+    dims = [int(t) + 1 for t in top]
+    cells = dims[0] * dims[1] * dims[2]
+    if cells <= max(8 * n, 1 << 16):  # a dense grid over the cloud's bounds
+        lin = (kx * dims[1] + ky) * dims[2] + kz
+        first = np.full(cells, n)
+        np.minimum.at(first, lin, np.arange(n))
+        occupied = np.flatnonzero(first < n)
+        voxels = occupied[np.argsort(first[occupied])]  # in the order they first appear
+        firsts = first[voxels]
+        count = np.bincount(lin, minlength=cells)[voxels]
+        sums = [np.bincount(lin, weights=c, minlength=cells)[voxels] for c in xyz]
+    else:  # sparse: group by sorting
+        if cells < 2**62:
+            _, firsts, inverse = np.unique(
+                (kx * dims[1] + ky) * dims[2] + kz, return_index=True, return_inverse=True
+            )
+        else:
+            _, firsts, inverse = np.unique(
+                np.stack([kx, ky, kz], 1), axis=0, return_index=True, return_inverse=True
+            )
+        appear = np.argsort(firsts)
+        rank = np.empty(len(appear), np.intp)
+        rank[appear] = np.arange(len(appear))
+        vid = rank[inverse.reshape(-1)]
+        firsts = firsts[appear]
+        count = np.bincount(vid)
+        sums = [np.bincount(vid, weights=c) for c in xyz]
+    if len(count) > _MAP_BUCKETS[-1]:
+        return _voxel_down_open3d(xyz.T, voxel)
+    order = _map_order(_hash_eigen(kx[firsts], ky[firsts], kz[firsts]))
+    out = np.empty((len(order), 3))
+    count = count[order]
+    for j in range(3):
+        out[:, j] = sums[j][order] / count
+    return out
 
 
 def normals_at(cloud: np.ndarray, at: np.ndarray, radius: float, max_nn: int = 16) -> np.ndarray:
@@ -296,24 +432,36 @@ def normals_at(cloud: np.ndarray, at: np.ndarray, radius: float, max_nn: int = 1
     normals of DoubleBin observations differ from open3d's by more than 1 degree."""
     from scipy.spatial import cKDTree
 
-    uniq, back = np.unique(np.asarray(at, np.int64), return_inverse=True)
+    at = np.asarray(at, np.int64)
+    if len(at) and 0 <= at.min() and at.max() < len(cloud):  # np.unique's answer, sort-free
+        seen = np.bincount(at, minlength=len(cloud)) > 0
+        uniq = np.flatnonzero(seen)
+        back = (np.cumsum(seen) - 1)[at]
+    else:
+        uniq, back = np.unique(at, return_inverse=True)
     out = np.tile([0.0, 0.0, 1.0], (len(uniq), 1))
     if len(uniq) == 0:
         return out
     k = min(max_nn, len(cloud))
     tree = cKDTree(cloud, balanced_tree=False, compact_nodes=False)  # half the build time
-    dist, idx = tree.query(cloud[uniq], k=k, distance_upper_bound=radius)
+    query = cloud[uniq]
+    dist, idx = tree.query(query, k=k, distance_upper_bound=radius)
     w = np.isfinite(dist.reshape(len(uniq), k))  # a missing neighbour has index len(cloud)
     padded = np.vstack([cloud, np.zeros((1, 3))])
     # neighbours in the query point's frame (well-conditioned), zeroed where missing
-    nb = (padded[idx.reshape(len(uniq), k)] - cloud[uniq][:, None]) * w[..., None]
+    nb = padded[idx.reshape(len(uniq), k)]
+    nb -= query[:, None]
+    nb *= w[..., None]
     n = w.sum(1)
     s1 = nb.sum(1)
     mean_outer = s1[:, :, None] * s1[:, None, :] / np.maximum(n, 1)[:, None, None]
-    cov = nb.transpose(0, 2, 1) @ nb - mean_outer  # n x the covariance: the same eigenvectors
+    cov = nb.transpose(0, 2, 1) @ nb  # n x the covariance: the same eigenvectors
+    cov -= mean_outer
     ok = n >= 3
-    if ok.any():
-        out[ok] = np.linalg.eigh(cov[ok])[1][:, :, 0]  # eigenvalues ascend
+    if ok.all():
+        out = np.linalg.eigh(cov)[1][:, :, 0]  # eigenvalues ascend
+    elif ok.any():
+        out[ok] = np.linalg.eigh(cov[ok])[1][:, :, 0]
     return out[back]
 
 
@@ -337,17 +485,92 @@ def make_point_cloud(
     oriented away from the object's centroid; background normals upwards (z >= 0).
     """
     keep = crop(points, cfg.workspace_lo, cfg.workspace_hi)
-    obj = points[keep & (labels == object_label)]
+    obj = keep & (labels == object_label)
     other = (labels >= SEG_OBJECT) & (labels != object_label)
-    obj_p = voxel_down(obj, cfg.object_voxel)
-    bg_p = voxel_down(
-        points[keep & ((labels == SEG_TABLE) | (labels == SEG_BIN) | other)], cfg.background_voxel
+    bg = keep & ((labels == SEG_TABLE) | (labels == SEG_BIN) | other)
+    hand = keep & (labels == SEG_HAND) if cfg.keep_hand else None
+
+    def columns(mask):
+        return np.compress(mask, points, axis=0).T
+
+    return _sampled_cloud(
+        columns(obj),
+        columns(bg),
+        None if hand is None else columns(hand),
+        int(np.count_nonzero(obj)),
+        cfg,
+        rng,
     )
+
+
+def rig_point_cloud(
+    frames: list[tuple[CameraSpec, np.ndarray, np.ndarray]],
+    object_label: int,
+    cfg: PointCloudConfig,
+    rng: np.random.Generator,
+) -> tuple[PointCloud, np.ndarray]:
+    """`make_point_cloud` of `fuse_rig(frames)`, the same arrays bit for bit, made camera by
+    camera: only the pixels of the labels the cloud keeps are back-projected, as columns
+    (x, y, z) of the same float64 sums, cropped and split by label before the cameras are
+    joined in `fuse_rig`'s order. Returns the cloud and the object's fused points (M, 3), all
+    of them (`pts[labels == object_label]` of `fuse_rig`, uncropped)."""
+    lo, hi = cfg.workspace_lo, cfg.workspace_hi
+    parts: dict[str, list[np.ndarray]] = {"obj": [], "bg": [], "hand": [], "raw": []}
+    for cam, depth, seg in frames:
+        d = depth.reshape(-1)
+        lab = seg.reshape(-1).astype(np.int32, copy=False)  # fuse_rig's labels are int32
+        is_obj = lab == object_label
+        is_bg = (lab == SEG_TABLE) | (lab == SEG_BIN) | ((lab >= SEG_OBJECT) & ~is_obj)
+        use = is_obj | is_bg
+        if cfg.keep_hand:
+            use |= lab == SEG_HAND
+        flat = np.flatnonzero(use & (d > 0) & np.isfinite(d))
+        origin, _, rays = _camera_rays(cam)
+        dist = d[flat].astype(np.float64)
+        # origin + ray * depth per coordinate: depth_to_world's sums, one column at a time
+        xyz = np.empty((3, len(flat)))
+        for j in range(3):
+            np.multiply(rays[j][flat], dist, out=xyz[j])
+            xyz[j] += origin[j]
+        keep = (xyz[0] >= lo[0]) & (xyz[0] <= hi[0])
+        for j in (1, 2):
+            keep &= (xyz[j] >= lo[j]) & (xyz[j] <= hi[j])
+        o = is_obj[flat]
+        # np.compress: contiguous rows, unlike xyz[:, mask] (and several times faster)
+        parts["raw"].append(np.compress(o, xyz, axis=1))
+        parts["obj"].append(np.compress(keep & o, xyz, axis=1))
+        parts["bg"].append(np.compress(keep & is_bg[flat], xyz, axis=1))
+        if cfg.keep_hand:
+            parts["hand"].append(np.compress(keep & (lab[flat] == SEG_HAND), xyz, axis=1))
+    joined = {k: np.concatenate(v, axis=1) if v else np.zeros((3, 0)) for k, v in parts.items()}
+    cloud = _sampled_cloud(
+        joined["obj"],
+        joined["bg"],
+        joined["hand"] if cfg.keep_hand else None,
+        joined["obj"].shape[1],
+        cfg,
+        rng,
+    )
+    return cloud, np.ascontiguousarray(joined["raw"].T)
+
+
+def _sampled_cloud(
+    obj: np.ndarray,
+    bg: np.ndarray,
+    hand: np.ndarray | None,
+    n_object_observed: int,
+    cfg: PointCloudConfig,
+    rng: np.random.Generator,
+) -> PointCloud:
+    """The observation from the cropped object, background and (`cfg.keep_hand`) hand points,
+    each as coordinates (3, N) in fused order: downsampled, sampled, with normals."""
+    obj_p = _voxel_centroids(obj, cfg.object_voxel)
+    bg_p = _voxel_centroids(bg, cfg.background_voxel)
     # (cloud, normal radius) of each background part, in the order they are concatenated
     parts = [(bg_p, 2 * cfg.normal_radius)]
     hand_flag = np.zeros(len(bg_p), bool)
-    if cfg.keep_hand:
-        hand_p = voxel_down(points[keep & (labels == SEG_HAND)], cfg.background_voxel)
+    if hand is not None:
+        hand_p = _voxel_centroids(hand, cfg.background_voxel)
         parts.append((hand_p, cfg.normal_radius))
         bg_p = np.concatenate([bg_p, hand_p])
         hand_flag = np.r_[hand_flag, np.ones(len(hand_p), bool)]
@@ -376,6 +599,6 @@ def make_point_cloud(
         points=np.concatenate([obj_p, bg_p[bi]]).astype(np.float32),
         normals=np.concatenate([obj_n, bg_n]).astype(np.float32),
         is_object=np.concatenate([np.ones(cfg.n_object, bool), np.zeros(cfg.n_background, bool)]),
-        n_object_observed=int(len(obj)),
-        is_hand=np.r_[np.zeros(cfg.n_object, bool), hand_flag[bi]] if cfg.keep_hand else None,
+        n_object_observed=int(n_object_observed),
+        is_hand=np.r_[np.zeros(cfg.n_object, bool), hand_flag[bi]] if hand is not None else None,
     )

@@ -48,10 +48,9 @@ from sgmp_bench.backend import SimulationError
 from sgmp_bench.camera import (
     PointCloud,
     PointCloudConfig,
-    fuse_rig,
     lit_frame,
-    make_point_cloud,
     project,
+    rig_point_cloud,
     shaded_frame,
 )
 from sgmp_bench.grasp import is_grasped
@@ -255,9 +254,10 @@ class SgmpEnv(gym.Env):
             if self._noise_rng is not None:
                 depth, seg = self.randomizer.corrupt(depth, seg, self._noise_rng)
             frames.append((nominal, depth, seg))
-        pts, labels, _ = fuse_rig(frames)
         label = self.scene.object_label(self.object.name)
-        cloud = make_point_cloud(pts, labels, label, self.pc_cfg, self.np_random)
+        # make_point_cloud(*fuse_rig(frames)[:2], ...), camera by camera; raw_obj: all the
+        # object's fused points, for registration
+        cloud, raw_obj = rig_point_cloud(frames, label, self.pc_cfg, self.np_random)
         self._cloud = cloud
         flow = np.zeros_like(cloud.points)
         obj = cloud.is_object
@@ -268,7 +268,7 @@ class SgmpEnv(gym.Env):
             goal = pose if goal is None else goal  # no goal: zero flow
             pts_obj = cloud.points[obj].astype(np.float64)
             if self.goal_flow_mode == "registration":
-                flow[obj] = self._registered_flow(pts[labels == label], pts_obj, pose, goal)
+                flow[obj] = self._registered_flow(raw_obj, pts_obj, pose, goal)
             else:
                 flow[obj] = goal_flow(pts_obj, pose, goal)
         return {
