@@ -385,10 +385,14 @@ def _voxel_centroids(xyz: np.ndarray, voxel: float) -> np.ndarray:
     q = xyz - lo[:, None]
     q /= voxel
     kx, ky, kz = q.astype(np.int64)  # q >= 0: truncation is open3d's floor
+    del q
     dims = [int(t) + 1 for t in top]
     cells = dims[0] * dims[1] * dims[2]
     if cells <= max(8 * n, 1 << 16):  # a dense grid over the cloud's bounds
-        lin = (kx * dims[1] + ky) * dims[2] + kz
+        lin = kx * dims[1]  # (kx * dims[1] + ky) * dims[2] + kz, in one buffer
+        lin += ky
+        lin *= dims[2]
+        lin += kz
         first = np.full(cells, n)
         np.minimum.at(first, lin, np.arange(n))
         occupied = np.flatnonzero(first < n)
