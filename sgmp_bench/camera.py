@@ -5,7 +5,8 @@ is column u, row v, with integer coordinates at pixel centres; the principal poi
 centre ((W - 1) / 2, (H - 1) / 2). Depth is metric distance along the optical axis; 0 = no return.
 
 Backends only render; `fuse_rig` and `make_point_cloud` turn their depth and segmentation images
-into the observation's point clouds.
+into the observation's point clouds (`rig_point_cloud`: the two in one pass, camera by camera,
+with the same result; the env's path).
 """
 
 from __future__ import annotations
