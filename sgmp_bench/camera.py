@@ -290,141 +290,15 @@ def crop(points: np.ndarray, lo, hi) -> np.ndarray:
 
 
 def voxel_down(points: np.ndarray, voxel: float) -> np.ndarray:
-    """open3d's voxel downsampling (`voxel_down_sample`): the centroid of each occupied voxel,
-    in open3d's order (see `_voxel_centroids`)."""
-    if len(points) == 0:
-        return np.zeros((0, 3))
-    return _voxel_centroids(np.asarray(points, np.float64).T, voxel)
-
-
-def _voxel_down_open3d(points: np.ndarray, voxel: float) -> np.ndarray:
+    """open3d voxel downsampling: the centroid of each occupied voxel, in open3d's order (which
+    the observation samples from by index). A numpy version is ~1 ms cheaper per step on the
+    background cloud, but reproducing open3d's order means reproducing its hash map's: left."""
     import open3d as o3d
 
+    if len(points) == 0:
+        return np.zeros((0, 3))
     pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points.astype(np.float64)))
     return np.asarray(pcd.voxel_down_sample(voxel).points)
-
-
-# The bucket counts a libstdc++ std::unordered_map goes through when filled from empty (max
-# load factor 1): 13 while it holds at most 13 keys, 29 up to 29 keys, ... (rehashed when a
-# key beyond the count arrives). Read off std::unordered_map::bucket_count(); the system's
-# libstdc++ is the one open3d's voxel_down_sample runs on (its rehash policy is not inlined).
-_MAP_BUCKETS = (
-    13, 29, 59, 127, 257, 541, 1109, 2357, 5087, 10273, 20753, 42043, 85229, 172933,
-    351061, 712697, 1447153, 2938679, 5967347,
-)  # fmt: skip
-
-
-# below this many points open3d's own call is the cheaper (its cost grows by ~40 ns a point,
-# this module's numpy version's by ~20 ns from ~0.2 ms): the object and the hand
-_OPEN3D_BELOW = 10_000
-
-
-def _hash_eigen(kx: np.ndarray, ky: np.ndarray, kz: np.ndarray) -> np.ndarray:
-    """open3d's utility::hash_eigen of Vector3i keys (a boost-style hash_combine of the
-    components, std::hash<int> being the identity), in 64-bit wrapping arithmetic."""
-    seed = np.zeros(len(kx), np.uint64)
-    six, two, golden = np.uint64(6), np.uint64(2), np.uint64(0x9E3779B9)
-    for k in (kx, ky, kz):
-        seed ^= k.astype(np.uint64) + golden + (seed << six) + (seed >> two)
-    return seed
-
-
-def _map_order(hashes: np.ndarray) -> np.ndarray:
-    """The order in which a libstdc++ std::unordered_map iterates keys with these hash codes
-    (bucket = hash mod bucket count), inserted in this order into an empty map.
-
-    libstdc++ keeps one list of nodes. A new key whose bucket is empty goes to the front of
-    the list, otherwise to the front of its bucket's run; a rehash re-links the nodes in list
-    order by the same rule. So with B buckets, a sequence of nodes ends up as: buckets in the
-    order they were first filled, newest first, and within a bucket newest first. Applied
-    once per bucket count, to the list so far followed by the keys inserted under that count.
-    """
-    order = np.zeros(0, np.intp)
-    start = 0
-    for b in _MAP_BUCKETS:
-        stop = min(b, len(hashes))
-        seq = np.concatenate([order, np.arange(start, stop)])
-        bucket = (hashes[seq] % np.uint64(b)).astype(np.intp)
-        filled = np.full(b, len(seq))
-        np.minimum.at(filled, bucket, np.arange(len(seq)))
-        when = filled[bucket]
-        if len(seq) < 2**15:
-            when = when.astype(np.int16)  # a stable sort of 16-bit keys is a radix sort
-        # oldest bucket first, oldest first within it (a stable sort), then reversed
-        order = seq[np.argsort(when, kind="stable")[::-1]]
-        if stop == len(hashes):
-            return order
-        start = stop
-    raise ValueError(f"more than {_MAP_BUCKETS[-1]} keys")
-
-
-def _voxel_centroids(xyz: np.ndarray, voxel: float) -> np.ndarray:
-    """open3d's voxel_down_sample of the points with coordinates `xyz` (3, N), without open3d,
-    bit for bit and in the same order (the observation samples from it by index).
-
-    open3d: the voxel of a point is floor((p - origin) / voxel), origin = the cloud's min bound
-    minus half a voxel; each point is added, in input order, to its voxel's sum in a
-    std::unordered_map; the output is sum / count per voxel in the map's iteration order.
-    Here: the same keys, the same sums (np.bincount adds in input order), and the iteration
-    order from the keys' hash codes (`_map_order`). Calls open3d itself for clouds of fewer
-    than `_OPEN3D_BELOW` points (cheaper there), where its result is an error or ill-defined
-    (non-finite points, voxel <= 0, keys past int32) and where the map would outgrow
-    `_MAP_BUCKETS`."""
-    xyz = np.ascontiguousarray(xyz, np.float64)  # rows: x, y and z
-    n = xyz.shape[1]
-    if n == 0:
-        return np.zeros((0, 3))
-    if n < _OPEN3D_BELOW or not voxel > 0:  # (voxel <= 0: open3d's error)
-        return _voxel_down_open3d(xyz.T, voxel)
-    with np.errstate(invalid="ignore", over="ignore"):
-        lo = xyz.min(axis=1) - voxel * 0.5
-        # the largest key per axis, from the largest coordinate (subtraction and division
-        # round monotonically)
-        top = np.floor((xyz.max(axis=1) - lo) / voxel)
-    if not (np.isfinite(lo).all() and np.isfinite(top).all() and top.max() < 2**31 - 1):
-        return _voxel_down_open3d(xyz.T, voxel)
-    q = xyz - lo[:, None]
-    q /= voxel
-    kx, ky, kz = q.astype(np.int64)  # q >= 0: truncation is open3d's floor
-    del q
-    dims = [int(t) + 1 for t in top]
-    cells = dims[0] * dims[1] * dims[2]
-    if cells <= max(8 * n, 1 << 16):  # a dense grid over the cloud's bounds
-        lin = kx * dims[1]  # (kx * dims[1] + ky) * dims[2] + kz, in one buffer
-        lin += ky
-        lin *= dims[2]
-        lin += kz
-        first = np.full(cells, n)
-        np.minimum.at(first, lin, np.arange(n))
-        occupied = np.flatnonzero(first < n)
-        voxels = occupied[np.argsort(first[occupied])]  # in the order they first appear
-        firsts = first[voxels]
-        count = np.bincount(lin, minlength=cells)[voxels]
-        sums = [np.bincount(lin, weights=c, minlength=cells)[voxels] for c in xyz]
-    else:  # sparse: group by sorting
-        if cells < 2**62:
-            _, firsts, inverse = np.unique(
-                (kx * dims[1] + ky) * dims[2] + kz, return_index=True, return_inverse=True
-            )
-        else:
-            _, firsts, inverse = np.unique(
-                np.stack([kx, ky, kz], 1), axis=0, return_index=True, return_inverse=True
-            )
-        appear = np.argsort(firsts)
-        rank = np.empty(len(appear), np.intp)
-        rank[appear] = np.arange(len(appear))
-        vid = rank[inverse.reshape(-1)]
-        firsts = firsts[appear]
-        count = np.bincount(vid)
-        sums = [np.bincount(vid, weights=c) for c in xyz]
-    if len(count) > _MAP_BUCKETS[-1]:
-        return _voxel_down_open3d(xyz.T, voxel)
-    order = _map_order(_hash_eigen(kx[firsts], ky[firsts], kz[firsts]))
-    out = np.empty((len(order), 3))
-    count = count[order]
-    for j in range(3):
-        out[:, j] = sums[j][order] / count
-    return out
 
 
 def normals_at(cloud: np.ndarray, at: np.ndarray, radius: float, max_nn: int = 16) -> np.ndarray:
@@ -569,13 +443,13 @@ def _sampled_cloud(
 ) -> PointCloud:
     """The observation from the cropped object, background and (`cfg.keep_hand`) hand points,
     each as coordinates (3, N) in fused order: downsampled, sampled, with normals."""
-    obj_p = _voxel_centroids(obj, cfg.object_voxel)
-    bg_p = _voxel_centroids(bg, cfg.background_voxel)
+    obj_p = voxel_down(obj.T, cfg.object_voxel)
+    bg_p = voxel_down(bg.T, cfg.background_voxel)
     # (cloud, normal radius) of each background part, in the order they are concatenated
     parts = [(bg_p, 2 * cfg.normal_radius)]
     hand_flag = np.zeros(len(bg_p), bool)
     if hand is not None:
-        hand_p = _voxel_centroids(hand, cfg.background_voxel)
+        hand_p = voxel_down(hand.T, cfg.background_voxel)
         parts.append((hand_p, cfg.normal_radius))
         bg_p = np.concatenate([bg_p, hand_p])
         hand_flag = np.r_[hand_flag, np.ones(len(hand_p), bool)]

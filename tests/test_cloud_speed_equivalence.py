@@ -1,8 +1,7 @@
 """The observation's fast paths give the arrays of the straightforward code they replaced, bit
 for bit: `rig_point_cloud` and `make_point_cloud` against fuse_rig + make_point_cloud as they
-were (open3d's voxel_down_sample, np.unique in normals_at; kept below as the reference), the
-numpy voxel centroids against open3d itself (values and order: the observation samples them by
-index), `lookup_labels` against its old form, and MuJoCo's single-sample render buffer against
+were (open3d's voxel_down_sample, np.unique in normals_at; kept below as the reference),
+`lookup_labels` against its old form, and MuJoCo's single-sample render buffer against
 a multisampled one. On random clouds, edge cases and the rendered frames of every engine."""
 
 from __future__ import annotations
@@ -133,78 +132,6 @@ def twin_rngs(rng, n=2):
     return [copy.deepcopy(rng) for _ in range(n)]
 
 
-@pytest.fixture
-def numpy_voxels(monkeypatch):
-    """The numpy voxel centroids for every cloud (open3d's own call is used below a size)."""
-    monkeypatch.setattr(camera, "_OPEN3D_BELOW", 0)
-
-
-# ---- voxel centroids ---------------------------------------------------------------------------
-def test_voxel_centroids_are_open3d_bit_for_bit_and_in_its_order(numpy_voxels, rng):
-    for t in range(120):
-        n = int(rng.integers(1, 40_000))
-        voxel = float(rng.choice([0.003, 0.01, 0.02, 0.05, 0.3]))
-        pts = rng.normal(size=(n, 3)) * rng.uniform(0.01, 1.5) + rng.uniform(-2, 2, 3)
-        if t % 3 == 0:  # exactly on voxel boundaries, and duplicates
-            pts = np.round(pts / voxel) * voxel
-        ours, ref = camera.voxel_down(pts, voxel), ref_voxel_down(pts, voxel)
-        assert same_bits(ours, ref), (t, n, voxel, ours.shape, ref.shape)
-
-
-@pytest.mark.parametrize("path", ["dense", "sparse"])
-def test_voxel_order_across_every_rehash(numpy_voxels, rng, path):
-    # m distinct voxels for m on both sides of each bucket count the map grows through; several
-    # points per voxel, in a random order
-    sizes = sorted({1, 2, 12} | {b + d for b in camera._MAP_BUCKETS[:9] for d in (-1, 0, 1)})
-    for m in sizes:
-        side = int(np.ceil(m ** (1 / 3))) + 1
-        # cell (0, 0, 0) and m - 1 others; a point at its centre fixes open3d's origin at 0
-        cells = np.r_[0, 1 + rng.choice(side**3 - 1, m - 1, replace=False)]
-        grid = np.stack(np.unravel_index(cells, (side,) * 3), 1).astype(float)
-        reps = rng.integers(1, 4, m)
-        inside = np.repeat(grid, reps, 0) + 0.5 + rng.uniform(0, 0.4, (reps.sum(), 3))
-        pts = np.vstack([inside[rng.permutation(len(inside))], [[0.5, 0.5, 0.5]]]) * 0.01
-        if path == "sparse":  # a far point: too many cells for the dense grid
-            pts = np.vstack([pts, [[40.0, 40.0, 40.0]]])
-        ours, ref = camera.voxel_down(pts, 0.01), ref_voxel_down(pts, 0.01)
-        assert len(ref) == m + (path == "sparse")
-        assert same_bits(ours, ref), m
-
-
-def test_voxel_edge_cases(numpy_voxels, rng):
-    cases = {
-        "empty": np.zeros((0, 3)),
-        "one point": np.array([[0.1, -0.2, 0.3]]),
-        "one voxel": np.full((50, 3), -0.123),
-        "negative": -rng.uniform(1, 2, (3000, 3)),
-        "on boundaries": np.mgrid[-5:5, -5:5, 0:3].reshape(3, -1).T * 0.02,
-        "float32": rng.uniform(-0.4, 0.4, (5000, 3)).astype(np.float32),
-        "large coordinates": rng.uniform(1e4, 1e4 + 1, (2000, 3)),
-        "a plane": np.c_[rng.uniform(-0.4, 0.4, (20_000, 2)), np.zeros(20_000)],
-    }
-    for name, pts in cases.items():
-        for voxel in (0.01, 0.02):
-            assert same_bits(camera.voxel_down(pts, voxel), ref_voxel_down(pts, voxel)), name
-    assert camera.voxel_down(np.zeros((0, 3)), 0.01).shape == (0, 3)
-
-
-def test_voxel_centroids_leave_open3d_where_it_errs_or_sizes_are_small(rng):
-    pts = rng.uniform(-0.1, 0.1, (500, 3))
-    with pytest.raises(RuntimeError):  # open3d's "voxel_size <= 0"
-        camera.voxel_down(pts, 0.0)
-    # below the size where the numpy version pays off, open3d's own call: the same either way
-    assert same_bits(camera.voxel_down(pts, 0.01), ref_voxel_down(pts, 0.01))
-
-
-def test_map_order_is_libstdcxx_unordered_map_order():
-    # the map's iteration after inserting keys 0..n-1 of std::hash<int>-like codes: buckets
-    # first filled newest first; a hand-worked case under 13 buckets: codes 0, 13, 1 (0 and 13
-    # share bucket 0) -> list 1, then bucket 0's run newest first: 13, 0
-    assert camera._map_order(np.array([0, 13, 1], np.uint64)).tolist() == [2, 1, 0]
-    with pytest.raises(ValueError):
-        camera._map_order(np.zeros(camera._MAP_BUCKETS[-1] + 1, np.uint64))
-
-
 # ---- labels ------------------------------------------------------------------------------------
 def test_lookup_labels_matches_reference(rng):
     for _ in range(50):
@@ -236,7 +163,7 @@ def _synthetic_frames(rng, object_visible=True):
 @pytest.mark.parametrize("keep_hand", [False, True])
 @pytest.mark.parametrize("object_visible", [True, False])
 def test_rig_and_make_point_cloud_match_reference_on_synthetic_frames(
-    rng, keep_hand, object_visible, numpy_voxels
+    rng, keep_hand, object_visible
 ):
     cfg = PointCloudConfig(keep_hand=keep_hand, n_object=64, n_background=200)
     for _ in range(4):
@@ -263,8 +190,7 @@ def test_fuse_rig_matches_reference(rng):
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_observation_clouds_match_reference_on_rendered_frames(backend, task, monkeypatch):
     """Every observation the env makes in a few random-policy steps of seeds 0-2: its cloud,
-    from the frames the engine rendered, is the reference's, bit for bit, with the numpy voxel
-    centroids on the background and open3d's own call on the object and the hand."""
+    from the frames the engine rendered, is the reference's, bit for bit."""
     from policies.random import RandomPolicy
 
     fast = env_mod.rig_point_cloud
