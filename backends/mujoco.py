@@ -143,6 +143,10 @@ class MujocoBackend:
             spec.visual.map.zfar = max(c.far for c in scene.cameras)
             spec.visual.global_.offwidth = max(c.width for c in scene.cameras)
             spec.visual.global_.offheight = max(c.height for c in scene.cameras)
+            # no shadow map: the segmentation pass never draws shadows, and the default 4096^2
+            # map made each renderer's context cost 73 ms of CPU (10 ms without), once per scene
+            # built (every reset of a split that changes the object); the pictures are identical
+            spec.visual.quality.shadowsize = 0
         world = spec.worldbody
         # the table and bins: a stiffer contact time constant, which their solmix makes the one
         # of every contact with them (friction is still the larger of the two geoms')
