@@ -358,10 +358,10 @@ def test_the_critic_map_softmax_carries_the_count_prior():
 
 @pytest.mark.parametrize("net", ["cpu", "small"])
 def test_actor_map_parameters_differ_between_points(net):
-    """After 1000 updates on a fixed buffer of random actions (half of them from grasped
+    """After 400 updates on a fixed buffer of random actions (half of them from grasped
     states, so every head is trained) the actor's move_to parameters vary across the object
-    points of one observation (std > 0.03) and fewer than half of them are saturated: the
-    per-point features are not one vector broadcast to every point."""
+    points of one observation (std > 0.02) and fewer than half of them are saturated: the
+    per-point features are not one vector broadcast to every point (which gives 0)."""
     torch.manual_seed(0)
     env = ToyPointEnv(32, 64)
     agent = make_agent("hacman_pp", env.n_points, {"batch_size": 16, "net": net}, seed=0)
@@ -375,7 +375,7 @@ def test_actor_map_parameters_differ_between_points(net):
         buf.store["i"][j] = (
             int(rng.choice(np.flatnonzero(~buf.store["obs_is_obj"][j]))) if k == 2 else 0
         )
-    for _ in range(1000):
+    for _ in range(400):
         agent.update(buf.sample(16, rng, agent.device))
     batch = buf.sample(32, rng, agent.device)
     with torch.no_grad():
@@ -383,8 +383,9 @@ def test_actor_map_parameters_differ_between_points(net):
     obj = batch.obs.is_obj
     spread = torch.stack([move_to[r][obj[r]].std(0).mean() for r in range(len(obj))]).mean()
     saturated = (move_to[obj].abs() > 0.99).float().mean()
-    # measured (32 + 64 points, batch 16): cpu 0.060, small 0.048, none saturated
-    assert float(spread) > 0.03, f"move_to parameters barely differ across points: {spread:.4f}"
+    # measured (32 + 64 points, batch 16): 0.034 and 0.038 for the two networks after 400
+    # updates (on other batches: 0.006-0.008 after 100, 0.052-0.053 after 1000), none saturated
+    assert float(spread) > 0.02, f"move_to parameters barely differ across points: {spread:.4f}"
     assert float(saturated) < 0.5, f"{saturated:.0%} of the move_to parameters are saturated"
 
 

@@ -35,12 +35,15 @@ CASES = [
 )
 def test_train_step(benchmark, agent_name, size, points):
     env = ToyPointEnv(*points)
-    agent = make_agent(agent_name, env.n_points, {"net": size, "batch_size": 64}, seed=0)
+    # run once untimed (`--benchmark-disable`, as in `make test`), the `paper` case checks that
+    # its update runs at batch 8: at 64 it took 38 s of the test pass
+    bs = 8 if size == "paper" and benchmark.disabled else 64
+    agent = make_agent(agent_name, env.n_points, {"net": size, "batch_size": bs}, seed=0)
     buf = filled_buffer(agent, env, n=70, capacity=128)
     # half the rows grasped, as in a task's replay buffer
     buf.store["obs_valid"][: buf.size : 2] = np.array([0, 0, 1, 1, 1], bool)
     buf.store["next_valid"][1 : buf.size : 2] = np.array([0, 0, 1, 1, 1], bool)
-    batch = buf.sample(64, np.random.default_rng(0), agent.device)
+    batch = buf.sample(bs, np.random.default_rng(0), agent.device)
     rounds = 2 if size == "paper" else 8
     losses = benchmark.pedantic(agent.update, args=(batch,), rounds=rounds, warmup_rounds=1)
     assert np.isfinite(losses["critic_loss"])
