@@ -440,3 +440,56 @@ def test_hacman_pp_choice_loss_is_the_policy_s_cross_entropy_and_fits(demo_steps
 def test_choice_weight_is_refused_by_agents_without_a_critic_map_policy(name):
     with pytest.raises(ValueError, match="choice_weight is a HACMan\\+\\+ option"):
         make_agent(name, 96, {**FAST, "choice_weight": 1.0}, seed=0)
+
+
+def _npz_claiming(path, rows: int) -> None:
+    """An .npz whose one member's header promises `rows` int16 rows and holds none."""
+    import io
+    import zipfile
+
+    head = io.BytesIO()
+    np.lib.format.write_array_header_1_0(
+        head, {"descr": "<i2", "fortran_order": False, "shape": (rows,)}
+    )
+    with zipfile.ZipFile(path, "w") as z:
+        z.writestr("reward.npy", head.getvalue())  # (the header starts with the magic)
+
+
+@pytest.mark.parametrize(
+    "victim, damage, message",
+    [
+        ("raw.json", lambda p: p.write_text('{"episodes": 2}'), r"raw\.json.*no 'successful'"),
+        ("raw.npz", lambda p: _npz_claiming(p, 10**9), r"raw\.npz is damaged .*10+ rows, more"),
+        (
+            "raw.npz",
+            lambda p: np.savez(p.open("wb"), reward=np.array([{}, {}], object)),
+            r"raw\.npz is damaged .*holds Python objects",
+        ),
+        ("demos.npz", lambda p: _npz_claiming(p, 10**9), r"demos\.npz is damaged .*rows, more"),
+        ("demos.json", lambda p: p.write_text('{"episodes": 2, "successful": 1}'), "transitions"),
+    ],
+    ids=["record", "rows", "objects", "trial-rows", "trial-record"],
+)
+def test_damaged_demonstration_files_are_named_before_they_are_read(
+    tmp_path, victim, damage, message
+):
+    """The played episodes (the run's raw.npz and raw.json) and a trial's encoded buffer
+    (demos.npz, demos.json) are checked before numpy reads them: a record without its counts,
+    an array of more rows than the record's transitions (a zip whose header claims 10^9 rows
+    would otherwise be allocated), pickled objects: a RunError naming the file."""
+    from sgmp_bench.experiments.demos import load_or_collect
+    from sgmp_bench.experiments.rundir import RunError
+
+    opts = DemoOptions(episodes=2, seed=3)
+    shared, trial = tmp_path / "demos", tmp_path / "trial"
+    trial.mkdir()
+    make = lambda: SgmpEnv(backend="fake", **POINTS)  # noqa: E731
+    agent = make_agent("pdqn", 96, FAST, seed=0)
+    load_or_collect(trial, make, agent, opts, "bootstrap", shared)  # writes all four files
+    path = (shared if victim.startswith("raw") else trial) / victim
+    damage(path)
+    if victim.startswith("raw"):  # the trial's copy is gone: it is encoded from raw again
+        (trial / "demos.npz").unlink()
+    with pytest.raises(RunError, match=message) as err:
+        load_or_collect(trial, make, agent, opts, "bootstrap", shared)
+    assert str(path) in str(err.value)

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import csv
 import errno
+import io
 import json
 import os
 import re
@@ -19,6 +20,7 @@ import textwrap
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 import torch
 
@@ -1032,6 +1034,18 @@ def _write(data: str | bytes):
     return lambda path: path.write_bytes(data if isinstance(data, bytes) else data.encode())
 
 
+def _npz_claiming(path: Path, rows: int) -> None:
+    """An .npz whose one member's header promises `rows` int16 rows and holds none."""
+    import zipfile
+
+    head = io.BytesIO()
+    np.lib.format.write_array_header_1_0(
+        head, {"descr": "<i2", "fortran_order": False, "shape": (rows,)}
+    )
+    with zipfile.ZipFile(path, "w") as z:
+        z.writestr("k.npy", head.getvalue())  # (the header starts with the magic)
+
+
 NOT_UTF8 = bytes(range(128, 256))
 PREPARE = {  # what makes --resume read the file again
     "retrain": lambda run: (run / TRIAL / "done.json").unlink(),  # from the last checkpoint
@@ -1070,6 +1084,34 @@ COMMANDS = {
             lambda p: torch.save({"step": 12}, p),
             "resume",
             r"state\.pt is damaged \(ValueError: no 'agent'\); delete .*seed0 to train",
+        ),
+        (
+            "retrain",
+            f"{TRIAL}/checkpoints/step-*/state.pt",
+            lambda p: os.truncate(p, 2**30 + 1),  # sparse: no gigabyte written
+            "resume",
+            r"state\.pt is damaged \(ValueError: 1073741825 bytes, more than a trial's state",
+        ),
+        (
+            None,
+            f"{TRIAL}/agent.pt",
+            lambda p: os.truncate(p, 2**30 + 1),
+            "evaluate",
+            r"agent\.pt is damaged \(ValueError: 1073741825 bytes, more than a trained agent",
+        ),
+        (
+            "retrain",
+            f"{TRIAL}/checkpoints/step-*/buffer.npz",
+            lambda p: _npz_claiming(p, 10**9),
+            "resume",
+            r"buffer\.npz is damaged \(ValueError: k\.npy: 1000000000 rows, more than \d+\)",
+        ),
+        (
+            "retrain",
+            f"{TRIAL}/checkpoints/step-*/buffer.npz",
+            lambda p: np.savez(p.open("wb"), k=np.array([{}], object)),
+            "resume",
+            r"buffer\.npz is damaged \(ValueError: k\.npy: holds Python objects",
         ),
         (None, f"{TRIAL}/trial.json", _write("[1, 2]"), "resume", "a JSON list, not an object"),
         ("retrain", f"{TRIAL}/train_episodes.jsonl", _prepend(b"5\n"), "resume", ":1: damaged"),

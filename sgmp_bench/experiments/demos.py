@@ -23,7 +23,14 @@ from typing import Any
 import numpy as np
 
 from sgmp_bench import registry
-from sgmp_bench.experiments.rundir import RunError, guarded_write, read_json, write_json_atomic
+from sgmp_bench.experiments.rundir import (
+    DEMOS,
+    RunError,
+    check_npz,
+    guarded_write,
+    read_json,
+    write_json_atomic,
+)
 from sgmp_bench.experiments.suite import DemoOptions
 from sgmp_bench.primitives import PRIMITIVE_NAMES
 from sgmp_bench.seeds import episode_seed
@@ -137,8 +144,9 @@ def _played(shared: Path, make_env, opts: DemoOptions) -> tuple[dict[str, np.nda
 
             guarded_write(path, write)
             write_json_atomic(meta, stats)
-    stats = read_json(meta, "demonstration record")
+    stats = read_json(meta, "demonstration record", DEMOS)
     try:
+        check_npz(path, stats["transitions"])  # every array holds one row per transition
         with np.load(path) as z:
             arrays = {k: z[k] for k in z.files}
     except Exception as exc:  # numpy raises BadZipFile, ValueError, KeyError, ...
@@ -159,9 +167,10 @@ def load_or_collect(
 
     path, meta = run_dir / "demos.npz", run_dir / "demos.json"
     if path.exists() and meta.exists():
-        stats: dict[str, Any] = read_json(meta, "demonstration record")
-        buffer = ReplayBuffer(int(stats.get("transitions", 0)), agent.cont_dim)
+        stats: dict[str, Any] = read_json(meta, "demonstration record", DEMOS)
+        buffer = ReplayBuffer(stats["transitions"], agent.cont_dim)
         try:
+            check_npz(path, stats["transitions"])
             buffer.load(path)
         except Exception as exc:  # numpy raises BadZipFile, ValueError, KeyError, ...
             raise RunError(

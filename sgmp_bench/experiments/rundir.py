@@ -121,12 +121,17 @@ def write_json_atomic(path: Path, obj: Any) -> None:
 
 
 MAX_JSON_BYTES = 256 * 2**20  # a run's records, logs and curves are kilobytes to megabytes
+# agent.pt and state.pt: networks, optimiser moments and RNG states (2.5-4 MB for the `cpu`
+# networks, ~40 MB for `paper`); read whole by torch.load, so refused unread above this
+MAX_TENSOR_FILE_BYTES = 2**30
 REWRITTEN = "restore it, or delete it to have it rewritten"
 NUMBER = (int, float)
 OPTIONAL_STR = (str, type(None))
 # The schemas of what a run folder holds, checked wherever it is read (`schema_problem`).
 TRIAL = {"fingerprint": str, "config": dict}  # train/.../trial.json
 DONE = {"step": int, "episodes": int}  # train/.../done.json
+# demos/<key>/demos.json and a trial's demos.json: what the oracle's episodes gave
+DEMOS = {"episodes": int, "successful": int, "transitions": int, "primitives?": dict}
 TRAIN_EPISODE = {"episode": int}  # a line of train/.../train_episodes.jsonl
 # a line of eval/<job>.jsonl and of episodes.jsonl (what aggregate and the report use)
 EPISODE = {
@@ -252,6 +257,47 @@ def read_bytes(
         too_big = f"{size} bytes" if size > limit else f"over {limit} bytes"
         raise damaged(path, what, f"{too_big}, more than a {what} can be", fix)
     return data
+
+
+def check_size(path: Path, what: str, limit: int) -> None:
+    """ValueError when the file at `path` is larger than `limit` bytes (before it is read)."""
+    size = Path(path).stat().st_size
+    if size > limit:
+        raise ValueError(f"{size} bytes, more than a {what} can be ({limit})")
+
+
+def check_npz(path: Path, max_rows: int, keys: set[str] | None = None) -> None:
+    """ValueError naming the first problem of an .npz archive of arrays, from the members'
+    headers alone (before any array is read): a member that is not a plain .npy array (a
+    pickled object array, another file), one of more than `max_rows` rows (a replay buffer
+    holds at most its capacity), one whose header promises more bytes than it holds, or, with
+    `keys`, a member name that is not one of them. The memory a load takes is then bounded by
+    what the archive's owner would allocate for `max_rows` rows."""
+    import zipfile
+
+    import numpy as np
+
+    with zipfile.ZipFile(path) as z:
+        for info in z.infolist():
+            name = info.filename
+            if not name.endswith(".npy") or (keys is not None and name[:-4] not in keys):
+                raise ValueError(f"unexpected member {name!r}")
+            with z.open(info) as f:
+                version = np.lib.format.read_magic(f)
+                if version == (1, 0):
+                    shape, _, dtype = np.lib.format.read_array_header_1_0(f)
+                elif version == (2, 0):
+                    shape, _, dtype = np.lib.format.read_array_header_2_0(f)
+                else:
+                    raise ValueError(f"{name}: .npy format {version}")
+                header = f.tell()
+            if dtype.hasobject:
+                raise ValueError(f"{name}: holds Python objects")
+            if shape and shape[0] > max_rows:
+                raise ValueError(f"{name}: {shape[0]} rows, more than {max_rows}")
+            need = int(np.prod(shape, dtype=np.int64)) * dtype.itemsize
+            if info.file_size - header < need:
+                raise ValueError(f"{name}: {info.file_size - header} bytes for a {shape} array")
 
 
 def read_text(path: Path, what: str = "file", fix: str = REWRITTEN) -> str:

@@ -37,8 +37,11 @@ from sgmp_bench import registry
 from sgmp_bench.experiments.progress import bar as progress_bar
 from sgmp_bench.experiments.rundir import (
     CURVE,
+    MAX_TENSOR_FILE_BYTES,
     TRAIN_EPISODE,
     RunError,
+    check_npz,
+    check_size,
     damaged,
     fingerprint,
     guarded_write,
@@ -205,6 +208,7 @@ def load_checkpoint(run_dir: Path, buffer, agent=None) -> dict[str, Any] | None:
         if not path.exists():
             raise _damaged(path, FileNotFoundError("missing"), run_dir)
     try:
+        check_size(state_path, "trial's state", MAX_TENSOR_FILE_BYTES)
         # tensors and plain containers only: a pickle that would run code is refused
         state = torch.load(state_path, weights_only=True)
     except Exception as exc:  # torch raises RuntimeError, EOFError, pickle errors, ...
@@ -218,6 +222,7 @@ def load_checkpoint(run_dir: Path, buffer, agent=None) -> dict[str, Any] | None:
     except (KeyError, RuntimeError, ValueError, TypeError) as exc:  # another agent's weights
         raise _damaged(state_path, exc, run_dir) from None
     try:
+        check_npz(buf_path, buffer.capacity)
         buffer.load(buf_path)
     except Exception as exc:  # numpy raises BadZipFile, ValueError, EOFError, KeyError, ...
         raise _damaged(buf_path, exc, run_dir) from None
@@ -658,6 +663,7 @@ def load_trained(
 
     path = run_dir / "agent.pt"
     try:  # tensors and plain containers only: a pickle that would run code is refused
+        check_size(path, "trained agent", MAX_TENSOR_FILE_BYTES)
         state = torch.load(path, weights_only=True)
     except FileNotFoundError:
         raise RunError(f"{path} is missing: {run_dir} is not a finished training run") from None
