@@ -11,8 +11,6 @@ export MUJOCO_GL ?= egl
 export PYOPENGL_PLATFORM ?= egl
 
 .PHONY: run test bench lint system-deps venv clean
-ORDER_CHECK := tests/test_agents.py tests/test_stats.py tests/test_seeds.py tests/test_logic.py \
-	tests/test_suite.py tests/test_pointcloud.py tests/test_demos.py
 
 $(STAMP): pyproject.toml scripts/install_system_deps.sh
 	bash scripts/install_system_deps.sh
@@ -34,10 +32,10 @@ run: $(STAMP)
 
 test: $(STAMP)
 	$(VENV)/bin/ruff check sgmp_bench backends policies tests scripts
-	$(PYTHON) -m pytest tests --ignore=tests/bench -rs -n auto --dist loadfile -p no:randomly
+	# the tests pass in any order: pytest-randomly shuffles them within each file every run and
+	# prints its seed (add --randomly-seed=SEED to replay an order)
+	$(PYTHON) -m pytest tests --ignore=tests/bench -rs -n auto --dist loadfile -p randomly
 	$(PYTHON) -m pytest tests/bench --benchmark-disable -rs -n auto -p no:randomly
-	# the same tests must pass in any order: the fast ones again, shuffled (seed printed above)
-	$(PYTHON) -m pytest $(ORDER_CHECK) -n auto -p randomly
 
 # one core, as the targets are stated (taskset where it exists)
 TASKSET := $(shell command -v taskset >/dev/null 2>&1 && echo taskset -c 0)

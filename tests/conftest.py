@@ -76,27 +76,29 @@ def filled_buffer(agent, env, n: int = 96, seed: int = 0, capacity: int = 256):
 
 
 # ---- scheduling under pytest-xdist -----------------------------------------------------------
-# Measured seconds per file (`pytest --durations=0` under `make test`, development VM);
+# Measured seconds per file (`pytest --durations=0` under `make test`, development VM, quiet);
 # the per-test `cost` marks it replaced, summed, were off by up to 20x per file and left one
 # worker idle for 17 s.
-FILE_COST = {
-    "test_agents.py": 88,  # with the propagation-equivalence and fused-twin tests
-    "test_train.py": 31,
-    "test_tasks.py": 26,
-    "test_faults.py": 40,  # with the worker, full-disk, TensorBoard and fault-display tests
-    "test_trained.py": 35,  # two small training runs, a fresh process, committed agents scored
-    "test_envs.py": 30,  # two-env trials on the toy and on MuJoCo
-    "test_transfer.py": 26,
-    "test_grasp_planner.py": 110,
-    "test_suite.py": 16,
-    "test_render_parity.py": 16,
-    "test_penetration.py": 14,
-    "test_rebuild.py": 13,
-    "test_parity.py": 9,
-    "test_peer_success.py": 8,
-    "test_oracle.py": 8,  # with a training run on the other core: 10.8 s
-    "test_env.py": 6,
-    "test_object_physics.py": 6,
+FILE_COST = {  # `make test` on 2026-12-24, the tests in random order within each file
+    "test_grasp_planner.py": 136,
+    "test_rebuild.py": 70,
+    "test_agents.py": 68,
+    "test_train.py": 45,
+    "test_demos.py": 45,
+    "test_faults.py": 44,
+    "test_transfer.py": 39,
+    "test_penetration.py": 28,
+    "test_tasks.py": 22,
+    "test_envs.py": 20,
+    "test_suite.py": 19,
+    "test_env.py": 18,
+    "test_trained.py": 18,
+    "test_oracle.py": 13,
+    "test_peer_success.py": 10,
+    "test_render_parity.py": 8,
+    "test_object_physics.py": 7,
+    "test_scripts.py": 5,
+    "test_cloud_speed_equivalence.py": 5,
 }
 PER_TEST_COST = 0.15  # seconds: what a test of a file not in FILE_COST takes here, roughly
 
