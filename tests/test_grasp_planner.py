@@ -51,13 +51,12 @@ def test_planned_grasps_hold_the_objects(engine):
                 continue
             view = pol.view(obs, env.privileged())
             mask = obs["mask"] > 0.5
-            a = model_grasp(view, obs["points"], mask)
-            if a is None:
+            planned = model_grasp(view, obs["points"], mask)
+            if planned is None:
                 unplanned.append(name)
             a = top_grasp(view, obs["points"], mask)
             assert a["primitive"] == GRASP
-            if not single_box(view.object):
-                planned = model_grasp(view, obs["points"], mask)
+            if not single_box(view.object):  # the oracle's grasp is the planned one
                 assert planned is None or (a["point"], list(a["params"])) == (
                     planned["point"],
                     list(planned["params"]),
