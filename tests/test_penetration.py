@@ -274,3 +274,32 @@ def test_a_held_object_is_not_pressed_into_the_bins(backend_name):
         b.close()
     assert max(worst) <= 3.0, f"{backend_name}: held cube pressed in (mm per move): {worst}"
     assert blocked >= 4, f"only {blocked} of 16 held moves were stopped by the guard"
+
+
+@pytest.mark.parametrize("backend_name", BACKENDS)
+def test_a_held_move_through_free_space_is_not_stopped(backend_name):
+    """The held-move guard stops only where the held object meets the world: a cube held by a
+    top grasp and moved by move_delta up, sideways and back above the bins reaches each commanded
+    pose (within 1 cm, as an unguarded move does) with no "held object blocked" note."""
+    from sgmp_bench.experiments.parity import place_flat_cube, top_grasp
+
+    move_delta = PRIMITIVE_NAMES.index("move_delta")
+    scene = SceneSpec(cameras=())
+    obj = scene.objects[0]
+    b = make_backend(backend_name, scene)
+    rng = np.random.default_rng(1)
+    try:
+        ex = PrimitiveExecutor(b, scene)
+        for _ in range(2):
+            ex.reset()
+            pos, yaw = place_flat_cube(b, scene, rng)
+            assert top_grasp(ex, scene, pos, yaw).grasped
+            for d in ([0, 0, 0.5], [0.6, 0.3, 0.0], [-0.6, -0.3, -0.2]):
+                goal = ex.commanded_pose[:3] + ex.cfg.move_delta_scale * np.asarray(d)
+                res = ex.execute(move_delta, np.r_[d, 0.0, 1.0], obj)
+                tcp, _ = b.hand_state()
+                assert res.grasped and "held object blocked" not in res.notes, res.notes
+                np.testing.assert_allclose(ex.commanded_pose[:3], goal, atol=1e-9)
+                assert np.linalg.norm(np.asarray(tcp[:3]) - goal) < 0.01
+    finally:
+        b.close()
