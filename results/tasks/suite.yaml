@@ -43,7 +43,7 @@ observation:
   n_object_points: 400
   n_background_points: 1000
   goal_flow: ground_truth
-  hand: hidden
+  hand: points
 backends:
 - mujoco
 - pybullet
@@ -66,8 +66,14 @@ train:
   device: auto
   torch_threads: 1
   workers: 1
-  eval_seed: 1000000
+  envs: 1
+  eval_seed: 0
   truncation: bootstrap
+  demos:
+    episodes: 0
+    ratio: 0.5
+    seed: 0
+    pretrain: 0
 agent_options: {}
 randomize:
   object_friction: []
