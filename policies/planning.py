@@ -241,16 +241,36 @@ def _part_hulls(obj) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, float]]:
 
 
 def _solid(view: PrivilegedView, x: np.ndarray, tol: float = 1e-3) -> np.ndarray:
-    """Which world points (..., 3) lie inside the object (within `tol` of it)."""
+    """Which world points (..., 3) lie inside the object (within `tol` of it): inside every
+    plane of a part whose bounding sphere (plus `tol`) holds them. The spheres are tested for
+    all parts at once and the planes only of the parts a point is near."""
     pose = view.object_pose
     r = quat_to_matrix(pose.quat)
     local = (np.reshape(x, (-1, 3)) - pose.pos) @ r
+    hulls = _part_hulls(view.object)
+    centres, limits = _spheres(hulls, tol)
+    d = local[:, None, :] - centres[None]
+    near = np.sqrt(np.add.reduce(d * d, axis=2)) <= limits  # (N, K): np.linalg.norm's sums
     inside = np.zeros(len(local), bool)
-    for a, b, c, rad in _part_hulls(view.object):
-        near = np.flatnonzero(np.linalg.norm(local - c, axis=1) <= rad + tol)
-        if len(near):
-            inside[near] |= np.all(local[near] @ a.T + b <= tol, axis=1)
+    for k in np.flatnonzero(near.any(axis=0)):
+        a, b, _, _ = hulls[k]
+        rows = np.flatnonzero(near[:, k])
+        inside[rows] |= np.all(local[rows] @ a.T + b <= tol, axis=1)
     return inside.reshape(np.shape(x)[:-1])
+
+
+_SPHERES: dict[str, object] = {}
+
+
+def _spheres(hulls: list, tol: float) -> tuple[np.ndarray, np.ndarray]:
+    """The parts' bounding-sphere centres (K, 3) and radii plus `tol` (K,), of the last hulls."""
+    if _SPHERES.get("key") != (id(hulls), tol) or _SPHERES.get("hulls") is not hulls:
+        _SPHERES.update(
+            key=(id(hulls), tol),
+            hulls=hulls,
+            arrays=(np.array([h[2] for h in hulls]), np.array([h[3] + tol for h in hulls])),
+        )
+    return _SPHERES["arrays"]
 
 
 def model_grasp(
