@@ -718,6 +718,11 @@ class ReplayBuffer:
             )
 
     def load(self, path) -> None:
+        """The buffer saved at `path`; its archive is checked first from the members' headers
+        (at most `capacity` rows of plain arrays: `rundir.check_npz`), a ValueError if not."""
+        from sgmp_bench.experiments.rundir import check_npz
+
+        check_npz(path, self.capacity)
         with np.load(path) as d:
             self.size, self.pos = int(d["size"]), int(d["pos"])
             example = {k[4:]: d[k][0] for k in d.files if k.startswith("obs_")}

@@ -364,10 +364,9 @@ def make_point_cloud(
     oriented away from the object's centroid; background normals upwards (z >= 0).
     """
     keep = crop(points, cfg.workspace_lo, cfg.workspace_hi)
-    obj = keep & (labels == object_label)
-    other = (labels >= SEG_OBJECT) & (labels != object_label)
-    bg = keep & ((labels == SEG_TABLE) | (labels == SEG_BIN) | other)
-    hand = keep & (labels == SEG_HAND) if cfg.keep_hand else None
+    is_obj, is_bg, is_hand = _label_masks(labels, object_label, cfg.keep_hand)
+    obj, bg = keep & is_obj, keep & is_bg
+    hand = None if is_hand is None else keep & is_hand
 
     def columns(mask):
         return np.compress(mask, points, axis=0).T
@@ -382,6 +381,16 @@ def make_point_cloud(
     )
 
 
+def _label_masks(
+    labels: np.ndarray, object_label: int, keep_hand: bool
+) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """Which labels are the object, the background (table, bins and every other object or
+    articulation) and, with `keep_hand`, the hand (else None)."""
+    is_obj = labels == object_label
+    is_bg = (labels == SEG_TABLE) | (labels == SEG_BIN) | ((labels >= SEG_OBJECT) & ~is_obj)
+    return is_obj, is_bg, (labels == SEG_HAND) if keep_hand else None
+
+
 def rig_point_cloud(
     frames: list[tuple[CameraSpec, np.ndarray, np.ndarray]],
     object_label: int,
@@ -393,16 +402,12 @@ def rig_point_cloud(
     (x, y, z) of the same float64 sums, cropped and split by label before the cameras are
     joined in `fuse_rig`'s order. Returns the cloud and the object's fused points (M, 3), all
     of them (`pts[labels == object_label]` of `fuse_rig`, uncropped)."""
-    lo, hi = cfg.workspace_lo, cfg.workspace_hi
     parts: dict[str, list[np.ndarray]] = {"obj": [], "bg": [], "hand": [], "raw": []}
     for cam, depth, seg in frames:
         d = depth.reshape(-1)
         lab = seg.reshape(-1).astype(np.int32, copy=False)  # fuse_rig's labels are int32
-        is_obj = lab == object_label
-        is_bg = (lab == SEG_TABLE) | (lab == SEG_BIN) | ((lab >= SEG_OBJECT) & ~is_obj)
-        use = is_obj | is_bg
-        if cfg.keep_hand:
-            use |= lab == SEG_HAND
+        is_obj, is_bg, is_hand = _label_masks(lab, object_label, cfg.keep_hand)
+        use = is_obj | is_bg if is_hand is None else is_obj | is_bg | is_hand
         flat = np.flatnonzero(use & (d > 0) & np.isfinite(d))
         origin, _, rays = _camera_rays(cam)
         dist = d[flat].astype(np.float64)
@@ -411,16 +416,14 @@ def rig_point_cloud(
         for j in range(3):
             np.multiply(rays[j][flat], dist, out=xyz[j])
             xyz[j] += origin[j]
-        keep = (xyz[0] >= lo[0]) & (xyz[0] <= hi[0])
-        for j in (1, 2):
-            keep &= (xyz[j] >= lo[j]) & (xyz[j] <= hi[j])
+        keep = crop(xyz.T, cfg.workspace_lo, cfg.workspace_hi)
         o = is_obj[flat]
         # np.compress: contiguous rows, unlike xyz[:, mask] (and several times faster)
         parts["raw"].append(np.compress(o, xyz, axis=1))
         parts["obj"].append(np.compress(keep & o, xyz, axis=1))
         parts["bg"].append(np.compress(keep & is_bg[flat], xyz, axis=1))
-        if cfg.keep_hand:
-            parts["hand"].append(np.compress(keep & (lab[flat] == SEG_HAND), xyz, axis=1))
+        if is_hand is not None:
+            parts["hand"].append(np.compress(keep & is_hand[flat], xyz, axis=1))
     joined = {k: np.concatenate(v, axis=1) if v else np.zeros((3, 0)) for k, v in parts.items()}
     cloud = _sampled_cloud(
         joined["obj"],

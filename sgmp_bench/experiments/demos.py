@@ -170,8 +170,7 @@ def load_or_collect(
         stats: dict[str, Any] = read_json(meta, "demonstration record", DEMOS)
         buffer = ReplayBuffer(stats["transitions"], agent.cont_dim)
         try:
-            check_npz(path, stats["transitions"])
-            buffer.load(path)
+            buffer.load(path)  # at most `transitions` rows, checked before it is read
         except Exception as exc:  # numpy raises BadZipFile, ValueError, KeyError, ...
             raise RunError(
                 f"{path} is damaged ({type(exc).__name__}: {exc}); delete it (and demos.json) "

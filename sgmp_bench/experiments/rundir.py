@@ -266,13 +266,13 @@ def check_size(path: Path, what: str, limit: int) -> None:
         raise ValueError(f"{size} bytes, more than a {what} can be ({limit})")
 
 
-def check_npz(path: Path, max_rows: int, keys: set[str] | None = None) -> None:
+def check_npz(path: Path, max_rows: int) -> None:
     """ValueError naming the first problem of an .npz archive of arrays, from the members'
     headers alone (before any array is read): a member that is not a plain .npy array (a
     pickled object array, another file), one of more than `max_rows` rows (a replay buffer
-    holds at most its capacity), one whose header promises more bytes than it holds, or, with
-    `keys`, a member name that is not one of them. The memory a load takes is then bounded by
-    what the archive's owner would allocate for `max_rows` rows."""
+    holds at most its capacity), or one whose header promises more bytes than it holds. The
+    memory a load takes is then bounded by what the archive's owner would allocate for
+    `max_rows` rows."""
     import zipfile
 
     import numpy as np
@@ -280,7 +280,7 @@ def check_npz(path: Path, max_rows: int, keys: set[str] | None = None) -> None:
     with zipfile.ZipFile(path) as z:
         for info in z.infolist():
             name = info.filename
-            if not name.endswith(".npy") or (keys is not None and name[:-4] not in keys):
+            if not name.endswith(".npy"):
                 raise ValueError(f"unexpected member {name!r}")
             with z.open(info) as f:
                 version = np.lib.format.read_magic(f)

@@ -40,7 +40,6 @@ from sgmp_bench.experiments.rundir import (
     MAX_TENSOR_FILE_BYTES,
     TRAIN_EPISODE,
     RunError,
-    check_npz,
     check_size,
     damaged,
     fingerprint,
@@ -222,8 +221,7 @@ def load_checkpoint(run_dir: Path, buffer, agent=None) -> dict[str, Any] | None:
     except (KeyError, RuntimeError, ValueError, TypeError) as exc:  # another agent's weights
         raise _damaged(state_path, exc, run_dir) from None
     try:
-        check_npz(buf_path, buffer.capacity)
-        buffer.load(buf_path)
+        buffer.load(buf_path)  # (its archive checked before it is read)
     except Exception as exc:  # numpy raises BadZipFile, ValueError, EOFError, KeyError, ...
         raise _damaged(buf_path, exc, run_dir) from None
     return state
