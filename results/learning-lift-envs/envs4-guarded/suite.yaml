@@ -1,0 +1,85 @@
+name: learning-lift
+description: HACMan++ vs P-DQN, RAPS and HACMan-logit on LiftCube (MuJoCo), 3 seeds,
+  CPU budget
+task: LiftCube-v0
+task_options: {}
+tasks: []
+observation:
+  camera_size: 128
+  n_object_points: 64
+  n_background_points: 192
+  goal_flow: ground_truth
+  hand: hidden
+backends:
+- mujoco
+policies:
+- hacman_pp
+episodes: 50
+seed: 0
+train:
+  backend: mujoco
+  steps: 14000
+  random_steps: 1000
+  updates_per_step: 0.5
+  buffer_size: 100000
+  eval_every: 1000
+  eval_episodes: 20
+  checkpoint_every: 1000
+  seeds:
+  - 0
+  - 1
+  - 2
+  device: auto
+  torch_threads: 1
+  workers: 2
+  envs: 4
+  eval_seed: 0
+  truncation: bootstrap
+  demos:
+    episodes: 0
+    ratio: 0.5
+    seed: 0
+    pretrain: 0
+agent_options:
+  hacman_pp:
+    lr: 0.0003
+    batch_size: 32
+randomize:
+  object_friction: []
+  table_friction: []
+  finger_friction: []
+  object_mass: []
+  object_scale: []
+  gripper_gains: []
+  timestep: []
+  camera_position: 0.0
+  camera_rotation: 0.0
+  depth_noise: 0.0
+  depth_dropout: 0.0
+  seg_edge_error: 0.0
+  seg_edge_width: 2
+  evaluate: false
+executor: local
+transfer:
+  train_backends:
+  - mujoco
+  variants:
+    plain:
+      object_friction: []
+      table_friction: []
+      finger_friction: []
+      object_mass: []
+      object_scale: []
+      gripper_gains: []
+      timestep: []
+      camera_position: 0.0
+      camera_rotation: 0.0
+      depth_noise: 0.0
+      depth_dropout: 0.0
+      seg_edge_error: 0.0
+      seg_edge_width: 2
+      evaluate: false
+  episode_lengths: []
+  object_splits: []
+  checkpoints: {}
+  eval_workers: 1
