@@ -37,12 +37,13 @@ test: $(STAMP)
 	$(PYTHON) -m pytest tests --ignore=tests/bench -rs -n auto --dist loadfile -p randomly
 	$(PYTHON) -m pytest tests/bench --benchmark-disable -rs -n auto -p no:randomly
 
-# one core, as the targets are stated (taskset where it exists)
+# one core, as the targets are stated (taskset where it exists), timed in CPU time so that a
+# busy host moves the figures less
 TASKSET := $(shell command -v taskset >/dev/null 2>&1 && echo taskset -c 0)
 
 bench: $(STAMP)
 	mkdir -p results/bench
-	$(TASKSET) $(PYTHON) -m pytest tests/bench --benchmark-only -p no:randomly --benchmark-json=results/bench/latest.json
+	$(TASKSET) $(PYTHON) -m pytest tests/bench --benchmark-only -p no:randomly --benchmark-timer=time.process_time --benchmark-json=results/bench/latest.json
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check sgmp_bench backends policies tests scripts
