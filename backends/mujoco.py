@@ -108,6 +108,11 @@ class MujocoBackend:
             self._group_masks[art.name] = np.any(
                 [self._group_masks[link.name] for link in art.links], axis=0
             )
+        # the same groups as sets of geom ids, for in_contact's few contacts at a time
+        self._group_geoms = {
+            name: frozenset(np.flatnonzero(mask).tolist())
+            for name, mask in self._group_masks.items()
+        }
         self._seg_lut = self._segmentation_lut()
         self._renderers: dict[tuple[int, int], mujoco.Renderer] = {}
         self._scene_opt = mujoco.MjvOption()
@@ -344,19 +349,20 @@ class MujocoBackend:
         mujoco.mj_forward(self.model, self.data)
 
     def in_contact(self, a: str, b: str) -> bool:
+        """Whether any active contact joins a geom of group a with one of group b. A loop over
+        the (few) contacts' geom pairs with set lookups: the numpy masks' eight small-array ops
+        cost ~30 us a query, and the held-move guard asks several queries per servo update."""
+        try:
+            ga, gb = self._group_geoms[a], self._group_geoms[b]
+        except KeyError as exc:
+            raise unknown_group(exc.args[0], self._group_masks) from None
         n = self.data.ncon
         if n == 0:
             return False
-        geoms = self.data.contact.geom[:n]
-        ma, mb = self._mask(a), self._mask(b)
-        g1, g2 = geoms[:, 0], geoms[:, 1]
-        return bool(np.any((ma[g1] & mb[g2]) | (ma[g2] & mb[g1])))
-
-    def _mask(self, name: str) -> np.ndarray:
-        try:
-            return self._group_masks[name]
-        except KeyError:
-            raise unknown_group(name, self._group_masks) from None
+        for g1, g2 in self.data.contact.geom[:n].tolist():
+            if (g1 in ga and g2 in gb) or (g1 in gb and g2 in ga):
+                return True
+        return False
 
     def _renderer(self, cam: CameraSpec) -> mujoco.Renderer:
         key = (cam.height, cam.width)

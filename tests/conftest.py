@@ -95,6 +95,7 @@ FILE_COST = {  # `make test` on 2026-12-24, the tests in random order within eac
     "test_trained.py": 18,
     "test_oracle.py": 13,
     "test_peer_success.py": 10,
+    "test_contacts.py": 10,
     "test_render_parity.py": 8,
     "test_object_physics.py": 7,
     "test_scripts.py": 5,
