@@ -86,6 +86,13 @@ class MujocoBackend:
         self._qadr = {j: m.jnt_qposadr[m.joint(j).id] for j in _HAND_JOINTS + _FINGER_JOINTS}
         self._dadr = {j: m.jnt_dofadr[m.joint(j).id] for j in _HAND_JOINTS + _FINGER_JOINTS}
         self._act = {j: m.actuator(j).id for j in _HAND_JOINTS + _FINGER_JOINTS}
+        # the hand's four actuators and the fingers' two, as one slice where they are in order
+        # (the model is built so): set at every servo update, ~130 times a primitive step
+        hand = [self._act[j] for j in _HAND_JOINTS]
+        fingers = [self._act[j] for j in _FINGER_JOINTS]
+        in_order = hand + fingers == list(range(hand[0], hand[0] + 6))
+        self._hand_ctrl = slice(hand[0], hand[0] + 4) if in_order else np.array(hand)
+        self._finger_ctrl = slice(hand[0] + 4, hand[0] + 6) if in_order else np.array(fingers)
         self._obj_q = {}
         self._obj_d = {}
         for o in scene.objects:
@@ -294,10 +301,8 @@ class MujocoBackend:
 
     def set_hand_target(self, pose: np.ndarray, width: float) -> None:
         ctrl = self.data.ctrl
-        for j, v in zip(_HAND_JOINTS, pose, strict=True):
-            ctrl[self._act[j]] = v
-        ctrl[self._act["left_finger"]] = width
-        ctrl[self._act["right_finger"]] = width
+        ctrl[self._hand_ctrl] = pose
+        ctrl[self._finger_ctrl] = width
 
     def hand_state(self) -> tuple[np.ndarray, float]:
         q = self.data.qpos

@@ -56,3 +56,21 @@ def test_the_hand_follows_the_same_path_on_every_engine(seed):
         for err, speed in ends:  # on target and still when each move ends
             assert np.abs(err[:3]).max() < 5e-4 and abs(np.degrees(err[3])) < 1.0, (name, err)
             assert np.linalg.norm(speed[:3]) < 0.01 and abs(speed[3]) < 0.15, (name, speed)
+
+
+def test_mujoco_hand_targets_reach_their_named_actuators():
+    """MuJoCo's set_hand_target writes the pose and width as one slice of `ctrl` (the model's
+    hand and finger actuators are in order): each value lands on the actuator of its joint."""
+    scene = SceneSpec(cameras=default_rig())
+    b = make_backend("mujoco", scene)
+    try:
+        assert isinstance(b._hand_ctrl, slice)  # the fast path is the one taken
+        b.data.ctrl[:] = -9.0
+        b.set_hand_target(np.array([0.11, -0.07, 0.31, 0.9]), 0.023)
+        named = {"hand_x": 0.11, "hand_y": -0.07, "hand_z": 0.31, "hand_yaw": 0.9}
+        named.update(left_finger=0.023, right_finger=0.023)
+        for joint, value in named.items():
+            assert b.data.ctrl[b.model.actuator(joint).id] == value, joint
+        assert (b.data.ctrl == -9.0).sum() == b.model.nu - 6  # nothing else written
+    finally:
+        b.close()
