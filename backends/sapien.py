@@ -117,6 +117,9 @@ class SapienBackend:
         self.s.set_timestep(ph.timestep)
         self._label_of: dict[int, int] = {}  # entity per_scene_id -> segmentation label
         self._group: dict[str, set[str]] = {}  # contact group -> entity names
+        # a contact's body -> its entity's name, filled as contacts appear (the bindings return
+        # the same object for a body every time; reading `.entity.name` was most of a query)
+        self._body_name: dict[object, str] = {}
         for box in scene.static_boxes():
             ent = self._build_static(box, ph.table_friction)
             self._label_of[ent.per_scene_id] = scene.static_label(box.name)
@@ -410,8 +413,14 @@ class SapienBackend:
             ga, gb = self._group[a], self._group[b]
         except KeyError as exc:
             raise unknown_group(exc.args[0], self._group) from None
+        names = self._body_name
         for c in self.s.get_contacts():
-            n0, n1 = c.bodies[0].entity.name, c.bodies[1].entity.name
+            b0, b1 = c.bodies
+            n0, n1 = names.get(b0), names.get(b1)
+            if n0 is None:
+                n0 = names[b0] = b0.entity.name
+            if n1 is None:
+                n1 = names[b1] = b1.entity.name
             if (n0 in ga and n1 in gb) or (n0 in gb and n1 in ga):
                 if any(pt.separation <= self.scene.physics.contact_margin for pt in c.points):
                     return True

@@ -1,7 +1,7 @@
 """`in_contact`, the contact query every guard and grasp check asks: symmetric and strict about
-names on every engine, and on MuJoCo (whose query is a loop over the contacts' geom pairs) the
-same answer as the geom masks' formula at every sampled state of random episodes, the moving
-hand, held objects and a door's links included."""
+names on every engine, and on MuJoCo and SAPIEN (whose queries take shortcuts) the same answer
+as the plain formula at every sampled state of random episodes, the moving hand, held objects
+and a door's links included."""
 
 from __future__ import annotations
 
@@ -45,25 +45,47 @@ def test_contact_queries_are_symmetric_and_name_unknown_groups(backend):
         env.close()
 
 
+def _mujoco_formula(b, x: str, y: str) -> bool:
+    """Whether a contact joins groups x and y, by the groups' geom masks."""
+    k = b.data.ncon
+    g1, g2 = b.data.contact.geom[:k, 0], b.data.contact.geom[:k, 1]
+    mx, my = b._group_masks[x], b._group_masks[y]
+    return bool(np.any((mx[g1] & my[g2]) | (mx[g2] & my[g1])))
+
+
+def _sapien_formula(b, x: str, y: str) -> bool:
+    """The same by the contacts' entity names, read from the engine every time."""
+    gx, gy = b._group[x], b._group[y]
+    for c in b.s.get_contacts():
+        n0, n1 = c.bodies[0].entity.name, c.bodies[1].entity.name
+        if (n0 in gx and n1 in gy) or (n0 in gy and n1 in gx):
+            if any(pt.separation <= b.scene.physics.contact_margin for pt in c.points):
+                return True
+    return False
+
+
 @pytest.mark.parametrize("task", ["DoubleBin-v0", "Door-v0"])
-def test_mujoco_contact_query_is_the_geom_mask_formula(task):
-    env = SgmpEnv(task, "mujoco")
+@pytest.mark.parametrize(
+    ("backend", "formula"), [("mujoco", _mujoco_formula), ("sapien", _sapien_formula)]
+)
+def test_the_contact_query_is_the_reference_formula(backend, formula, task):
+    """MuJoCo's query loops over the contacts' geom pairs with sets; SAPIEN's keeps each
+    contact body's entity name once read: both answer as the plain formula at every 20th servo
+    update of random episodes (and SAPIEN's names stay one per body)."""
+    env = SgmpEnv(task, backend)
     b = env.backend
     names = _groups(env)
     checked, touching = [0], set()
     step = b.step
 
-    def checked_step(n: int = 1) -> None:  # every 20th servo update of every primitive
+    def checked_step(n: int = 1) -> None:
         step(n)
         checked[0] += 1
         if checked[0] % 20:
             return
-        k = b.data.ncon
-        g1, g2 = b.data.contact.geom[:k, 0], b.data.contact.geom[:k, 1]
         for x in names:
             for y in names:
-                mx, my = b._group_masks[x], b._group_masks[y]
-                want = bool(np.any((mx[g1] & my[g2]) | (mx[g2] & my[g1])))
+                want = formula(b, x, y)
                 assert b.in_contact(x, y) == want, (x, y)
                 if want:
                     touching.add(frozenset((x, y)))
@@ -79,6 +101,8 @@ def test_mujoco_contact_query_is_the_geom_mask_formula(task):
                     break
         assert checked[0] >= 200
         assert any("hand" in p or "left_pad" in p for p in touching)  # the hand touched something
+        if backend == "sapien":
+            assert len(b._body_name) <= len(b.s.entities)
     finally:
         b.step = step
         env.close()
