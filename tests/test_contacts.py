@@ -38,7 +38,8 @@ def test_contact_queries_are_symmetric_and_name_unknown_groups(backend):
                         seen.add(frozenset((a, b)))
             if term or trunc:
                 obs, _ = env.reset(seed=4)
-        assert frozenset(("object", "table")) in seen or any("bin" in "".join(p) for p in seen)
+        world = {env.scene.static_group(b.name) for b in env.scene.static_boxes()}
+        assert any("object" in p and p & world for p in seen)  # it rested on the table or a bin
         with pytest.raises(KeyError, match="no body group 'tabel'"):
             env.backend.in_contact("object", "tabel")
     finally:
