@@ -264,10 +264,10 @@ _SPHERES: dict[str, object] = {}
 
 def _spheres(hulls: list, tol: float) -> tuple[np.ndarray, np.ndarray]:
     """The parts' bounding-sphere centres (K, 3) and radii plus `tol` (K,), of the last hulls."""
-    if _SPHERES.get("key") != (id(hulls), tol) or _SPHERES.get("hulls") is not hulls:
+    if _SPHERES.get("hulls") is not hulls or _SPHERES.get("tol") != tol:
         _SPHERES.update(
-            key=(id(hulls), tol),
             hulls=hulls,
+            tol=tol,
             arrays=(np.array([h[2] for h in hulls]), np.array([h[3] + tol for h in hulls])),
         )
     return _SPHERES["arrays"]
