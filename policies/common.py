@@ -22,6 +22,7 @@ points, 192 background points or none (move_delta and open_gripper have one entr
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import dataclasses
 from typing import Any, NamedTuple
@@ -381,7 +382,7 @@ class TD3Agent:
         device: str | torch.device = "cpu",
     ):
         self.hp = hyper or Hyper()
-        if self.hp.choice_weight and not self.has_choice_loss():
+        if self.hp.choice_weight and not self.has_choice_loss:
             raise ValueError(
                 f"{self.name} has no choice loss: choice_weight is a HACMan++ option; "
                 "remove it from this agent's options"
@@ -428,7 +429,13 @@ class TD3Agent:
         raise NotImplementedError
 
     def q_taken(self, ob: ObsBatch, k, i, cont) -> tuple[torch.Tensor, torch.Tensor]:
+        """Both critics' values (B,) of the stored actions."""
         raise NotImplementedError
+
+    def critic_taken(self, b: Batch) -> tuple[tuple[torch.Tensor, torch.Tensor], Any]:
+        """`q_taken` at a batch's stored actions, and what the demonstration terms of the same
+        update may reuse of that pass (`demo_critic_losses`'s `taken`; None by default)."""
+        return self.q_taken(b.obs, b.k, b.i, b.cont), None
 
     def target_value(self, ob: ObsBatch) -> torch.Tensor:
         raise NotImplementedError
@@ -437,6 +444,11 @@ class TD3Agent:
         """(B,) what the actor maximises on a replayed batch (the critic's features without
         gradients: the actor's loss does not train the critic)."""
         raise NotImplementedError
+
+    def actor_taken(self, b: Batch) -> tuple[torch.Tensor, Any]:
+        """`actor_objective`, and what `bc_loss` of the same update may reuse of that pass
+        (its `acted`; None by default)."""
+        return self.actor_objective(b), None
 
     def act(
         self, obs: dict[str, np.ndarray], explore: bool, arrays=None
@@ -462,9 +474,10 @@ class TD3Agent:
         demonstration's), in its own layout (`cont_dim`)."""
         raise NotImplementedError
 
-    def bc_loss(self, b: Batch, n_demo: int) -> torch.Tensor:
+    def bc_loss(self, b: Batch, n_demo: int, acted: Any = None) -> torch.Tensor:
         """Behaviour cloning at the first n_demo rows of `b` (the demonstrations): the actor's
-        output for the demonstrated primitive (and point) against the stored one."""
+        output for the demonstrated primitive (and point) against the stored one; `acted`,
+        what `actor_taken` returned for the same batch (None: computed here)."""
         raise NotImplementedError
 
     def margin_loss(self, b: Batch, n_demo: int) -> torch.Tensor:
@@ -473,16 +486,18 @@ class TD3Agent:
         critics of the twin)."""
         raise NotImplementedError
 
-    @classmethod
-    def has_choice_loss(cls) -> bool:
-        """Whether this agent implements `choice_loss` (so accepts `choice_weight`)."""
-        return cls.choice_loss is not TD3Agent.choice_loss
+    has_choice_loss = False  # whether demo_critic_losses gives "choice" (choice_weight)
 
-    def choice_loss(self, b: Batch, n_demo: int) -> torch.Tensor:
-        """Cross-entropy of the agent's policy over its discrete choices toward the demonstrated
-        one at the first n_demo rows (`choice_weight`); called after `margin_loss` on the same
-        batch. Only agents that sample from a critic map have one."""
-        raise NotImplementedError
+    def demo_critic_losses(
+        self, b: Batch, n_demo: int, taken: Any = None, choice: bool = False
+    ) -> dict[str, torch.Tensor]:
+        """The critic's terms at the first n_demo rows of `b`: "margin" (`margin_loss`) and,
+        with `choice`, "choice": the cross-entropy of the agent's policy over its discrete
+        choices toward the demonstrated one (only agents that sample from a critic map have
+        one: `has_choice_loss`). `taken`: what `critic_taken` returned for the same batch."""
+        if choice:
+            raise TypeError(f"{self.name} has no choice loss")
+        return {"margin": self.margin_loss(b, n_demo)}
 
     # ---- shared ------------------------------------------------------------------------------
     def _autocast(self):
@@ -525,56 +540,72 @@ class TD3Agent:
                 y = y.clamp(min=self.hp.td_min, max=self.hp.td_max)
         return y
 
-    def td_loss(self, b: Batch) -> torch.Tensor:
+    def _td(self, b: Batch) -> tuple[torch.Tensor, torch.Tensor, Any]:
+        """The twin critics' squared TD error at the stored actions, the first critic's
+        values, and what the demonstration terms may reuse (`critic_taken`)."""
         y = self.td_target(b)
         with self._autocast():
-            q1, q2 = self.q_taken(b.obs, b.k, b.i, b.cont)
-        self._last_q = float(q1.detach().float().mean())
-        return ((q1.float() - y) ** 2).mean() + ((q2.float() - y) ** 2).mean()
+            (q1, q2), taken = self.critic_taken(b)
+        return ((q1.float() - y) ** 2).mean() + ((q2.float() - y) ** 2).mean(), q1, taken
+
+    def td_loss(self, b: Batch) -> torch.Tensor:
+        return self._td(b)[0]
 
     def update(self, b: Batch) -> dict[str, float]:
-        """One TD3 update. Returns the losses and the mean Q of the taken actions."""
+        """One TD3 update on batch `b`: the critics towards the TD target (plus, at
+        demonstration rows, DQfD's margin and HACMan++'s choice term), then every
+        `actor_update_interval` updates the actor towards higher Q (plus behaviour cloning at
+        demonstration rows), then every `target_update_interval` the targets. Returns the losses
+        and the mean Q of the taken actions."""
+        hp = self.hp
+        n_demo = 0 if b.demo is None else int(b.demo.sum())
+        with self._training():
+            critic_loss, q1, taken = self._td(b)
+            if not torch.isfinite(critic_loss):
+                why = f"{self.name}: non-finite TD loss at update {self.updates}"
+                raise FloatingPointError(why)
+            q_mean = float(q1.detach().float().mean())
+            out = {"critic_loss": float(critic_loss.detach()), "q_mean": q_mean}
+            if n_demo and (hp.margin_weight or hp.choice_weight):
+                with self._autocast():
+                    demo = self.demo_critic_losses(b, n_demo, taken, bool(hp.choice_weight))
+                for name, weight in (("margin", hp.margin_weight), ("choice", hp.choice_weight)):
+                    if name in demo:
+                        term = demo[name].float()
+                        out[f"{name}_loss"] = float(term.detach())
+                        critic_loss = critic_loss + weight * term
+            self.critic_opt.zero_grad(set_to_none=True)
+            critic_loss.backward()
+            self.critic_opt.step()
+            self.updates += 1
+
+            if self.updates % hp.actor_update_interval == 0:
+                with self._autocast():
+                    objective, acted = self.actor_taken(b)
+                    actor_loss = -objective.float().mean()
+                    if hp.action_l2 or hp.preact_l2:
+                        actor_loss = actor_loss + self._action_penalty()
+                    if n_demo and hp.bc_weight:
+                        bc = self.bc_loss(b, n_demo, acted).float()
+                        out["bc_loss"] = float(bc.detach())
+                        actor_loss = actor_loss + hp.bc_weight * bc
+                self.actor_opt.zero_grad(set_to_none=True)
+                actor_loss.backward()
+                self.actor_opt.step()
+                out["actor_loss"] = float(actor_loss.detach())
+
+            if self.updates % hp.target_update_interval == 0:
+                self._polyak()
+        return out
+
+    @contextlib.contextmanager
+    def _training(self):
+        """Train mode for the span of an update (`_set_train`), eval mode after it."""
         self._set_train(True)
         try:
-            return self._update(b)
+            yield
         finally:
             self._set_train(False)
-
-    def _update(self, b: Batch) -> dict[str, float]:
-        loss = self.td_loss(b)
-        if not torch.isfinite(loss):
-            raise FloatingPointError(f"{self.name}: non-finite TD loss at update {self.updates}")
-        out = {"critic_loss": float(loss.detach()), "q_mean": self._last_q}
-        n_demo = 0 if b.demo is None else int(b.demo.sum())
-        if n_demo and (self.hp.margin_weight or self.hp.choice_weight):
-            with self._autocast():
-                margin = self.margin_loss(b, n_demo).float()
-                choice = self.choice_loss(b, n_demo).float() if self.hp.choice_weight else None
-            out["margin_loss"] = float(margin.detach())
-            loss = loss + self.hp.margin_weight * margin
-            if choice is not None:
-                out["choice_loss"] = float(choice.detach())
-                loss = loss + self.hp.choice_weight * choice
-        self.critic_opt.zero_grad(set_to_none=True)
-        loss.backward()
-        self.critic_opt.step()
-        self.updates += 1
-        if self.updates % self.hp.actor_update_interval == 0:
-            with self._autocast():
-                actor_loss = -self.actor_objective(b).float().mean()
-                if self.hp.action_l2 or self.hp.preact_l2:
-                    actor_loss = actor_loss + self._action_penalty()
-                if n_demo and self.hp.bc_weight:
-                    bc = self.bc_loss(b, n_demo).float()
-                    out["bc_loss"] = float(bc.detach())
-                    actor_loss = actor_loss + self.hp.bc_weight * bc
-            self.actor_opt.zero_grad(set_to_none=True)
-            actor_loss.backward()
-            self.actor_opt.step()
-            out["actor_loss"] = float(actor_loss.detach())
-        if self.updates % self.hp.target_update_interval == 0:
-            self._polyak()
-        return out
 
     def _action_penalty(self) -> torch.Tensor:
         """action_l2 x mean(a^2) + preact_l2 x mean(pre-tanh^2) over the actor's last forward

@@ -182,7 +182,7 @@ class HacmanLogit(TD3Agent):
         a[K * PARAM_DIM :] = logit_target(k)
         return a.astype(np.float32)
 
-    def bc_loss(self, b, n_demo: int):
+    def bc_loss(self, b, n_demo: int, acted=None):
         ob = take_rows(b.obs, slice(0, n_demo))
         rows = torch.arange(n_demo)
         a = self.actor.act(self.actor.features(ob)[rows, b.i[:n_demo]])

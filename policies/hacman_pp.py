@@ -121,10 +121,6 @@ class HacmanPP(TD3Agent):
         self.actor = ActorMap(self.cfg, self.hp.norm)
         self.critic = CriticMap(self.cfg, self.hp.norm)
         self.param_mask = torch.tensor(PARAM_MASK, dtype=torch.float32, device=self.device)
-        # what this update's TD loss and actor objective computed, for the demonstration terms
-        self._taken: tuple | None = None
-        self._acted: tuple | None = None
-        self._demo_map: tuple | None = None  # margin_loss's map, for choice_loss
 
     # ---- the grounded critic map -------------------------------------------------------------
     def grounded_q(
@@ -171,11 +167,17 @@ class HacmanPP(TD3Agent):
         return q
 
     def q_taken(self, ob, k, i, cont):
-        fc = self.critic.features(ob)
+        return self._q_at(self.critic.features(ob), k, i, cont)
+
+    def _q_at(self, fc, k, i, cont) -> tuple[torch.Tensor, torch.Tensor]:
         fi = fc[torch.arange(len(k)), i]  # (B, D)
-        q = tuple(self.critic.q_all(t, fi, cont).gather(1, k[:, None])[:, 0] for t in (0, 1))
-        self._taken = (ob, fc, q)  # the same update's margin loss reads them (with their graph)
-        return q
+        return tuple(self.critic.q_all(t, fi, cont).gather(1, k[:, None])[:, 0] for t in (0, 1))
+
+    def critic_taken(self, b):
+        """The critic features of the TD pass, with their graph, go on to the margin."""
+        fc = self.critic.features(b.obs)
+        q = self._q_at(fc, b.k, b.i, b.cont)
+        return q, (fc, q)
 
     def target_value(self, ob) -> torch.Tensor:
         q, _ = self.grounded_q(self.actor_target, self.critic_target, ob, True, (0, 1))
@@ -183,6 +185,11 @@ class HacmanPP(TD3Agent):
         return masked_softmax_expectation(q, mask, self.hp.temperature, prior=count_prior(mask))
 
     def actor_objective(self, b) -> torch.Tensor:
+        return self.actor_taken(b)[0]
+
+    def actor_taken(self, b):
+        """With `actor_weighting: replayed`, the actor's parameters at the replayed pairs go on
+        to behaviour cloning (with their graph)."""
         ob = b.obs
         if self.hp.actor_weighting == "replayed":
             rows = torch.arange(len(b.k))
@@ -190,8 +197,12 @@ class HacmanPP(TD3Agent):
                 fc = self.critic.features(ob)[rows, b.i]
             fa = self.actor.features(ob)[rows, b.i]  # (B, D)
             a = torch.stack([self.actor.head(k, fa) for k in range(K)], 1)[rows, b.k]
-            self._acted = (ob, a)  # the same update's behaviour cloning reads it (with its graph)
-            return self.critic.q_all(0, fc, a).gather(1, b.k[:, None])[:, 0]
+            return self.critic.q_all(0, fc, a).gather(1, b.k[:, None])[:, 0], a
+        return self._spread_objective(b), None
+
+    def _spread_objective(self, b) -> torch.Tensor:
+        """The actor objective over every admissible pair (`mean` or `policy` weighting)."""
+        ob = b.obs
         with torch.no_grad():
             fc = self.critic.features(ob)
         q, _ = self._grounded(self.actor, self.critic, ob, self.actor.features(ob), fc, False, (0,))
@@ -253,25 +264,32 @@ class HacmanPP(TD3Agent):
     def encode_action(self, obs, action):
         return canonical_params(int(action["primitive"]), action["params"])
 
-    def bc_loss(self, b, n_demo: int):
+    def bc_loss(self, b, n_demo: int, acted=None):
         k = b.k[:n_demo]
-        acted, self._acted = self._acted, None
-        if acted is not None and acted[0] is b.obs:  # actor_objective's, at the replayed points
-            a = acted[1][:n_demo]
+        if acted is not None:  # actor_taken's parameters at the replayed pairs
+            a = acted[:n_demo]
         else:
-            rows = torch.arange(n_demo)  # features of the whole batch, as actor_objective's
+            rows = torch.arange(n_demo)  # features of the whole batch, as actor_taken's
             fa = self.actor.features(b.obs)[rows, b.i[:n_demo]]
             a = torch.stack([self.actor.head(kk, fa) for kk in range(K)], 1)[rows, k]
-        return masked_mse(a[:n_demo], b.cont[:n_demo], self.param_mask[k])
+        return masked_mse(a, b.cont[:n_demo], self.param_mask[k])
 
-    def margin_loss(self, b, n_demo: int):
+    has_choice_loss = True
+
+    def margin_loss(self, b, n_demo: int, taken=None):
+        return self.demo_critic_losses(b, n_demo, taken)["margin"]
+
+    def demo_critic_losses(self, b, n_demo: int, taken=None, choice: bool = False):
+        """ "margin": DQfD's margin on both critics' maps at the actor's parameters; "choice"
+        (with `choice`): -log of the probability the sampling policy (softmax of Q /
+        temperature over the admissible pairs, primitive-first) puts on the demonstrated choice
+        (the demonstrated primitive within demo_radius of the demonstrated point), on critic
+        0's map. `taken`: `critic_taken`'s (features, values) of the same batch, with their
+        graph (None: computed here)."""
         ob = take_rows(b.obs, slice(0, n_demo))
         k, i = b.k[:n_demo], b.i[:n_demo]
-        if self._taken is None or self._taken[0] is not b.obs:  # not after this batch's TD loss
-            self.q_taken(b.obs, b.k, b.i, b.cont)
-        _, fc, q = self._taken
-        self._taken = None
-        fc, q_demo = fc[:n_demo], [v[:n_demo] for v in q]
+        fc, q_taken = taken if taken is not None else self.critic_taken(b)[1]
+        fc, q_demo = fc[:n_demo], [v[:n_demo] for v in q_taken]
         with torch.no_grad():  # the actor's parameters at every pair: what the critic ranks
             _, params = self._grounded(
                 self.actor, None, ob, self.actor.features(ob), None, False, ()
@@ -284,23 +302,18 @@ class HacmanPP(TD3Agent):
         same = same_k[:, None, :] & (near[..., None] | nowhere[:, None, :])
         admissible = pair_mask(ob)
         others = admissible & ~same
-        loss = fc.new_zeros(())
+        margin = fc.new_zeros(())
+        maps = []
         for twin in (0, 1):
             q = self._grounded_map(fc, params, ob, twin)
-            loss = loss + margin_gap(q, others, q_demo[twin], self.hp.demo_margin)
-            if twin == 0:  # the map the agent acts on: choice_loss reads it
-                self._demo_map = (b.obs, q, same, admissible)
-        return loss
+            margin = margin + margin_gap(q, others, q_demo[twin], self.hp.demo_margin)
+            maps.append(q)
+        out = {"margin": margin}
+        if choice:  # on the map the agent acts on
+            out["choice"] = self._choice_loss(maps[0], same, admissible)
+        return out
 
-    def choice_loss(self, b, n_demo: int):
-        """-log of the probability the sampling policy (softmax of Q / temperature over the
-        admissible pairs, primitive-first) puts on the demonstrated choice: the demonstrated
-        primitive within demo_radius of the demonstrated point, on critic 0's map at the
-        actor's parameters (as `margin_loss` builds it)."""
-        cached, self._demo_map = self._demo_map, None
-        if cached is None or cached[0] is not b.obs:
-            raise RuntimeError("choice_loss reads the map of margin_loss on the same batch")
-        _, q, same, mask = cached
+    def _choice_loss(self, q, same, mask) -> torch.Tensor:
         logits = (q.float() / self.hp.temperature + count_prior(mask)).flatten(1)
         ninf = torch.full_like(logits, -torch.inf)
         allowed = mask.flatten(1)

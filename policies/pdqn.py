@@ -148,7 +148,7 @@ class PDQN(TD3Agent):
         x[k] = demo_block(obs, action)
         return x.reshape(-1).astype(np.float32)
 
-    def bc_loss(self, b, n_demo: int):
+    def bc_loss(self, b, n_demo: int, acted=None):
         ob = take_rows(b.obs, slice(0, n_demo))
         return masked_mse(self.actor(ob), b.cont[:n_demo], self.block_mask[b.k[:n_demo]])
 

@@ -80,7 +80,7 @@ class RAPS(TD3Agent):
         a[K + k * X_DIM : K + (k + 1) * X_DIM] = demo_block(obs, action)
         return a.astype(np.float32)
 
-    def bc_loss(self, b, n_demo: int):
+    def bc_loss(self, b, n_demo: int, acted=None):
         ob = take_rows(b.obs, slice(0, n_demo))
         return masked_mse(self.actor(ob), b.cont[:n_demo], self.bc_mask[b.k[:n_demo]])
 

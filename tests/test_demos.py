@@ -174,9 +174,9 @@ def test_hacman_pp_demonstration_terms_reuse_the_update_s_forward_passes(demo_st
         want_bc = masked_mse(heads[rows, k], b.cont[:n], agent.param_mask[k])
     with torch.no_grad():
         fresh = agent.margin_loss(b, n), agent.bc_loss(b, n)  # nothing to reuse: computed here
-        agent.td_loss(b)
-        agent.actor_objective(b)
-        reused = agent.margin_loss(b, n), agent.bc_loss(b, n)
+        _, taken = agent.critic_taken(b)  # what the update hands on from its TD and actor passes
+        _, acted = agent.actor_taken(b)
+        reused = agent.margin_loss(b, n, taken), agent.bc_loss(b, n, acted)
     for margin, bc in (fresh, reused):
         assert float(margin) == pytest.approx(float(want_margin), rel=1e-5, abs=1e-6)
         assert float(bc) == pytest.approx(float(want_bc), rel=1e-5, abs=1e-7)
@@ -411,11 +411,8 @@ def test_hacman_pp_choice_loss_is_the_policy_s_cross_entropy_and_fits(demo_steps
             1,
         )
         want = -torch.logsumexp(torch.where(same_set(b).flatten(1), logp, -torch.inf), 1).mean()
-        agent.margin_loss(b, n)
-        got = agent.choice_loss(b, n)
+        got = agent.demo_critic_losses(b, n, choice=True)["choice"]
     assert float(got) == pytest.approx(float(want), rel=1e-4)
-    with pytest.raises(RuntimeError, match="margin_loss"):
-        agent.choice_loss(b, n)  # its map is read once, from the same batch's margin_loss
     agent._set_train(False)
 
     def greedy_hits():

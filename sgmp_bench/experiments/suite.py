@@ -509,7 +509,7 @@ def _check_names(suite: Suite, source: str, lines: dict[str, int]) -> None:
         _build(Hyper, opts, path, source, lines)
         if opts.get("choice_weight"):
             cls = registry.resolve("policy", agent)
-            if not cls.has_choice_loss():
+            if not cls.has_choice_loss:
                 raise SuiteError(
                     f"{_where(source, lines, path + '.choice_weight')}: {agent} has no choice "
                     "loss (choice_weight is a HACMan++ option); remove it"
