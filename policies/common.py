@@ -127,6 +127,11 @@ class Batch(NamedTuple):
     done: torch.Tensor  # (B,) 1 where the episode terminated (not truncated)
     next_obs: ObsBatch
     demo: torch.Tensor | None = None  # (B,) bool, True at demonstration rows; None: none
+    # with n-step returns (`ReplayBuffer(n_step=...)`): `reward` is the discounted return of the
+    # `steps` rewards from the stored action on, `next_obs` the observation after them, `done`
+    # whether the episode terminated within them and `failed` whether it terminated in failure
+    steps: torch.Tensor | None = None  # (B,) long
+    failed: torch.Tensor | None = None  # (B,) bool
 
 
 def goal_rotation(p: np.ndarray, q: np.ndarray) -> float:
@@ -530,15 +535,30 @@ class TD3Agent:
         return noisy.astype(np.float32)
 
     def td_target(self, b: Batch) -> torch.Tensor:
-        """reward_scale x r + gamma x V(s'), clamped to [td_min, td_max]."""
+        """reward_scale x r + gamma x V(s'), clamped to [td_min, td_max]; for a batch of n-step
+        returns (`Batch.steps`), reward_scale x return + gamma^steps x V(s after them), with
+        V = failure_value after a failed ending when that is set."""
+        hp = self.hp
         with torch.no_grad(), self._autocast():
             v = self.target_value(b.next_obs).float()
             # where instead of a product: a terminal next state's value may be undefined
             v = torch.where(b.done > 0, torch.zeros_like(v), v)
-            y = self.hp.reward_scale * b.reward + self.hp.gamma * v
-            if self.hp.td_min is not None or self.hp.td_max is not None:
-                y = y.clamp(min=self.hp.td_min, max=self.hp.td_max)
+            if b.steps is None:
+                y = hp.reward_scale * b.reward + hp.gamma * v
+            else:
+                if hp.failure_value is not None:
+                    v = torch.where(b.failed, torch.full_like(v, hp.failure_value), v)
+                y = hp.reward_scale * b.reward + hp.gamma ** b.steps.float() * v
+            if hp.td_min is not None or hp.td_max is not None:
+                y = y.clamp(min=hp.td_min, max=hp.td_max)
         return y
+
+    def new_buffer(self, capacity: int) -> ReplayBuffer:
+        """A replay buffer for this agent: with n-step returns and episode ends when its
+        options need them (`n_step` > 1 or a `failure_value`)."""
+        hp = self.hp
+        returns = hp.n_step > 1 or hp.failure_value is not None
+        return ReplayBuffer(capacity, self.cont_dim, hp.n_step if returns else None, hp.gamma)
 
     def _td(self, b: Batch) -> tuple[torch.Tensor, torch.Tensor, Any]:
         """The twin critics' squared TD error at the stored actions, the first critic's
@@ -551,14 +571,17 @@ class TD3Agent:
     def td_loss(self, b: Batch) -> torch.Tensor:
         return self._td(b)[0]
 
-    def update(self, b: Batch) -> dict[str, float]:
+    def update(self, b: Batch, online: bool = False) -> dict[str, float]:
         """One TD3 update on batch `b`: the critics towards the TD target (plus, at
         demonstration rows, DQfD's margin and HACMan++'s choice term), then every
         `actor_update_interval` updates the actor towards higher Q (plus behaviour cloning at
-        demonstration rows), then every `target_update_interval` the targets. Returns the losses
-        and the mean Q of the taken actions."""
+        demonstration rows), then every `target_update_interval` the targets. `online`: an
+        update of the online phase (the demonstration terms take their online scales). Returns
+        the losses and the mean Q of the taken actions."""
         hp = self.hp
         n_demo = 0 if b.demo is None else int(b.demo.sum())
+        demo_scale = hp.online_demo_scale if online else 1.0
+        bc_weight = hp.bc_weight * (hp.online_bc_scale if online else 1.0)
         with self._training():
             critic_loss, q1, taken = self._td(b)
             if not torch.isfinite(critic_loss):
@@ -573,7 +596,7 @@ class TD3Agent:
                     if name in demo:
                         term = demo[name].float()
                         out[f"{name}_loss"] = float(term.detach())
-                        critic_loss = critic_loss + weight * term
+                        critic_loss = critic_loss + weight * demo_scale * term
             self.critic_opt.zero_grad(set_to_none=True)
             critic_loss.backward()
             self.critic_opt.step()
@@ -582,13 +605,18 @@ class TD3Agent:
             if self.updates % hp.actor_update_interval == 0:
                 with self._autocast():
                     objective, acted = self.actor_taken(b)
-                    actor_loss = -objective.float().mean()
+                    objective = objective.float()
+                    if hp.actor_q_alpha:  # TD3+BC's normalisation, no gradient through it
+                        scale = hp.actor_q_alpha / objective.detach().abs().mean().clamp(min=1e-6)
+                        actor_loss = -scale * objective.mean()
+                    else:
+                        actor_loss = -objective.mean()
                     if hp.action_l2 or hp.preact_l2:
                         actor_loss = actor_loss + self._action_penalty()
-                    if n_demo and hp.bc_weight:
+                    if n_demo and bc_weight:
                         bc = self.bc_loss(b, n_demo, acted).float()
                         out["bc_loss"] = float(bc.detach())
-                        actor_loss = actor_loss + hp.bc_weight * bc
+                        actor_loss = actor_loss + bc_weight * bc
                 self.actor_opt.zero_grad(set_to_none=True)
                 actor_loss.backward()
                 self.actor_opt.step()
@@ -661,19 +689,23 @@ class TD3Agent:
 
 
 def batch_of(rows: dict[str, np.ndarray], device, demo: np.ndarray | None = None) -> Batch:
-    """A Batch of stored transitions (`ReplayBuffer.rows`); `demo` flags demonstration rows."""
+    """A Batch of stored transitions (`ReplayBuffer.rows`); `demo` flags demonstration rows.
+    Rows with n-step returns give the return as the reward (`Batch.steps`)."""
     obs = {k[4:]: v for k, v in rows.items() if k.startswith("obs_")}
     nxt = {k[5:]: v for k, v in rows.items() if k.startswith("next_")}
     t = lambda a, dt=torch.float32: torch.as_tensor(a, dtype=dt, device=device)  # noqa: E731
+    nstep = "ret" in rows
     return Batch(
         obs=to_obs_batch(obs, device),
         k=t(rows["k"], torch.long),
         i=t(rows["i"], torch.long),
         cont=t(rows["cont"]),
-        reward=t(rows["reward"]),
-        done=t(rows["done"]),
+        reward=t(rows["ret"] if nstep else rows["reward"]),
+        done=t(rows["end"] > 0 if nstep else rows["done"]),
         next_obs=to_obs_batch(nxt, device),
         demo=None if demo is None else t(demo, torch.bool),
+        steps=t(rows["steps"], torch.long) if nstep else None,
+        failed=t(rows["end"] == FAILED, torch.bool) if nstep else None,
     )
 
 
@@ -696,16 +728,36 @@ def mixed_sample(
     return batch_of(rows, device, np.arange(n) < n_demo)
 
 
+GOES_ON, TERMINAL, FAILED = 0, 1, 2  # how an n-step return ends (ReplayBuffer's "end")
+
+
 class ReplayBuffer:
     """Fixed-capacity ring buffer of transitions in their compact stored form (float16 points,
-    int16 geometry indices). Saved and loaded with numpy (`save`/`load`)."""
+    int16 geometry indices). Saved and loaded with numpy (`save`/`load`).
 
-    def __init__(self, capacity: int, cont_dim: int):
+    With `n_step` (an int >= 1) each row also holds its n-step return: "ret", the discounted sum
+    of up to n_step rewards of its episode from that row on; "steps", how many; "nth", the row
+    whose next observation the return bootstraps from; "end", whether the episode went on
+    after them (GOES_ON), terminated (TERMINAL) or terminated in failure (FAILED). Rows are
+    completed as their episode's later steps arrive (`add` with the env's index), so a row of
+    an episode in progress holds the return of the steps seen so far: a shorter but valid
+    target. A row points only to a newer row, which the ring overwrites after it."""
+
+    def __init__(self, capacity: int, cont_dim: int, n_step: int | None = None, gamma=0.99):
+        if n_step is not None and not 1 <= n_step <= 127:
+            raise ValueError(f"n_step must be in 1..127, got {n_step}")
         self.capacity = int(capacity)
         self.cont_dim = cont_dim
+        self.n_step, self.gamma = n_step, float(gamma)
         self.size = 0
         self.pos = 0
         self.store: dict[str, np.ndarray] = {}
+        self.pending: dict[int, list[int]] = {}  # env -> its episode's rows still collecting
+
+    def like(self, capacity: int | None = None) -> ReplayBuffer:
+        """An empty buffer of the same kind (`capacity`: this one's by default)."""
+        cap = self.capacity if capacity is None else capacity
+        return ReplayBuffer(cap, self.cont_dim, self.n_step, self.gamma)
 
     def _alloc(self, example: dict[str, np.ndarray]) -> None:
         for prefix in ("obs_", "next_"):
@@ -716,8 +768,28 @@ class ReplayBuffer:
         self.store["cont"] = np.zeros((self.capacity, self.cont_dim), np.float32)
         self.store["reward"] = np.zeros(self.capacity, np.float32)
         self.store["done"] = np.zeros(self.capacity, np.float32)
+        if self.n_step is not None:
+            self.store["ret"] = np.zeros(self.capacity, np.float32)
+            self.store["steps"] = np.zeros(self.capacity, np.int8)
+            self.store["end"] = np.zeros(self.capacity, np.int8)
+            self.store["nth"] = np.zeros(self.capacity, np.int32)
 
-    def add(self, obs_a, k: int, i: int, cont: np.ndarray, reward: float, done: bool, next_a):
+    def add(
+        self,
+        obs_a,
+        k: int,
+        i: int,
+        cont: np.ndarray,
+        reward: float,
+        done: bool,
+        next_a,
+        env: int = 0,
+        ended: bool | None = None,
+        failed: bool = False,
+    ):
+        """One transition of env `env`. `done`: terminal for the TD target; `ended`: the
+        episode ended here (terminal or truncated; default `done`); `failed`: it terminated in
+        failure (a simulation error, the object off the table)."""
         if not self.store:
             self._alloc(obs_a)
         j = self.pos
@@ -728,40 +800,84 @@ class ReplayBuffer:
         self.store["k"][j], self.store["i"][j] = k, i
         self.store["cont"][j] = cont
         self.store["reward"][j], self.store["done"][j] = reward, float(done)
+        if self.n_step is not None:
+            self._extend_returns(j, reward, done, env, done if ended is None else ended, failed)
         self.pos = (j + 1) % self.capacity
         self.size = min(self.size + 1, self.capacity)
 
+    def _extend_returns(self, j: int, reward: float, done: bool, env: int, ended, failed):
+        """Row j starts its return; the earlier rows of its episode take its reward in."""
+        s = self.store
+        end = FAILED if (done and failed) else TERMINAL if done else GOES_ON
+        s["ret"][j], s["steps"][j], s["end"][j], s["nth"][j] = reward, 1, end, j
+        rows = self.pending.get(env, [])
+        for p in rows:  # oldest first; each has fewer than n_step steps
+            m = int(s["steps"][p])
+            s["ret"][p] += np.float32(self.gamma**m * reward)
+            s["steps"][p], s["end"][p], s["nth"][p] = m + 1, end, j
+        self.pending[env] = [] if ended else [p for p in [*rows, j] if s["steps"][p] < self.n_step]
+
     def rows(self, n: int, rng: np.random.Generator) -> dict[str, np.ndarray]:
-        """n transitions drawn uniformly with replacement, as stored arrays."""
+        """n transitions drawn uniformly with replacement, as stored arrays; with n-step
+        returns, each one's next observation is the one its return bootstraps from."""
         idx = rng.integers(0, self.size, size=n)
-        return {k: v[idx] for k, v in self.store.items()}
+        out = {k: v[idx] for k, v in self.store.items()}
+        if self.n_step is not None:
+            nth = out["nth"]
+            for k, v in self.store.items():
+                if k.startswith("next_"):
+                    out[k] = v[nth]
+        return out
 
     def sample(self, n: int, rng: np.random.Generator, device) -> Batch:
         return batch_of(self.rows(n, rng), device)
 
     def save(self, path) -> None:
+        extra = {}
+        if self.n_step is not None:  # the rows of episodes in progress, (env, row) pairs
+            extra["pending"] = np.array(
+                [(e, r) for e, rows in sorted(self.pending.items()) for r in rows], np.int64
+            ).reshape(-1, 2)
         with open(path, "wb") as f:  # a file object: np.savez would append ".npz" to a name
             np.savez(
                 f,
                 size=self.size,
                 pos=self.pos,
                 **{k: v[: self.size] for k, v in self.store.items()},
+                **extra,
             )
 
     def load(self, path) -> None:
         """The buffer saved at `path`; its archive is checked first from the members' headers
-        (at most `capacity` rows of plain arrays: `rundir.check_npz`), a ValueError if not."""
+        (at most `capacity` rows of plain arrays: `rundir.check_npz`), a ValueError if not,
+        and so is a buffer of another kind (with or without n-step returns)."""
         from sgmp_bench.experiments.rundir import check_npz
 
         check_npz(path, self.capacity)
         with np.load(path) as d:
+            if ("ret" in d.files) != (self.n_step is not None):
+                have = "with" if "ret" in d.files else "without"
+                raise ValueError(
+                    f"a buffer {have} n-step returns, where this trial needs the other"
+                )
             self.size, self.pos = int(d["size"]), int(d["pos"])
             example = {k[4:]: d[k][0] for k in d.files if k.startswith("obs_")}
             self._alloc(example)
             for k in self.store:
                 self.store[k][: self.size] = d[k]
+            self.pending = {}
+            for e, r in d["pending"] if "pending" in d.files else ():
+                self.pending.setdefault(int(e), []).append(int(r))
         if self.size < self.capacity and self.pos != self.size:
             # a full ring loaded into a larger one (a trial trained further): oldest row first
+            shift = self.pos
             for v in self.store.values():
-                v[: self.size] = np.roll(v[: self.size], -self.pos, axis=0)
+                v[: self.size] = np.roll(v[: self.size], -shift, axis=0)
+            if self.n_step is not None:  # row pointers move with their rows
+                self.store["nth"][: self.size] = (
+                    self.store["nth"][: self.size] - shift
+                ) % self.size
+                self.pending = {
+                    e: [(r - shift) % self.size for r in rows] for e, rows in self.pending.items()
+                }
             self.pos = self.size

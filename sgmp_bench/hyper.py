@@ -66,6 +66,20 @@ class Hyper:
     # temperature, primitive-first) toward the demonstrated choice at demonstration rows --
     # behaviour cloning of where to act, where the margin moves only the best alternative
     choice_weight: float = 0.0
+    # the online phase (environment steps after any pretraining on demonstrations): the
+    # critic's demonstration terms (margin, choice) and behaviour cloning are weighted by these
+    # factors there, so that the environment's returns, not the demonstrations, rank the actions
+    online_demo_scale: float = 1.0
+    online_bc_scale: float = 1.0
+    # TD3+BC's actor loss (Fujimoto and Gu 2021): -alpha Q / mean|Q| + BC, so that the BC weight
+    # means the same whatever the scale of Q; 0: the plain -Q
+    actor_q_alpha: float = 0.0
+    # TD targets over n steps of an episode (DQfD's n-step return; 1: the one-step target), and
+    # the value of the state after an episode that terminated in failure (a simulation error,
+    # the object off the table): None, 0 as at any terminal; the task's floor (td_min) makes
+    # ending an episode early no cheaper than failing on
+    n_step: int = 1
+    failure_value: float | None = None
 
     def __post_init__(self) -> None:
         if self.actor_weighting not in ("replayed", "mean", "policy"):
@@ -77,6 +91,8 @@ class Hyper:
             raise ValueError(f"norm must be 'batch', 'cloud' or 'none', got {self.norm!r}")
         if self.td_min is not None and self.td_max is not None and self.td_min >= self.td_max:
             raise ValueError(f"td_min ({self.td_min}) must be below td_max ({self.td_max})")
+        if not 1 <= self.n_step <= 127:
+            raise ValueError(f"n_step must be in 1..127, got {self.n_step}")
         if self.temperature <= 0:
             raise ValueError(f"temperature must be positive, got {self.temperature}")
 

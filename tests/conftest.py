@@ -55,13 +55,13 @@ def rng():
 
 def filled_buffer(agent, env, n: int = 96, seed: int = 0, capacity: int = 256):
     """A replay buffer holding `n` transitions of the agent's random actions in `env`."""
-    from policies.common import ReplayBuffer, obs_arrays
+    from policies.common import obs_arrays
 
-    buf = ReplayBuffer(capacity, agent.cont_dim)
+    buf = agent.new_buffer(capacity)
     obs, _ = env.reset(seed=seed)
     for _ in range(n):
         action, cont = agent.random_action(obs)
-        nxt, r, term, _, _ = env.step(action)
+        nxt, r, term, trunc, info = env.step(action)
         buf.add(
             obs_arrays(obs, agent.cfg),
             action["primitive"],
@@ -70,6 +70,8 @@ def filled_buffer(agent, env, n: int = 96, seed: int = 0, capacity: int = 256):
             r,
             term,
             obs_arrays(nxt, agent.cfg),
+            ended=term or trunc,
+            failed=term and not info.get("success", False),
         )
         obs = nxt
     return buf
@@ -99,6 +101,7 @@ FILE_COST = {  # `make test` on 2026-12-24, the tests in random order within eac
     "test_render_parity.py": 8,
     "test_object_physics.py": 7,
     "test_scripts.py": 5,
+    "test_returns.py": 12,
     "test_cloud_speed_equivalence.py": 5,
 }
 PER_TEST_COST = 0.15  # seconds: what a test of a file not in FILE_COST takes here, roughly

@@ -93,10 +93,10 @@ def encode(arrays: dict[str, np.ndarray], agent, truncation: str = "bootstrap"):
     """The played transitions as a replay buffer for `agent`, in its own action layout
     (`encode_action`). `truncation` as the training loop's (a time-limit end is stored as
     terminal only for "terminal")."""
-    from policies.common import ReplayBuffer, obs_arrays
+    from policies.common import obs_arrays
 
     n = len(arrays["reward"])
-    buffer = ReplayBuffer(n, agent.cont_dim)
+    buffer = agent.new_buffer(n)
     for t in range(n):
         obs = {k[4:]: v[t] for k, v in arrays.items() if k.startswith("obs_")}
         nxt = {k[5:]: v[t] for k, v in arrays.items() if k.startswith("next_")}
@@ -114,6 +114,7 @@ def encode(arrays: dict[str, np.ndarray], agent, truncation: str = "bootstrap"):
             float(arrays["reward"][t]),
             done,
             obs_arrays(nxt, agent.cfg),
+            ended=bool(arrays["terminated"][t]) or bool(arrays["truncated"][t]),
         )
     return buffer
 
@@ -163,12 +164,10 @@ def load_or_collect(
     """The trial's demonstration buffer: read from run_dir/demos.npz when an earlier attempt
     wrote it, else encoded from the raw episodes in `shared` (played there once per run; None:
     played for this trial alone) and written there."""
-    from policies.common import ReplayBuffer
-
     path, meta = run_dir / "demos.npz", run_dir / "demos.json"
     if path.exists() and meta.exists():
         stats: dict[str, Any] = read_json(meta, "demonstration record", DEMOS)
-        buffer = ReplayBuffer(stats["transitions"], agent.cont_dim)
+        buffer = agent.new_buffer(stats["transitions"])
         try:
             buffer.load(path)  # at most `transitions` rows, checked before it is read
         except Exception as exc:  # numpy raises BadZipFile, ValueError, KeyError, ...

@@ -168,8 +168,11 @@ def trial_config(suite: Suite, pname: str, seed: int) -> dict[str, Any]:
     train = dataclasses.asdict(suite.train)
     for key in ("workers", "seeds"):  # how many run at once; which others run (its own: seed)
         train.pop(key)
-    if train["envs"] == 1:  # the fingerprints of trials from before the option stay as they were
+    # the fingerprints of trials from before these options stay as they were
+    if train["envs"] == 1:
         train.pop("envs")
+    if not train["init"]:
+        train.pop("init")
     return json.loads(
         json.dumps(
             {

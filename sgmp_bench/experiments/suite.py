@@ -89,6 +89,10 @@ class TrainOptions:
     # not part of the MDP; SB3's timeout handling) or "terminal" (a fixed-horizon task)
     truncation: Literal["bootstrap", "terminal"] = "bootstrap"
     demos: DemoOptions = field(default_factory=DemoOptions)
+    # policy -> a finished training run of that agent (its folder, with agent.pt) whose
+    # networks and optimisers start every seed's trial in place of `demos.pretrain`: the arms
+    # of a comparison branch from one network. Paths relative to the working directory
+    init: dict[str, str] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -576,6 +580,15 @@ def _check_seeds(suite: Suite, source: str, lines: dict[str, int]) -> None:
                     f"{_where(source, lines, 'train.demos')}: {entry.task} has no scripted "
                     "oracle to demonstrate it; remove 'train.demos'"
                 )
+    for name, folder in t.init.items():
+        where = _where(source, lines, f"train.init.{name}")
+        if name not in suite.policies or not registry.is_learning(name):
+            raise SuiteError(f"{where}: {name} is not a learning agent of this suite's policies")
+        if not (Path(folder) / "agent.pt").exists():
+            raise SuiteError(
+                f"{where}: {folder} holds no agent.pt (not a finished training run, seen from "
+                f"{Path.cwd()}); train it first, or give its path from here"
+            )
     if t.steps == 0 and not d.pretrain:
         raise SuiteError(
             f"{_where(source, lines, 'train.steps')}: 0 environment steps learn only from "

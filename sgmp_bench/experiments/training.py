@@ -336,7 +336,7 @@ class _Trial:
     `agent`, on the device it was made for."""
 
     def __init__(self, agent_name, make_env, cfg, run_dir, hyper, seed, device, env_processes):
-        from policies.common import ReplayBuffer, obs_arrays
+        from policies.common import obs_arrays
         from sgmp_bench.experiments.envpool import EnvPool
 
         self.agent_name, self.make_env, self.cfg, self.run_dir = agent_name, make_env, cfg, run_dir
@@ -349,7 +349,7 @@ class _Trial:
         )
         # each observation's geometry for the buffer, computed where its env runs
         self.pool.set_post(functools.partial(obs_arrays, cfg=self.agent.cfg))
-        self.buffer = ReplayBuffer(min(cfg.buffer_size, max(cfg.steps, 1)), self.agent.cont_dim)
+        self.buffer = self.agent.new_buffer(min(cfg.buffer_size, max(cfg.steps, 1)))
         self.rng = np.random.default_rng(seed)
         self.step, self.episodes, self.wall0, self.pending_updates = 0, 0, 0.0, 0.0
         self.usage: Counter[str] = Counter()
@@ -381,13 +381,17 @@ class _Trial:
             torch.set_rng_state(state["torch_rng"])
             self.resumed = True
         elif resume:  # nothing to resume: start over
-            self.buffer = type(self.buffer)(self.buffer.capacity, self.agent.cont_dim)
+            self.buffer = self.buffer.like()
         if cfg.demos.episodes:
             from sgmp_bench.experiments.demos import load_or_collect
 
             self.demos, _ = load_or_collect(
                 run_dir, self.make_env, self.agent, cfg.demos, cfg.truncation, shared=demo_cache
             )
+        self.init = cfg.init.get(self.agent_name)
+        if self.init and not self.resumed:  # the arms of a comparison: one starting network
+            folder = Path(self.init)
+            load_agent_state(self.agent, read_agent_state(folder), folder)
         # what was written after the checkpoint is cut: it is done again from there
         read_jsonl(
             run_dir / "train_episodes.jsonl",
@@ -510,10 +514,14 @@ class _Trial:
 
     def pretrain(self) -> None:
         """Updates on the demonstrations alone, before the first step (no checkpoint falls
-        inside: an interrupted pretraining starts again, from the same random state)."""
+        inside: an interrupted pretraining starts again, from the same random state); none for
+        a trial started from a trained network (`train.init`)."""
         from policies.common import mixed_sample
 
         n, a = self.cfg.demos.pretrain, self.agent
+        if self.init and not self.resumed:  # started from a trained network: its curve point
+            self.evaluate()
+            return
         if self.demos is None or self.resumed or not n:
             return
         pre = progress_bar(n, f"pretrain {self.agent_name} s{self.seed}", self.mode)
@@ -539,7 +547,7 @@ class _Trial:
         self.pending_updates += self.cfg.updates_per_step
         while self.pending_updates >= 1.0:
             self.pending_updates -= 1.0
-            self._log_losses(self.agent.update(self._sample()))
+            self._log_losses(self.agent.update(self._sample(), online=True))
 
     # ---- evaluation --------------------------------------------------------------------------
     def evaluate(self) -> None:
@@ -621,7 +629,16 @@ class _Trial:
         next_obs, reward, terminated, truncated, info, next_a = result
         done = terminated or (truncated and self.cfg.truncation == "terminal")
         self.buffer.add(
-            self.obs_a[i], action["primitive"], action["point"], cont, reward, done, next_a
+            self.obs_a[i],
+            action["primitive"],
+            action["point"],
+            cont,
+            reward,
+            done,
+            next_a,
+            env=i,
+            ended=terminated or truncated,
+            failed=terminated and not info.get("success", False),
         )
         self.usage[PRIMITIVE_NAMES[action["primitive"]]] += 1
         self.step += 1
@@ -647,16 +664,8 @@ class _Trial:
             self.episodes += 1
 
 
-def load_trained(
-    agent_name: str,
-    run_dir: Path,
-    n_points: int,
-    hyper: dict[str, Any],
-    seed: int,
-    device: str = "cpu",
-):
-    """The agent saved by a finished `train_agent` run, with the options it was trained with
-    (saved with it: the task's defaults included); `hyper` is used for older saves without."""
+def read_agent_state(run_dir: Path) -> dict[str, Any]:
+    """The agent state a finished `train_agent` run saved (agent.pt), read safely."""
     import torch
 
     path = run_dir / "agent.pt"
@@ -669,12 +678,32 @@ def load_trained(
         raise _damaged(path, exc, run_dir) from None
     if not isinstance(state, dict) or not {"actor", "critic"} <= set(state):
         raise _damaged(path, ValueError("not an agent's state (actor, critic)"), run_dir)
-    agent = make_agent(agent_name, n_points, state.get("hyper", hyper), seed, device)
+    return state
+
+
+def load_agent_state(agent, state: dict[str, Any], run_dir: Path) -> None:
+    """`state` (`read_agent_state`'s) into `agent`, or a RunError saying whose it is."""
     try:
         agent.load_state_dict(state)
     except (KeyError, RuntimeError, ValueError, TypeError) as exc:  # another agent's weights
         raise RunError(
-            f"{path} does not hold a {agent_name} agent for {n_points} points "
-            f"({type(exc).__name__}: {str(exc)[:300]}); point the suite at that agent's run"
+            f"{run_dir / 'agent.pt'} does not hold a {agent.name} agent for {agent.n_points} "
+            f"points with these network options ({type(exc).__name__}: {str(exc)[:300]}); "
+            "point the suite at that agent's run"
         ) from None
+
+
+def load_trained(
+    agent_name: str,
+    run_dir: Path,
+    n_points: int,
+    hyper: dict[str, Any],
+    seed: int,
+    device: str = "cpu",
+):
+    """The agent saved by a finished `train_agent` run, with the options it was trained with
+    (saved with it: the task's defaults included); `hyper` is used for older saves without."""
+    state = read_agent_state(run_dir)
+    agent = make_agent(agent_name, n_points, state.get("hyper", hyper), seed, device)
+    load_agent_state(agent, state, run_dir)
     return agent
