@@ -35,6 +35,7 @@ from sgmp_bench.hyper import Hyper
 from sgmp_bench.primitives import PARAM_DIM, PRIMITIVES
 
 K = len(PRIMITIVES)
+DIAGNOSE_EVERY = 50  # updates between the actor's gradient diagnostics (as losses are logged)
 N_FEATS = 4  # mask + goal flow
 FLOW = slice(1, 4)  # the goal-flow channels of the per-point features (metres)
 GROUNDING = np.array([p.grounding for p in PRIMITIVES])
@@ -295,10 +296,12 @@ def sample_masked(
     rng: np.random.Generator,
     greedy: bool,
     prior: torch.Tensor | None = None,
+    shares: list[float] | None = None,
 ) -> int:
     """One flat index into scores (1, ...): argmax when greedy; else with probability epsilon a
     draw from softmax(prior) over the admissible entries (uniform without a prior; primitive-first
-    with `count_prior`), otherwise a draw from softmax(scores / beta + prior)."""
+    with `count_prior`), otherwise a draw from softmax(scores / beta + prior), whose mass on the
+    best-scoring entry is appended to `shares` when given (a diagnostic of the temperature)."""
     s = scores.flatten().double()
     m = mask.flatten()
     allowed = torch.nonzero(m).flatten().cpu().numpy()
@@ -309,9 +312,13 @@ def sample_masked(
     if greedy:
         return int(torch.where(m, s, torch.full_like(s, -torch.inf)).argmax())
     lp = np.zeros(len(allowed)) if prior is None else prior.flatten()[m].double().cpu().numpy()
-    logits = lp if rng.random() < epsilon else (s[m] / beta).cpu().numpy() + lp
+    explore = rng.random() < epsilon
+    logits = lp if explore else (s[m] / beta).cpu().numpy() + lp
     p = np.exp(logits - logits.max())
-    return int(allowed[rng.choice(len(allowed), p=p / p.sum())])
+    p /= p.sum()
+    if shares is not None and not explore:  # the softmax's mass on the best-scoring entry
+        shares.append(float(p[int(torch.argmax(s[m]))]))
+    return int(allowed[rng.choice(len(allowed), p=p)])
 
 
 def sample_logits(
@@ -428,6 +435,9 @@ class TD3Agent:
             for net, tgt in ((self.actor, self.actor_target), (self.critic, self.critic_target))
         ]
         self.updates = 0
+        # the sampler's mass on its best action at each exploring step (`sample_masked`), for
+        # the training loop's diagnostics, which empties it
+        self.best_shares: list[float] = []
 
     # ---- to implement ------------------------------------------------------------------------
     def build(self) -> None:
@@ -616,6 +626,8 @@ class TD3Agent:
                     if n_demo and bc_weight:
                         bc = self.bc_loss(b, n_demo, acted).float()
                         out["bc_loss"] = float(bc.detach())
+                        if self.updates % DIAGNOSE_EVERY == 0:
+                            out.update(self._gradient_norms(actor_loss, bc_weight * bc))
                         actor_loss = actor_loss + bc_weight * bc
                 self.actor_opt.zero_grad(set_to_none=True)
                 actor_loss.backward()
@@ -624,6 +636,16 @@ class TD3Agent:
 
             if self.updates % hp.target_update_interval == 0:
                 self._polyak()
+        return out
+
+    def _gradient_norms(self, q_part: torch.Tensor, bc_part: torch.Tensor) -> dict[str, float]:
+        """The norms of the actor loss's gradients from its Q part and its weighted BC part:
+        which of the two moves the actor (graphs kept for the update's own backward)."""
+        params = [p for p in self.actor.parameters() if p.requires_grad]
+        out = {}
+        for name, part in (("actor_q_grad", q_part), ("actor_bc_grad", bc_part)):
+            g = torch.autograd.grad(part, params, retain_graph=True, allow_unused=True)
+            out[name] = float(torch.sqrt(sum((x.float() ** 2).sum() for x in g if x is not None)))
         return out
 
     @contextlib.contextmanager
@@ -679,6 +701,16 @@ class TD3Agent:
                 group["foreach"] = True
         self.updates = int(d["updates"])
         self.rng.bit_generator.state = d["rng"]
+
+    @torch.no_grad()
+    def action_value(self, obs: dict[str, np.ndarray], action: dict, cont: np.ndarray) -> float:
+        """The first critic's Q of an env action (with its stored continuous form) in `obs`,
+        in eval mode: what the learning curve's diagnostics compare with the realised return."""
+        ob = single(obs, self.cfg, self.device)
+        k = torch.tensor([int(action["primitive"])], device=self.device)
+        i = torch.tensor([int(action["point"])], device=self.device)
+        c = torch.as_tensor(np.asarray(cont, np.float32)[None], device=self.device)
+        return float(self.q_taken(ob, k, i, c)[0][0])
 
     # the Policy interface used by the evaluation runner
     def reset(self, seed: int | None = None) -> None:

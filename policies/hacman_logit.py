@@ -154,6 +154,7 @@ class HacmanLogit(TD3Agent):
             self.hp.epsilon,
             self.rng,
             greedy=not explore,
+            shares=self.best_shares,
         )
         ai = a[0, i].cpu().numpy()
         if explore:

@@ -251,6 +251,7 @@ class HacmanPP(TD3Agent):
                 self.rng,
                 greedy=not explore,
                 prior=prior[r],
+                shares=self.best_shares,
             )
             i, k = divmod(flat, K)
             params = a[r, i, k].cpu().numpy()

@@ -129,7 +129,13 @@ class PDQN(TD3Agent):
         if explore:
             x = self.explore_noise(x, X_MASK)
         k = sample_masked(
-            q, ob.valid[0], self.hp.temperature, self.hp.epsilon, self.rng, greedy=not explore
+            q,
+            ob.valid[0],
+            self.hp.temperature,
+            self.hp.epsilon,
+            self.rng,
+            greedy=not explore,
+            shares=self.best_shares,
         )
         return self._env_action(obs, k, x), x.astype(np.float32)
 

@@ -233,3 +233,53 @@ def test_a_suite_s_init_must_name_a_finished_run_of_one_of_its_agents(tmp_path):
         load_suite(suite(f"scripted: {tmp_path}"))
     (tmp_path / "agent.pt").write_bytes(b"")
     assert load_suite(suite(f"hacman_pp: {tmp_path}")).train.init == {"hacman_pp": str(tmp_path)}
+
+
+def test_value_diagnostics_compare_q_with_the_realised_discounted_return():
+    from sgmp_bench.experiments.training import value_diagnostics
+
+    agent, _ = _agent(gamma=0.5, reward_scale=2.0)
+    rewards = [[-1.0, -1.0], [-0.5]]
+    # the returns from each decision: 2(-1) + 0.5 x 2(-1) = -3, then -2; and -1
+    q = [[-3.0, -2.0], [-1.0]]
+    d = value_diagnostics(agent, q, rewards, [False, True])
+    assert d["q_return_corr"] == pytest.approx(1.0)
+    assert d["q_first_failure"] == -3.0 and d["q_first_success"] == -1.0
+    flipped = value_diagnostics(agent, [[-1.0, -2.0], [-3.0]], rewards, [False, True])
+    assert flipped["q_return_corr"] < 0
+
+
+def test_the_sampler_reports_its_mass_on_the_best_entry():
+    from policies.common import sample_masked
+
+    scores = torch.tensor([[0.0, 0.1, -0.2, 5.0]])
+    mask = torch.tensor([[True, True, True, False]])  # the 5.0 is not admissible
+    shares: list[float] = []
+    for _ in range(20):
+        sample_masked(scores, mask, 0.1, 0.0, np.random.default_rng(0), False, shares=shares)
+    p = torch.softmax(torch.tensor([0.0, 1.0, -2.0]), 0)
+    assert shares == pytest.approx([float(p[1])] * 20)
+
+
+def test_the_actor_s_gradient_norms_are_logged_at_diagnostic_updates():
+    from policies.common import DIAGNOSE_EVERY
+
+    agent, b = _agent(actor_update_interval=1)
+    outs = [agent.update(b) for _ in range(DIAGNOSE_EVERY)]
+    assert all("actor_q_grad" not in o for o in outs[:-1])
+    assert outs[-1]["actor_q_grad"] > 0 and outs[-1]["actor_bc_grad"] > 0
+
+
+def test_a_trial_writes_its_diagnostics_beside_its_curve(tmp_path):
+    env = lambda: SgmpEnv(backend="fake", **POINTS)  # noqa: E731
+    cfg = TrainOptions(steps=6, random_steps=2, eval_episodes=2, eval_every=3)
+    train_agent("hacman_pp", env, cfg, tmp_path, {"batch_size": 2, "net": "small"}, progress=False)
+    import csv
+
+    rows = list(csv.DictReader(open(tmp_path / "diagnostics.csv")))
+    assert [int(r["step"]) for r in rows] == [3, 6]
+    assert all(
+        np.isfinite(float(r["q_first_failure"])) or np.isfinite(float(r["q_first_success"]))
+        for r in rows
+    )
+    assert 0 < float(rows[-1]["best_share"]) <= 1  # explored with the critic map after step 2

@@ -95,6 +95,64 @@ def make_agent(
     return cls(n_points, Hyper.from_dict(merged), seed=seed, device=device)
 
 
+class _Valued(AgentPolicy):
+    """AgentPolicy that also records the first critic's Q of each action it takes."""
+
+    def __init__(self, agent):
+        super().__init__(agent)
+        self.q: list[list[float]] = []  # per episode
+
+    def reset(self, seed: int | None = None) -> None:
+        self.q.append([])
+
+    def act(self, obs, env=None):
+        action, cont = self.agent.act(obs, explore=False)
+        self.q[-1].append(self.agent.action_value(obs, action, cont))
+        return action
+
+
+class _Rewarded:
+    """An env seen through `run_episode` that records each episode's rewards."""
+
+    def __init__(self, env):
+        self.env, self.unwrapped = env, getattr(env, "unwrapped", env)
+        self.rewards: list[list[float]] = []
+
+    def reset(self, **kw):
+        self.rewards.append([])
+        return self.env.reset(**kw)
+
+    def step(self, action):
+        out = self.env.step(action)
+        self.rewards[-1].append(float(out[1]))
+        return out
+
+
+def value_diagnostics(agent, q: list[list[float]], rewards: list[list[float]], successes):
+    """What the learning curve's diagnostics say of the critic on the evaluation episodes:
+    the correlation of Q with the realised return from each decision on (reward_scale x the
+    discounted rewards, within the episode) and the mean first-decision Q of the episodes that
+    succeeded and of those that failed."""
+    hp = agent.hp
+    qs, gs, first = [], [], {True: [], False: []}
+    for qe, rs, ok in zip(q, rewards, successes, strict=True):
+        n = min(len(qe), len(rs))
+        g, ret = [], 0.0
+        for r in reversed(rs[:n]):
+            ret = hp.reward_scale * r + hp.gamma * ret
+            g.append(ret)
+        qs += qe[:n]
+        gs += g[::-1]
+        if n:
+            first[bool(ok)].append(qe[0])
+    ok = len(qs) > 2 and np.std(qs) > 0 and np.std(gs) > 0
+    return {
+        "q_return_corr": float(np.corrcoef(qs, gs)[0, 1]) if ok else float("nan"),
+        "q_first_success": float(np.mean(first[True])) if first[True] else float("nan"),
+        "q_first_failure": float(np.mean(first[False])) if first[False] else float("nan"),
+    }
+
+
 def evaluate_agent(
     agent,
     env,
@@ -103,28 +161,33 @@ def evaluate_agent(
     desc: str = "evaluate",
     progress: str = "off",
     purpose: Purpose = "evaluation",
+    diagnose: bool = False,
 ) -> dict[str, float]:
     """Success (with its Wilson interval) and mean return over the held-out episodes seed0,
     seed0 + 1, ... of `purpose` (sgmp_bench.seeds: "evaluation", the final one, or "validation",
     the learning curve's); `progress` a mode of sgmp_bench.experiments.progress, the bar
-    labelled `desc`."""
+    labelled `desc`. `diagnose`: `value_diagnostics` of the same episodes too."""
     from sgmp_bench.experiments.evaluation import run_episode
 
-    pol = AgentPolicy(agent)
+    pol = _Valued(agent) if diagnose else AgentPolicy(agent)
+    seen = _Rewarded(env) if diagnose else env
     bar = progress_bar(episodes, desc, progress, parts=1)  # as lines: one when done
     recs = []
     for j in range(episodes):
-        recs.append(run_episode(env, pol, episode_seed(purpose, seed0 + j)))
+        recs.append(run_episode(seen, pol, episode_seed(purpose, seed0 + j)))
         bar.update(1)
     bar.close()
     s = sum(r["success"] for r in recs)
     lo, hi = wilson_interval(s, episodes)
-    return {
+    out = {
         "success_rate": s / episodes,
         "ci_lo": lo,
         "ci_hi": hi,
         "mean_return": float(np.mean([r["return"] for r in recs])),
     }
+    if diagnose:
+        out.update(value_diagnostics(agent, pol.q, seen.rewards, [r["success"] for r in recs]))
+    return out
 
 
 def _damaged(path: Path, exc: BaseException, run_dir: Path) -> RunError:
@@ -275,6 +338,33 @@ def _write_curve(path: Path, rows: list[dict]) -> None:
     os.replace(tmp, path)
 
 
+# the learning curve's diagnostics (diagnostics.csv beside curve.csv, and TensorBoard): the
+# critic on the validation episodes (`value_diagnostics`) and the exploring sampler's mean mass
+# on its best action since the previous point (NaN for agents that sample no critic map)
+DIAGNOSTICS = ("q_return_corr", "q_first_success", "q_first_failure", "best_share")
+
+
+def _write_diagnostics(path: Path, rows: list[dict]) -> None:
+    tmp = path.with_suffix(".tmp")
+    with open(tmp, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=("step", *DIAGNOSTICS))
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: r.get(k, float("nan")) for k in ("step", *DIAGNOSTICS)})
+    os.replace(tmp, path)
+
+
+def _merge_diagnostics(path: Path, rows: list[dict]) -> None:
+    """The diagnostics of diagnostics.csv back into the curve's rows (by step), on resume."""
+    if not path.exists():
+        return
+    with open(path, newline="") as f:
+        saved = {int(float(r["step"])): r for r in csv.DictReader(f)}
+    for row in rows:
+        for k in DIAGNOSTICS:
+            row[k] = float(saved.get(int(row["step"]), {}).get(k, "nan") or "nan")
+
+
 def train_agent(
     agent_name: str,
     make_env: Callable[[], Any],
@@ -400,6 +490,7 @@ class _Trial:
         )
         if self.resumed:
             self.curve = _read_curve(run_dir / "curve.csv", upto=self.step)
+            _merge_diagnostics(run_dir / "diagnostics.csv", self.curve)
         # on a resume, TensorBoard hides what the interrupted attempt logged after the
         # checkpoint: every step-`step` point was logged before the checkpoint was written, so
         # events from step + 1 on are redone (from 0 when no checkpoint was reached)
@@ -561,12 +652,19 @@ class _Trial:
             desc=f"evaluate {self.agent_name} s{self.seed} at step {self.step}",
             progress=self.mode,
             purpose="validation",
+            diagnose=True,
         )
         row.update(step=self.step, episodes=self.episodes, wall_s=self._wall())
+        shares, self.agent.best_shares = self.agent.best_shares, []
+        row["best_share"] = float(np.mean(shares)) if shares else float("nan")
         self.curve.append(row)
         _write_curve(self.run_dir / "curve.csv", self.curve)
+        _write_diagnostics(self.run_dir / "diagnostics.csv", self.curve)
         self.writer.add_scalar("eval/success_rate", row["success_rate"], self.step)
         self.writer.add_scalar("eval/mean_return", row["mean_return"], self.step)
+        for key in DIAGNOSTICS:
+            if np.isfinite(row[key]):
+                self.writer.add_scalar(f"diagnostics/{key}", row[key], self.step)
         total = sum(self.usage.values()) or 1
         for name in PRIMITIVE_NAMES:
             self.writer.add_scalar(f"usage/{name}", self.usage[name] / total, self.step)
