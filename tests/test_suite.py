@@ -177,6 +177,14 @@ def test_agent_options_are_validated(tmp_path):
     text = "name: x\npolicies: [scripted]\nagent_options:\n  scripted: {lr: 0.1}\n"
     with pytest.raises(SuiteError, match="'scripted' is not a learning agent"):
         load_suite(_write(tmp_path, text))
+    # an optional option: a number or null, nothing else
+    for value, ok in (("-20", True), ("null", True), ("low", False)):
+        text = f"name: x\npolicies: [hacman_pp]\nagent_options:\n  hacman_pp: {{td_min: {value}}}\n"
+        if ok:
+            load_suite(_write(tmp_path, text))
+        else:
+            with pytest.raises(SuiteError, match="'agent_options.hacman_pp.td_min' must be float"):
+                load_suite(_write(tmp_path, text))
 
 
 def test_an_engine_fault_fails_one_episode_and_the_run_goes_on(tmp_path, monkeypatch):

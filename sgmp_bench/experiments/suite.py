@@ -279,6 +279,11 @@ def _check(value: Any, tp: Any, path: str, source: str, lines: dict[str, int]) -
     if tp is Any:
         return value
     if origin in (typing.Union, types.UnionType):
+        args = typing.get_args(tp)
+        if len(args) == 2 and type(None) in args:  # an optional value: null or the other type
+            if value is None:
+                return None
+            return _check(value, next(a for a in args if a is not type(None)), path, source, lines)
         raise SuiteError(f"{where}: unions are not supported in the schema ({path})")
     if tp is float and isinstance(value, int) and not isinstance(value, bool):
         value = float(value)
