@@ -10,6 +10,9 @@ from __future__ import annotations
 from dataclasses import dataclass, fields
 from typing import Any
 
+# policies.networks.NET_SIZES's keys (a test holds the two equal; this module imports no torch)
+NET_NAMES = ("cpu", "small", "paper")
+
 
 @dataclass(frozen=True)
 class Hyper:
@@ -82,6 +85,7 @@ class Hyper:
     failure_value: float | None = None
 
     def __post_init__(self) -> None:
+        self._check_ranges()
         if self.actor_weighting not in ("replayed", "mean", "policy"):
             raise ValueError(
                 "actor_weighting must be 'replayed', 'mean' or 'policy', "
@@ -95,6 +99,26 @@ class Hyper:
             raise ValueError(f"n_step must be in 1..127, got {self.n_step}")
         if self.temperature <= 0:
             raise ValueError(f"temperature must be positive, got {self.temperature}")
+
+    def _check_ranges(self) -> None:
+        """ValueError naming the first option outside its range (a suite's typo would
+        otherwise train, or crash mid-run)."""
+        positive = ("lr", "batch_size", "tau", "gamma", "reward_scale", "temperature")
+        positive += ("actor_update_interval", "target_update_interval")
+        for name in positive:
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
+        for name in ("tau", "gamma", "epsilon"):
+            if not 0 <= getattr(self, name) <= 1:
+                raise ValueError(f"{name} must be in [0, 1], got {getattr(self, name)}")
+        non_negative = ("action_noise", "target_noise", "target_noise_clip", "action_l2")
+        non_negative += ("preact_l2", "bc_weight", "margin_weight", "demo_margin", "demo_radius")
+        non_negative += ("choice_weight", "online_demo_scale", "online_bc_scale", "actor_q_alpha")
+        for name in non_negative:
+            if getattr(self, name) < 0:
+                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
+        if self.net not in NET_NAMES:
+            raise ValueError(f"net must be one of {', '.join(NET_NAMES)}, got {self.net!r}")
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> Hyper:

@@ -369,3 +369,29 @@ def test_every_committed_run_folder_suite_loads_back():
         except SuiteError as exc:
             gone = re.search(r": (/tmp/\S+) is not a finished training run", str(exc))
             assert gone, (path, str(exc))
+
+
+@pytest.mark.parametrize(
+    "option, why",
+    [
+        ("temperature: 0", "temperature must be positive"),
+        ("lr: -0.1", "lr must be positive"),
+        ("net: huge", "net must be one of"),
+        ("gamma: 5", r"gamma must be in \[0, 1\]"),
+        ("tau: -1", "tau must be positive"),
+        ("norm: bogus", "norm must be"),
+        ("actor_weighting: bogus", "actor_weighting must be"),
+        ("bc_weight: -1", "bc_weight must be >= 0"),
+    ],
+)
+def test_agent_options_out_of_range_are_named_before_anything_runs(tmp_path, option, why):
+    text = f"name: x\npolicies: [hacman_pp]\nagent_options:\n  hacman_pp: {{{option}}}\n"
+    with pytest.raises(SuiteError, match=f":4: agent_options.hacman_pp: {why}"):
+        load_suite(_write(tmp_path, text))
+
+
+def test_the_hyperparameters_know_every_network_size():
+    from policies.networks import NET_SIZES
+    from sgmp_bench.hyper import NET_NAMES
+
+    assert sorted(NET_NAMES) == sorted(NET_SIZES)

@@ -332,7 +332,11 @@ def _build(cls: type, data: dict[str, Any], prefix: str, source: str, lines: dic
         )
     if problems:
         raise SuiteError("\n".join(problems))
-    return cls(**kwargs)
+    try:
+        return cls(**kwargs)
+    except ValueError as exc:  # the type's own checks (ranges, allowed names)
+        where = _where(source, lines, next(iter(data), prefix) if not prefix else prefix)
+        raise SuiteError(f"{where}: {prefix or 'suite'}: {exc}") from None
 
 
 def _apply_override(data: dict[str, Any], lines: dict[str, Any], text: str) -> None:
