@@ -3,7 +3,9 @@
 learned) and of the curve's last quarter; then, per statistic, the two runs' means over seeds,
 their difference, and the seeds' spread (the larger of the two runs' standard deviations over
 seeds). "Within the spread" is |difference| <= spread. Written for `train.envs` N against 1
-on the same suite; any two run folders of the same agent and seeds compare.
+on the same suite; any two run folders of the same agent and seeds compare. Per seed, the
+final episodes the two runs share (the same episode seeds and engine) are also compared
+paired: McNemar's exact test, and the difference B - A with its interval.
 
     python scripts/compare_runs.py RUN_A RUN_B [--agent hacman_pp] [--json OUT]
 """
@@ -16,6 +18,31 @@ import json
 from pathlib import Path
 
 import numpy as np
+
+from sgmp_bench.experiments.stats import mcnemar
+
+
+def outcomes(run: Path, agent: str) -> dict[int, dict[tuple, bool]]:
+    """{training seed: {(engine, split, episode seed): success}} of the run's final episodes."""
+    out: dict[int, dict[tuple, bool]] = {}
+    with open(run / "episodes.jsonl") as f:
+        for line in f:
+            r = json.loads(line)
+            if r["policy"] == agent and r.get("train_seed") is not None:
+                key = (r["backend"], r.get("split"), r["seed"])
+                out.setdefault(int(r["train_seed"]), {})[key] = bool(r["success"])
+    return out
+
+
+def paired(run_a: Path, run_b: Path, agent: str) -> dict[int, dict]:
+    """Per training seed both runs have, McNemar's test on their shared final episodes."""
+    a, b = outcomes(run_a, agent), outcomes(run_b, agent)
+    out = {}
+    for seed in sorted(set(a) & set(b)):
+        keys = sorted(set(a[seed]) & set(b[seed]), key=str)
+        if keys:
+            out[seed] = mcnemar([a[seed][k] for k in keys], [b[seed][k] for k in keys])
+    return out
 
 
 def per_seed(run: Path, agent: str) -> dict[int, dict[str, float]]:
@@ -86,6 +113,15 @@ def main() -> None:
             f"| {k} | {r['a_mean']:.3f} | {r['b_mean']:.3f} | {r['difference']:+.3f} | "
             f"{r['spread']:.3f} | {'yes' if r['within_spread'] else 'no'} |"
         )
+    pairs = paired(args.run_a, args.run_b, args.agent)
+    print("\n| seed | shared episodes | A only | B only | B - A [95%] | McNemar p |")
+    print("|---|---|---|---|---|---|")
+    for s, m in pairs.items():
+        lo, hi = m["ci"]
+        print(
+            f"| {s} | {m['episodes']} | {m['a_only']} | {m['b_only']} | "
+            f"{m['difference']:+.3f} [{lo:+.3f}, {hi:+.3f}] | {m['p_value']:.3f} |"
+        )
     if args.json:
         args.json.write_text(
             json.dumps(
@@ -95,6 +131,7 @@ def main() -> None:
                     "agent": args.agent,
                     "per_seed": {"a": a, "b": b},
                     "compare": rows,
+                    "paired": pairs,
                 },
                 indent=1,
             )

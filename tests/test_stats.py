@@ -1,6 +1,8 @@
 """The statistics the reports use: Wilson intervals, IQM, the stratified bootstrap and the
 probability of improvement."""
 
+import math
+
 import numpy as np
 import pytest
 
@@ -105,3 +107,19 @@ def test_report_lists_the_probability_of_improvement_per_pair():
     recs = runs("good", True) + runs("bad", False)
     (row,) = improvement_rows(recs)
     assert row[:3] == ["mujoco", "mujoco", "bad > good"] and row[3].startswith("0.00 [0.00, 0.00]")
+
+
+def test_mcnemar_counts_the_discordant_pairs_and_tests_them_exactly():
+    from sgmp_bench.experiments.stats import mcnemar
+
+    a = [True] * 10 + [False] * 10
+    b = [False] * 2 + [True] * 8 + [True] * 8 + [False] * 2  # 2 lost, 8 gained
+    m = mcnemar(a, b)
+    assert (m["a_only"], m["b_only"], m["episodes"]) == (2, 8, 20)
+    assert m["difference"] == pytest.approx(0.3)
+    assert m["p_value"] == pytest.approx(2 * sum(math.comb(10, k) for k in range(3)) / 2**10)
+    lo, hi = m["ci"]
+    assert lo < 0.3 < hi
+    assert mcnemar(a, a)["p_value"] == 1.0 and mcnemar(a, a)["difference"] == 0
+    with pytest.raises(ValueError, match="paired"):
+        mcnemar(a, b[:-1])

@@ -89,3 +89,31 @@ def probability_of_improvement_ci(
         by = [v[rng.integers(0, len(v), len(v))] if len(v) else v for v in ys]
         stats.append(probability_of_improvement(bx, by))
     return (float(np.percentile(stats, 2.5)), float(np.percentile(stats, 97.5)))
+
+
+def mcnemar(a, b) -> dict[str, float]:
+    """McNemar's exact test of two policies scored on the same episodes (paired booleans a, b):
+    the discordant counts (a only, b only), the difference of success rates b - a with its 95%
+    Wald interval for paired proportions, and the two-sided exact binomial p-value of the
+    discordant pairs (1 when there are none)."""
+    from scipy.stats import binomtest
+
+    a, b = np.asarray(a, bool), np.asarray(b, bool)
+    if a.shape != b.shape or a.ndim != 1 or len(a) == 0:
+        raise ValueError(
+            f"paired outcomes of equal, non-zero length needed: {a.shape} vs {b.shape}"
+        )
+    n = len(a)
+    only_a, only_b = int((a & ~b).sum()), int((b & ~a).sum())
+    diff = (only_b - only_a) / n
+    var = (only_a + only_b) / n**2 - diff**2 / n
+    half = 1.959964 * math.sqrt(max(var, 0.0))
+    p = binomtest(only_b, only_a + only_b).pvalue if only_a + only_b else 1.0
+    return {
+        "episodes": n,
+        "a_only": only_a,
+        "b_only": only_b,
+        "difference": diff,
+        "ci": (diff - half, diff + half),
+        "p_value": float(p),
+    }
