@@ -394,6 +394,8 @@ class TD3Agent:
         device: str | torch.device = "cpu",
     ):
         self.hp = hyper or Hyper()
+        if self.hp.ibrl and not self.has_reference_proposals:
+            raise ValueError(f"{self.name} has no reference proposals: ibrl is a HACMan++ option")
         if self.hp.choice_weight and not self.has_choice_loss:
             raise ValueError(
                 f"{self.name} has no choice loss: choice_weight is a HACMan++ option; "
@@ -438,6 +440,10 @@ class TD3Agent:
         # the sampler's mass on its best action at each exploring step (`sample_masked`), for
         # the training loop's diagnostics, which empties it
         self.best_shares: list[float] = []
+        # IBRL's frozen reference networks (actor, critic), from `start_online`; and whether the
+        # agent's own proposal won at each step that had a reference proposal beside it
+        self.reference: tuple[Any, Any] | None = None
+        self.own_wins: list[bool] = []
 
     # ---- to implement ------------------------------------------------------------------------
     def build(self) -> None:
@@ -502,6 +508,22 @@ class TD3Agent:
         raise NotImplementedError
 
     has_choice_loss = False  # whether demo_critic_losses gives "choice" (choice_weight)
+    has_reference_proposals = False  # whether acting and targets use `reference` (ibrl)
+
+    def start_online(self) -> None:
+        """Called once before the first environment step: with `ibrl`, the networks as they
+        are now (the BC initialisation) are frozen as the reference policy."""
+        if self.hp.ibrl and self.reference is None:
+            self.reference = self._frozen_copy(self.actor, self.critic)
+
+    @staticmethod
+    def _frozen_copy(*nets):
+        out = tuple(copy.deepcopy(n) for n in nets)
+        for n in out:
+            n.eval()
+            for p in n.parameters():
+                p.requires_grad_(False)
+        return out
 
     def demo_critic_losses(
         self, b: Batch, n_demo: int, taken: Any = None, choice: bool = False
@@ -687,6 +709,16 @@ class TD3Agent:
             "updates": self.updates,
             "rng": self.rng.bit_generator.state,
             "hyper": dict(self.hp.__dict__),
+            **(
+                {}
+                if self.reference is None
+                else {
+                    "reference": {
+                        "actor": self.reference[0].state_dict(),
+                        "critic": self.reference[1].state_dict(),
+                    }
+                }
+            ),
         }
 
     def load_state_dict(self, d: dict[str, Any]) -> None:
@@ -701,6 +733,10 @@ class TD3Agent:
                 group["foreach"] = True
         self.updates = int(d["updates"])
         self.rng.bit_generator.state = d["rng"]
+        if "reference" in d:  # IBRL's frozen reference policy
+            self.reference = self._frozen_copy(self.actor, self.critic)
+            self.reference[0].load_state_dict(d["reference"]["actor"])
+            self.reference[1].load_state_dict(d["reference"]["critic"])
 
     @torch.no_grad()
     def action_value(self, obs: dict[str, np.ndarray], action: dict, cont: np.ndarray) -> float:

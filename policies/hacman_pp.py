@@ -180,9 +180,36 @@ class HacmanPP(TD3Agent):
         return q, (fc, q)
 
     def target_value(self, ob) -> torch.Tensor:
+        if self.reference is not None:
+            return self._target_value_ibrl(ob)
         q, _ = self.grounded_q(self.actor_target, self.critic_target, ob, True, (0, 1))
         mask = pair_mask(ob)
         return masked_softmax_expectation(q, mask, self.hp.temperature, prior=count_prior(mask))
+
+    def _target_value_ibrl(self, ob) -> torch.Tensor:
+        """IBRL's target: the larger of the target map's value and the target critics' value
+        (their minimum) of the reference policy's greedy action."""
+        fa, fc = self.actor_target.features(ob), self.critic_target.features(ob)
+        q, _ = self._grounded(self.actor_target, self.critic_target, ob, fa, fc, True, (0, 1))
+        mask = pair_mask(ob)
+        v = masked_softmax_expectation(q, mask, self.hp.temperature, prior=count_prior(mask))
+        k, i, a = self.reference_proposal(ob)
+        fi = fc[torch.arange(len(k)), i]
+        q_ref = torch.minimum(
+            *(self.critic_target.q_all(t, fi, a).gather(1, k[:, None])[:, 0] for t in (0, 1))
+        )
+        return torch.where(mask.flatten(1).any(1), torch.maximum(v, q_ref.to(v.dtype)), v)
+
+    @torch.no_grad()
+    def reference_proposal(self, ob) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """The frozen reference policy's greedy (primitive, point) per row and its parameters
+        there: (B,), (B,), (B, 5). Rows with no admissible pair give entry 0."""
+        actor, critic = self.reference
+        q, params = self.grounded_q(actor, critic, ob, False)
+        mask = pair_mask(ob)
+        flat = torch.where(mask, q, torch.full_like(q, -torch.inf)).flatten(1).argmax(1)
+        i, k = flat // K, flat % K
+        return k, i, params[torch.arange(len(k)), i, k]
 
     def actor_objective(self, b) -> torch.Tensor:
         return self.actor_taken(b)[0]
@@ -239,6 +266,7 @@ class HacmanPP(TD3Agent):
         )
         with torch.no_grad():
             q, a = self.grounded_q(self.actor, self.critic, ob, False)
+            ref = None if self.reference is None else self._reference_values(ob)
         mask = pair_mask(ob)
         prior = count_prior(mask)
         out = []
@@ -255,11 +283,26 @@ class HacmanPP(TD3Agent):
             )
             i, k = divmod(flat, K)
             params = a[r, i, k].cpu().numpy()
+            if ref is not None:  # IBRL: the reference's proposal where the critic prefers it
+                k_ref, i_ref, a_ref, q_ref = (v[r] for v in ref)
+                own = bool(q[r, i, k] >= q_ref)
+                if explore:  # a training step's choice (the diagnostic's)
+                    self.own_wins.append(own)
+                if not own:
+                    i, k, params = int(i_ref), int(k_ref), a_ref.cpu().numpy()
             if explore:
                 params = self.explore_noise(params, PARAM_MASK[k])
             params = params.astype(np.float32)
             out.append(({"primitive": k, "point": i, "params": params}, params))
         return out
+
+    def _reference_values(self, ob):
+        """The reference's proposals (k, i, params) and the online critic 0's Q of them."""
+        k, i, a = self.reference_proposal(ob)
+        fi = self.critic.features(ob)[torch.arange(len(k)), i]
+        return k, i, a, self.critic.q_all(0, fi, a).gather(1, k[:, None])[:, 0]
+
+    has_reference_proposals = True
 
     # ---- demonstrations ----------------------------------------------------------------------
     def encode_action(self, obs, action):

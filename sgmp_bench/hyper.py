@@ -83,6 +83,11 @@ class Hyper:
     # ending an episode early no cheaper than failing on
     n_step: int = 1
     failure_value: float | None = None
+    # IBRL (Hu et al. 2023): at the start of the online phase a frozen copy of the networks (the
+    # BC initialisation) becomes a reference policy; each step its greedy action is proposed
+    # beside the agent's own, and the one the online critic values higher is taken; the TD
+    # target is the larger of the two proposals' target values. HACMan++ only
+    ibrl: bool = False
 
     def __post_init__(self) -> None:
         self._check_ranges()

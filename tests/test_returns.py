@@ -283,3 +283,65 @@ def test_a_trial_writes_its_diagnostics_beside_its_curve(tmp_path):
         for r in rows
     )
     assert 0 < float(rows[-1]["best_share"]) <= 1  # explored with the critic map after step 2
+
+
+def test_ibrl_acts_with_the_reference_s_proposal_where_the_critic_prefers_it(monkeypatch):
+    env = ToyPointEnv(12, 12)
+    agent = make_agent("hacman_pp", env.n_points, {"ibrl": True}, seed=0)
+    assert agent.reference is None
+    agent.start_online()
+    ref_actor, ref_critic = agent.reference
+    assert not any(p.requires_grad for p in ref_critic.parameters())
+    obs, _ = env.reset(seed=1)
+    own, _ = agent.act(obs, explore=False)
+    k, i, a = agent.reference_proposal(agent_batch(agent, obs))
+    # the reference is the network itself at first: the same greedy action, and it is its own
+    assert (own["primitive"], own["point"]) == (int(k[0]), int(i[0]))
+    for q_ref, expect_own in ((torch.inf, False), (-torch.inf, True)):
+        fake = (
+            torch.tensor([3]),
+            torch.tensor([5]),
+            torch.full((1, 5), 0.25),
+            torch.tensor([q_ref]),
+        )
+        monkeypatch.setattr(agent, "_reference_values", lambda ob, fake=fake: fake)
+        action, cont = agent.act(obs, explore=True)
+        taken = (action["primitive"], action["point"]) == (3, 5)
+        assert taken != expect_own and agent.own_wins[-1] == expect_own
+    # the reference survives a save and load; another agent refuses the option
+    clone = make_agent("hacman_pp", env.n_points, {"ibrl": True}, seed=9)
+    clone.load_state_dict(agent.state_dict())
+    for p, q in zip(clone.reference[1].parameters(), ref_critic.parameters(), strict=True):
+        assert torch.equal(p, q)
+    with pytest.raises(ValueError, match="ibrl is a HACMan"):
+        make_agent("pdqn", env.n_points, {"ibrl": True}, seed=0)
+
+
+def agent_batch(agent, obs):
+    from policies.common import single
+
+    return single(obs, agent.cfg, agent.device)
+
+
+def test_ibrl_s_target_is_the_larger_of_the_map_s_value_and_the_reference_proposal_s():
+    agent, b = _agent(ibrl=True)
+    agent.start_online()
+    with torch.no_grad():  # the online networks move away from the reference
+        for p in agent.critic_target.parameters():
+            p.add_(0.05 * torch.randn_like(p))
+    agent._set_train(True)
+    with torch.no_grad():
+        torch.manual_seed(0)
+        got = agent.target_value(b.next_obs)
+        reference, agent.reference = agent.reference, None
+        torch.manual_seed(0)
+        plain = agent.target_value(b.next_obs)
+        agent.reference = reference
+        k, i, a = agent.reference_proposal(b.next_obs)
+        fi = agent.critic_target.features(b.next_obs)[torch.arange(len(k)), i]
+        q_ref = torch.minimum(
+            *(agent.critic_target.q_all(t, fi, a).gather(1, k[:, None])[:, 0] for t in (0, 1))
+        )
+    agent._set_train(False)
+    torch.testing.assert_close(got, torch.maximum(plain, q_ref))
+    assert (q_ref > plain).any() or (q_ref < plain).any()

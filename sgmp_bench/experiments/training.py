@@ -341,7 +341,8 @@ def _write_curve(path: Path, rows: list[dict]) -> None:
 # the learning curve's diagnostics (diagnostics.csv beside curve.csv, and TensorBoard): the
 # critic on the validation episodes (`value_diagnostics`) and the exploring sampler's mean mass
 # on its best action since the previous point (NaN for agents that sample no critic map)
-DIAGNOSTICS = ("q_return_corr", "q_first_success", "q_first_failure", "best_share")
+# and, with IBRL, the share of steps where the agent's own proposal beat the reference's
+DIAGNOSTICS = ("q_return_corr", "q_first_success", "q_first_failure", "best_share", "own_wins")
 
 
 def _write_diagnostics(path: Path, rows: list[dict]) -> None:
@@ -393,6 +394,7 @@ def train_agent(
     try:
         trial.restore(resume, demo_cache, progress)
         trial.pretrain()
+        trial.agent.start_online()
         while trial.step < cfg.steps:
             trial.collect_round()
         trial.finish()
@@ -657,6 +659,8 @@ class _Trial:
         row.update(step=self.step, episodes=self.episodes, wall_s=self._wall())
         shares, self.agent.best_shares = self.agent.best_shares, []
         row["best_share"] = float(np.mean(shares)) if shares else float("nan")
+        wins, self.agent.own_wins = self.agent.own_wins, []
+        row["own_wins"] = float(np.mean(wins)) if wins else float("nan")
         self.curve.append(row)
         _write_curve(self.run_dir / "curve.csv", self.curve)
         _write_diagnostics(self.run_dir / "diagnostics.csv", self.curve)
