@@ -213,6 +213,12 @@ def _cmd_evaluate(args) -> int:
     if args.randomize:
         agent.randomization()  # refused here, before any episode, when there is none
     seeds = heldout_seeds(agent.card, args.episodes, args.first)
+    if args.split:  # an unknown split or object is named before any episode
+        try:
+            agent.make_env(backends[0], options).close()
+        except (KeyError, ValueError) as exc:
+            why = exc.args[0] if exc.args else exc
+            raise RunError(f"--split {args.split!r}: {why}") from None
     print(
         f"{agent!r}: {len(seeds)} held-out episodes (evaluation seeds "
         f"{seeds[0]}-{seeds[-1]}) per engine",

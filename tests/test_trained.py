@@ -186,6 +186,9 @@ def test_evaluate_cli_prints_the_table_and_refuses_what_it_cannot_do(tmp_path, c
     assert main(["evaluate", str(LIFT0), "--randomize"]) == 2
     assert "without randomisation" in capsys.readouterr().err
     assert main(["evaluate", str(LIFT0), "--episodes", "0"]) == 2
+    # an unknown split or object: named, with what exists, before any episode
+    assert main(["evaluate", str(LIFT0), "--split", "nonexistent_split", "--episodes", "1"]) == 2
+    assert "--split 'nonexistent_split': unknown" in capsys.readouterr().err
 
 
 def test_a_card_is_read_from_trial_json_where_a_trial_has_no_card(tiny, tmp_path):
