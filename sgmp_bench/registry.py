@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import importlib
 import os
+import sys
 from dataclasses import dataclass
 from typing import Any
 
@@ -157,8 +158,13 @@ PLUGINS_ENV = "SGMP_BENCH_PLUGINS"
 def load_plugins() -> None:
     """Import the modules named (comma-separated) in $SGMP_BENCH_PLUGINS: each registers its own
     backends, tasks or policies with `register` when imported. Run when sgmp_bench is imported,
-    so the names exist in every process of a run (command line, workers) alike."""
-    for module in filter(None, (m.strip() for m in os.environ.get(PLUGINS_ENV, "").split(","))):
+    so the names exist in every process of a run (command line, workers) alike. A module is
+    looked for in the working directory too, as `python -m sgmp_bench` does, so that the
+    `sgmp-bench` script finds a plugin beside the suite alike."""
+    modules = [m.strip() for m in os.environ.get(PLUGINS_ENV, "").split(",") if m.strip()]
+    if modules and os.getcwd() not in sys.path and "" not in sys.path:
+        sys.path.append(os.getcwd())
+    for module in modules:
         try:
             importlib.import_module(module)
         except ImportError as exc:

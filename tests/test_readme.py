@@ -90,3 +90,22 @@ def test_readme_task_runs_as_a_plugin_from_the_command_line(my_tasks, tmp_path):
     assert out.returncode == 0, out.stderr
     (row,) = json.loads((tmp_path / "r" / "summary.json").read_text())["results"]
     assert row["task"] == "RaiseCube-v0" and row["success_rate"] == 1.0, row
+
+
+def test_the_sgmp_bench_script_finds_a_plugin_in_the_working_directory(my_tasks, tmp_path):
+    """README's plugin example with the installed script (not `python -m`), run from the folder
+    that holds the plugin, with nothing on PYTHONPATH."""
+    suite = tmp_path / "raise.yaml"
+    suite.write_text("name: raise\ntask: RaiseCube-v0\npolicies: [scripted]\nepisodes: 2\n")
+    script = Path(sys.executable).with_name("sgmp-bench")
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    out = subprocess.run(
+        [str(script), "validate", str(suite)],
+        capture_output=True,
+        text=True,
+        env={**env, "SGMP_BENCH_PLUGINS": "my_tasks"},
+        cwd=my_tasks,
+        timeout=120,
+    )
+    assert out.returncode == 0, out.stderr
+    assert "RaiseCube-v0" in out.stdout
