@@ -92,6 +92,10 @@ def test_overrides_are_validated_too(tmp_path):
     assert s.episodes == 7 and s.task_options["goal_mode"] == "se3"
     with pytest.raises(SuiteError, match=r"--set episodes=lots"):
         load_suite(p, ["episodes=lots"])
+    # an override of a list is blamed for its items' problems, not the file's replaced line
+    p = _write(tmp_path, "name: x\nbackends:\n  - mujoco\n")
+    with pytest.raises(SuiteError, match=r"\(--set backends=\[bullet\]\): unknown backend"):
+        load_suite(p, ["backends=[bullet]"])
 
 
 def test_cli_bad_suite_exits_2_before_simulating(tmp_path, capsys):

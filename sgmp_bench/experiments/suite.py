@@ -362,7 +362,10 @@ def _apply_override(data: dict[str, Any], lines: dict[str, Any], text: str) -> N
             f"--set {text!r}: the value is not valid YAML ({problem}); quote a string, "
             "e.g. --set 'name=\"my run\"', or write a list as [a, b]"
         ) from None
-    lines[key.strip()] = f"--set {text}"
+    key = key.strip()
+    for old in [k for k in lines if k.startswith((key + ".", key + "["))]:
+        lines[old] = f"--set {text}"  # the file's entries under the key were replaced
+    lines[key] = f"--set {text}"
 
 
 def _check_task_options(entry: TaskEntry, prefix: str, source: str, lines: dict) -> None:
