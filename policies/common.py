@@ -728,9 +728,12 @@ class TD3Agent:
         self.critic_target.load_state_dict(d["critic_target"])
         self.actor_opt.load_state_dict(d["actor_opt"])
         self.critic_opt.load_state_dict(d["critic_opt"])
-        for opt in (self.actor_opt, self.critic_opt):  # checkpoints written before foreach
+        for opt in (self.actor_opt, self.critic_opt):
             for group in opt.param_groups:
-                group["foreach"] = True
+                group["foreach"] = True  # checkpoints written before foreach
+                # this agent's own lr: a trial started from another's network (train.init)
+                # keeps the optimiser's moments, not its learning rate
+                group["lr"] = self.hp.lr
         self.updates = int(d["updates"])
         self.rng.bit_generator.state = d["rng"]
         if "reference" in d:  # IBRL's frozen reference policy

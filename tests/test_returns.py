@@ -199,8 +199,12 @@ def test_a_trial_started_from_a_trained_network_skips_pretraining_and_starts_fro
     init = {"hacman_pp": str(tmp_path / "a")}
     arm = TrainOptions(steps=0, eval_episodes=1, demos=demos, init=init)
     second = train_agent(
-        "hacman_pp", env, arm, tmp_path / "b", {**hyper, "n_step": 4}, progress=False
+        "hacman_pp", env, arm, tmp_path / "b", {**hyper, "n_step": 4, "lr": 1e-5}, progress=False
     )
+    # the arm's own learning rate, with the optimiser's moments of the network it starts from
+    assert {g["lr"] for o in (second.actor_opt, second.critic_opt) for g in o.param_groups} == {
+        1e-5
+    }
     for p, q in zip(first.critic.parameters(), second.critic.parameters(), strict=True):
         assert torch.equal(p, q)  # no pretraining update moved it
     assert second.updates == first.updates == 6
