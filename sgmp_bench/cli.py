@@ -17,12 +17,13 @@ import signal
 import sys
 import threading
 import time
+import warnings
 from pathlib import Path
 
 from sgmp_bench import registry
 from sgmp_bench.experiments.pipeline import all_trial_configs
 from sgmp_bench.experiments.rundir import RunError, RunLock, check_out_dir
-from sgmp_bench.experiments.suite import SuiteError, load_suite
+from sgmp_bench.experiments.suite import SuiteError, SuiteWarning, load_suite
 
 
 def console(script: str = "sgmp-bench") -> str:
@@ -361,7 +362,19 @@ def _sigterm_as_interrupt(signum, frame) -> None:
     raise KeyboardInterrupt(f"signal {signum}")
 
 
+def _one_line_warning(message, category, filename, lineno, file=None, line=None):
+    """A suite's warning as one line, as its errors are; other warnings as Python prints them."""
+    if issubclass(category, SuiteWarning):
+        print(f"warning: {message}", file=sys.stderr)
+    else:
+        _show_warning(message, category, filename, lineno, file, line)
+
+
+_show_warning = warnings.showwarning
+
+
 def main(argv: list[str] | None = None) -> int:
+    warnings.showwarning = _one_line_warning
     args = build_parser().parse_args(argv)
     in_main = threading.current_thread() is threading.main_thread()
     previous = signal.getsignal(signal.SIGTERM) if in_main else None

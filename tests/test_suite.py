@@ -9,7 +9,7 @@ import yaml
 
 from sgmp_bench import registry
 from sgmp_bench.cli import main
-from sgmp_bench.experiments.suite import SuiteError, load_suite
+from sgmp_bench.experiments.suite import SuiteError, SuiteWarning, load_suite
 
 SUITES = Path(__file__).resolve().parents[1] / "suites"
 
@@ -180,6 +180,13 @@ def test_agent_options_are_validated(tmp_path):
         load_suite(_write(tmp_path, text))
     text = "name: x\npolicies: [scripted]\nagent_options:\n  scripted: {lr: 0.1}\n"
     with pytest.raises(SuiteError, match="'scripted' is not a learning agent"):
+        load_suite(_write(tmp_path, text))
+    # a learning agent the suite does not run (a narrowing --set policies=...): warned, ignored
+    text = "name: x\npolicies: [hacman_pp]\nagent_options:\n  pdqn: {lr: 0.1}\n"
+    with pytest.warns(SuiteWarning, match=":4: pdqn is not among this suite's policies"):
+        assert load_suite(_write(tmp_path, text)).policies == ("hacman_pp",)
+    text = "name: x\npolicies: [hacman_pp]\nagent_options:\n  hacmanpp: {lr: 0.1}\n"
+    with pytest.raises(SuiteError, match="'hacmanpp' is not a learning agent"):  # a typo
         load_suite(_write(tmp_path, text))
     # an optional option: a number or null, nothing else
     for value, ok in (("-20", True), ("null", True), ("low", False)):

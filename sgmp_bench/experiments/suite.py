@@ -12,6 +12,7 @@ import math
 import re
 import types
 import typing
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
@@ -20,6 +21,11 @@ import yaml
 
 from sgmp_bench import registry
 from sgmp_bench.randomization import RandomizeOptions
+
+
+class SuiteWarning(UserWarning):
+    """Something in a suite that is ignored rather than refused (the command line prints it as
+    one line)."""
 
 
 class SuiteError(ValueError):
@@ -517,6 +523,15 @@ def _check_names(suite: Suite, source: str, lines: dict[str, int]) -> None:
 
     for agent, opts in suite.agent_options.items():
         path = f"agent_options.{agent}"
+        if agent in registry.names("policy") and registry.is_learning(agent):
+            if agent not in suite.policies:  # e.g. --set policies=[...] narrowed the suite
+                warnings.warn(
+                    f"{_where(source, lines, path)}: {agent} is not among this suite's "
+                    "policies; its options are ignored",
+                    SuiteWarning,
+                    stacklevel=2,
+                )
+                continue
         if agent not in suite.policies or not registry.is_learning(agent):
             raise SuiteError(
                 f"{_where(source, lines, path)}: {agent!r} is not a learning agent "
