@@ -511,10 +511,15 @@ class TD3Agent:
     has_reference_proposals = False  # whether acting and targets use `reference` (ibrl)
 
     def start_online(self) -> None:
-        """Called once before the first environment step: with `ibrl`, the networks as they
-        are now (the BC initialisation) are frozen as the reference policy."""
+        """Called before the first environment step (and again on resume): with `ibrl`, the
+        networks as they are now (the BC initialisation) are frozen as the reference policy;
+        with `freeze_norm_online`, BatchNorm's running statistics stop moving."""
         if self.hp.ibrl and self.reference is None:
             self.reference = self._frozen_copy(self.actor, self.critic)
+        if self.hp.freeze_norm_online:
+            for m in self._modules:
+                if isinstance(m, torch.nn.modules.batchnorm._BatchNorm):
+                    m.momentum = 0.0  # running = (1 - momentum) running + momentum batch
 
     @staticmethod
     def _frozen_copy(*nets):

@@ -88,6 +88,10 @@ class Hyper:
     # beside the agent's own, and the one the online critic values higher is taken; the TD
     # target is the larger of the two proposals' target values. HACMan++ only
     ibrl: bool = False
+    # BatchNorm's running statistics (what acting normalises with) held where pretraining left
+    # them once the online phase starts: updates still normalise with their batch's statistics,
+    # but batches that mix online transitions into the demonstrations no longer move them
+    freeze_norm_online: bool = False
 
     def __post_init__(self) -> None:
         self._check_ranges()

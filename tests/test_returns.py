@@ -349,3 +349,17 @@ def test_ibrl_s_target_is_the_larger_of_the_map_s_value_and_the_reference_propos
     agent._set_train(False)
     torch.testing.assert_close(got, torch.maximum(plain, q_ref))
     assert (q_ref > plain).any() or (q_ref < plain).any()
+
+
+def test_frozen_norm_statistics_stay_where_pretraining_left_them():
+    agent, b = _agent(freeze_norm_online=True)
+    bn = [m for m in agent.critic.modules() if isinstance(m, torch.nn.BatchNorm1d)]
+    assert bn
+    agent.update(b)  # pretraining moves them
+    before = [m.running_mean.clone() for m in bn]
+    assert not all(torch.equal(x, torch.zeros_like(x)) for x in before)
+    agent.start_online()
+    for _ in range(3):
+        agent.update(b, online=True)
+    for m, x in zip(bn, before, strict=True):
+        assert torch.equal(m.running_mean, x)
