@@ -86,6 +86,23 @@ def write_card(folder: Path, card: dict[str, Any]) -> Path:
     return path
 
 
+def agent_folder(path: Path) -> Path:
+    """`path` itself, or for a run folder of `sgmp-bench run` the one trained agent in it
+    (train/<agent>/<engine>/<variant>/seed<k>/); a RunError listing them when it holds
+    several."""
+    if not path.is_dir() or (path / CARD).exists() or (path / "trial.json").exists():
+        return path
+    trials = sorted(p.parent for p in path.glob("train/*/*/*/seed*/agent.pt"))
+    if len(trials) == 1:
+        return trials[0]
+    if trials:
+        names = "\n  ".join(str(t) for t in trials)
+        raise RunError(
+            f"{path} is a run folder with {len(trials)} trained agents; name one:\n  {names}"
+        )
+    return path
+
+
 def read_card(folder: Path) -> dict[str, Any]:
     """`folder`'s card: card.json, or one made from trial.json (+ done.json's step count);
     a RunError naming what is missing when the folder holds neither."""
@@ -223,7 +240,7 @@ def load(path: str | Path, device: str = "cpu") -> TrainedAgent:
     """The trained agent in `path` (a folder with agent.pt and card.json, or a finished trial)."""
     from sgmp_bench.experiments.training import load_trained
 
-    path = Path(path)
+    path = agent_folder(Path(path))
     card = read_card(path)
     o = card["observation"]
     n_points = int(o["n_object_points"]) + int(o["n_background_points"])

@@ -234,3 +234,19 @@ def test_a_finished_trial_is_trained_further_when_asked_for_more_steps(tmp_path,
     capsys.readouterr()
     assert main(["run", "--resume", str(run), "--quiet", "--set", "train.steps=12"]) == 2
     assert "trained with another configuration" in capsys.readouterr().err
+
+
+def test_a_run_folder_names_its_one_trained_agent_or_lists_them(tiny, tmp_path):
+    import shutil
+
+    from sgmp_bench.trained import load
+
+    agent, out = tiny
+    assert load(out).card == agent.card  # the run folder itself: its one agent
+    run = tmp_path / "run"
+    trial = Path("train") / "hacman_pp" / "mujoco" / "suite"
+    shutil.copytree(out / trial / "seed0", run / trial / "seed0")
+    shutil.copytree(out / trial / "seed0", run / trial / "seed1")
+    with pytest.raises(RunError, match="2 trained agents; name one") as e:
+        load(run)
+    assert str(run / trial / "seed1") in str(e.value)
