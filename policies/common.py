@@ -426,6 +426,7 @@ class TD3Agent:
             for net in (self.actor, self.critic, self.actor_target, self.critic_target)
             for m in net.modules()
         ]
+        self._frozen_norms: list[torch.nn.Module] = []  # BatchNorm kept in eval mode
         self._set_train(False)
         # fused: one kernel per step for all parameters (the default on CPU is a Python loop
         # over them, ~4 ms per step for these networks; foreach, a few calls, ~1 ms more)
@@ -513,13 +514,14 @@ class TD3Agent:
     def start_online(self) -> None:
         """Called before the first environment step (and again on resume): with `ibrl`, the
         networks as they are now (the BC initialisation) are frozen as the reference policy;
-        with `freeze_norm_online`, BatchNorm's running statistics stop moving."""
+        with `freeze_norm_online`, BatchNorm stays in eval mode from here on (its running
+        statistics normalise every pass, updates included, and stop moving)."""
         if self.hp.ibrl and self.reference is None:
             self.reference = self._frozen_copy(self.actor, self.critic)
         if self.hp.freeze_norm_online:
-            for m in self._modules:
-                if isinstance(m, torch.nn.modules.batchnorm._BatchNorm):
-                    m.momentum = 0.0  # running = (1 - momentum) running + momentum batch
+            self._frozen_norms = [
+                m for m in self._modules if isinstance(m, torch.nn.modules.batchnorm._BatchNorm)
+            ]
 
     @staticmethod
     def _frozen_copy(*nets):
@@ -556,6 +558,8 @@ class TD3Agent:
         # (`training` is a plain instance attribute): 3-5 ms per update otherwise
         for m in self._modules:
             m.__dict__["training"] = mode
+        for m in self._frozen_norms:  # freeze_norm_online, after start_online
+            m.__dict__["training"] = False
 
     def smoothed(self, a: torch.Tensor, mask: torch.Tensor | None = None) -> torch.Tensor:
         """Target policy smoothing: clipped Gaussian noise, then back into (-1, 1); times `mask`

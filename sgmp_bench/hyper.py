@@ -88,9 +88,11 @@ class Hyper:
     # beside the agent's own, and the one the online critic values higher is taken; the TD
     # target is the larger of the two proposals' target values. HACMan++ only
     ibrl: bool = False
-    # BatchNorm's running statistics (what acting normalises with) held where pretraining left
-    # them once the online phase starts: updates still normalise with their batch's statistics,
-    # but batches that mix online transitions into the demonstrations no longer move them
+    # BatchNorm frozen once the online phase starts: every network normalises with the running
+    # statistics pretraining left (what acting normalises with), in updates too, and they no
+    # longer move; otherwise batches that mix online transitions into the demonstrations shift
+    # the statistics the policy acts with (alone, with no weight moving, that cost DoubleBin's
+    # BC initialisation 0.14 of held-out success: results/learning-doublebin-rl-probes/)
     freeze_norm_online: bool = False
 
     def __post_init__(self) -> None:

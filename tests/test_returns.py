@@ -351,15 +351,19 @@ def test_ibrl_s_target_is_the_larger_of_the_map_s_value_and_the_reference_propos
     assert (q_ref > plain).any() or (q_ref < plain).any()
 
 
-def test_frozen_norm_statistics_stay_where_pretraining_left_them():
+def test_frozen_norm_normalises_with_pretraining_s_statistics_in_updates_too():
     agent, b = _agent(freeze_norm_online=True)
     bn = [m for m in agent.critic.modules() if isinstance(m, torch.nn.BatchNorm1d)]
-    assert bn
-    agent.update(b)  # pretraining moves them
+    modes: list[bool] = []
+    bn[0].register_forward_pre_hook(lambda m, args: modes.append(m.training))
+    agent.update(b)
+    assert modes and all(modes)  # pretraining: batch statistics, and they move
     before = [m.running_mean.clone() for m in bn]
     assert not all(torch.equal(x, torch.zeros_like(x)) for x in before)
     agent.start_online()
+    modes.clear()
     for _ in range(3):
         agent.update(b, online=True)
+    assert modes and not any(modes)  # online: running statistics, in every pass
     for m, x in zip(bn, before, strict=True):
         assert torch.equal(m.running_mean, x)
