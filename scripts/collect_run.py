@@ -2,8 +2,8 @@
 table of the final success per agent and training seed (for README).
 
 Copies suite.yaml, summary.json, episodes.jsonl and learning_curves.csv, plots
-learning_curves.png, and copies each trial's curve.csv with its plot (as curves/<agent>_seed<k>.*;
-the plots are the report's); with --agents AGENT[,AGENT] those agents' finished trials as
+learning_curves.png, and copies each trial's curve.csv with its plot and its diagnostics.csv
+(as curves/<agent>_seed<k>.*; the plots are the report's); with --agents AGENT[,AGENT] those agents' finished trials as
 trained agents in results/agents/<task>-<agent>-seed<k>/ (agent.pt ~2-4 MB at the `cpu` size,
 trial.json, done.json, curve.csv and card.json with the run's held-out scores of that trial;
 `sgmp-bench list agents`, and a suite can name them in `transfer.checkpoints`); with
@@ -65,6 +65,8 @@ def main() -> None:
         if (trial / "curve.csv").exists():
             shutil.copy(trial / "curve.csv", args.dest / "curves" / f"{name}.csv")
             trial_curve(trial / "curve.csv", args.dest / "curves" / f"{name}.png", name)
+        if (trial / "diagnostics.csv").exists():  # the critic's diagnostics at each point
+            shutil.copy(trial / "diagnostics.csv", args.dest / "curves" / f"{name}_diagnostics.csv")
         if agent in keep and (trial / "done.json").exists():
             keep_agent(args.run, trial, agent, args.agents_dir)
     per: dict[tuple, dict] = defaultdict(lambda: defaultdict(list))
