@@ -57,7 +57,9 @@ def test_report_aggregates_runs_per_policy_and_engine():
     rows = {r[0]: r for r in aggregate_rows(recs)}
     assert rows["p"][1:4] == ["mujoco", "mujoco", "3 (1 task)"]
     assert rows["p"][4].startswith("0.50 [") and rows["p"][5].startswith("0.50 [")
-    assert rows["scripted"][1] == "-" and rows["scripted"][4] == "1.00 [1.00, 1.00]"
+    # one run: no IQM, and the interval of the mean is over its episodes
+    assert rows["scripted"][1] == "-" and rows["scripted"][4] == "-"
+    assert rows["scripted"][5] == "1.00 [0.44, 1.00] (3 ep.)"
 
 
 def test_rankings_show_ties_as_ties():
@@ -107,6 +109,10 @@ def test_report_lists_the_probability_of_improvement_per_pair():
     recs = runs("good", True) + runs("bad", False)
     (row,) = improvement_rows(recs)
     assert row[:3] == ["mujoco", "mujoco", "bad > good"] and row[3].startswith("0.00 [0.00, 0.00]")
+    # one run a side: no run-level probability, the episodes' difference with its interval
+    one = [r for r in recs if r["train_seed"] == 0]
+    (row,) = improvement_rows(one)
+    assert row[3] == "- (episodes: -1.00 [-1.00, -1.00])" and row[4] == "1 vs 1"
 
 
 def test_mcnemar_counts_the_discordant_pairs_and_tests_them_exactly():

@@ -434,14 +434,36 @@ def run_rates(records: list[dict[str, Any]]) -> dict[tuple, dict[str, list[float
     }
 
 
+MIN_RUNS = 3  # fewer runs a side: no run-level statistics (IQM, P(improvement))
+
+
+def episode_counts(records: list[dict[str, Any]]) -> dict[tuple, tuple[int, int]]:
+    """(successes, episodes) per (policy, trained on, engine), over every task and seed."""
+    out: dict[tuple, list[int]] = {}
+    for r in records:
+        pol = r["policy"] + (f" ({r['variant']})" if r.get("variant") else "")
+        c = out.setdefault((pol, r.get("train_backend") or "-", r["backend"]), [0, 0])
+        c[0] += bool(r["success"])
+        c[1] += 1
+    return {k: (v[0], v[1]) for k, v in out.items()}
+
+
 def aggregate_rows(records: list[dict[str, Any]]) -> list[list[Any]]:
     """Per (policy, trained on, engine): IQM and mean of the per-run success rates over every
     task and training seed, each with a stratified-bootstrap 95% interval (rliable's
-    recommendation)."""
+    recommendation); with fewer than MIN_RUNS runs, no IQM and the mean's interval over the
+    episodes (Wilson), as a bootstrap over one or two runs says nothing of the spread."""
     rows = []
+    counts = episode_counts(records)
     for (pol, tb, be), by_task in run_rates(records).items():
         per_task = list(by_task.values())
         pooled = [x for t in per_task for x in t]
+        runs = f"{len(pooled)} ({len(per_task)} task{'s' * (len(per_task) > 1)})"
+        if len(pooled) < MIN_RUNS:
+            wins, n = counts[(pol, tb, be)]
+            lo, hi = wilson_interval(wins, n)
+            rows.append([pol, tb, be, runs, "-", f"{wins / n:.2f} [{lo:.2f}, {hi:.2f}] ({n} ep.)"])
+            continue
         lo, hi = stratified_bootstrap_ci(per_task)
         mlo, mhi = stratified_bootstrap_ci(per_task, stat=np.mean)
         rows.append(
@@ -449,7 +471,7 @@ def aggregate_rows(records: list[dict[str, Any]]) -> list[list[Any]]:
                 pol,
                 tb,
                 be,
-                f"{len(pooled)} ({len(per_task)} task{'s' * (len(per_task) > 1)})",
+                runs,
                 f"{iqm(pooled):.2f} [{lo:.2f}, {hi:.2f}]",
                 f"{np.mean(pooled):.2f} [{mlo:.2f}, {mhi:.2f}]",
             ]
@@ -462,6 +484,7 @@ def improvement_rows(records: list[dict[str, Any]]) -> list[list[Any]]:
     run of the first beats a run of the second (rliable's probability of improvement over the
     per-run success rates, tasks averaged) with its stratified-bootstrap 95% interval."""
     runs: dict[tuple, dict[str, dict[str, list[float]]]] = {}
+    counts = episode_counts(records)
     for (pol, tb, be), by_task in run_rates(records).items():
         runs.setdefault((be, tb), {})[pol] = by_task
     rows = []
@@ -474,13 +497,24 @@ def improvement_rows(records: list[dict[str, Any]]) -> list[list[Any]]:
                     continue
                 xa = [by_pol[a][t] for t in tasks]
                 xb = [by_pol[b][t] for t in tasks]
-                p = probability_of_improvement(xa, xb)
-                lo, hi = probability_of_improvement_ci(xa, xb, n_boot=500)
                 n = sum(map(len, xa)), sum(map(len, xb))
-                rows.append(
-                    [be, tb, f"{a} > {b}", f"{p:.2f} [{lo:.2f}, {hi:.2f}]", f"{n[0]} vs {n[1]}"]
-                )
+                if min(n) < MIN_RUNS:  # the episodes' difference instead, with its interval
+                    cell = "- " + _episode_difference(counts[(a, tb, be)], counts[(b, tb, be)])
+                else:
+                    p = probability_of_improvement(xa, xb)
+                    lo, hi = probability_of_improvement_ci(xa, xb, n_boot=500)
+                    cell = f"{p:.2f} [{lo:.2f}, {hi:.2f}]"
+                rows.append([be, tb, f"{a} > {b}", cell, f"{n[0]} vs {n[1]}"])
     return rows
+
+
+def _episode_difference(a: tuple[int, int], b: tuple[int, int]) -> str:
+    """'(episodes: a - b = d [lo, hi])': the difference of two success rates over their
+    episodes, with its 95% Wald interval (unpaired)."""
+    pa, pb = a[0] / a[1], b[0] / b[1]
+    half = 1.959964 * np.sqrt(pa * (1 - pa) / a[1] + pb * (1 - pb) / b[1])
+    d = pa - pb
+    return f"(episodes: {d:+.2f} [{d - half:+.2f}, {d + half:+.2f}])"
 
 
 def _b64(path: Path) -> str:
@@ -611,7 +645,8 @@ def write_report(run: Path, critic_step: int = 0, gifs: bool = True) -> Path:
         note = (
             "<p>Over tasks and training seeds, as rliable recommends: the interquartile mean "
             "of the per-run success rates, stratified-bootstrap 95% intervals (runs resampled "
-            "within each task). With one run per cell the interval only reflects that run.</p>"
+            f"within each task). With fewer than {MIN_RUNS} runs in a cell there is no IQM, and "
+            "the mean's interval is over its episodes (Wilson).</p>"
         )
         sections.append(("Aggregate over seeds and tasks", note + h, md, []))
         pairs = improvement_rows(records)
@@ -623,7 +658,9 @@ def write_report(run: Path, critic_step: int = 0, gifs: bool = True) -> Path:
                 "<p>The probability that a run of the first policy scores higher than a run of "
                 "the second (ties count half; rliable's probability of improvement, over the "
                 "per-run success rates, tasks averaged), stratified-bootstrap 95% intervals. "
-                "0.5: no difference.</p>"
+                f"0.5: no difference. With fewer than {MIN_RUNS} runs a side it is not shown; "
+                "the difference of the two success rates over their episodes stands in, with "
+                "its 95% interval.</p>"
             )
             sections.append(("Probability of improvement", note + h, md, []))
     if t.get("matrix"):
