@@ -2,6 +2,7 @@
 the TD target, the online scales of the demonstration terms, TD3+BC's normalised actor loss and
 trials started from a trained network (`train.init`)."""
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -367,3 +368,39 @@ def test_frozen_norm_normalises_with_pretraining_s_statistics_in_updates_too():
     assert modes and not any(modes)  # online: running statistics, in every pass
     for m, x in zip(bn, before, strict=True):
         assert torch.equal(m.running_mean, x)
+
+
+def test_truncation_failure_stores_unsolved_episodes_as_failed_endings(tmp_path):
+    env = lambda: SgmpEnv(backend="fake", **POINTS)  # noqa: E731
+    hyper = {"batch_size": 4, "net": "small", "n_step": 10, "failure_value": -20.0}
+    cfg = TrainOptions(
+        steps=12,
+        random_steps=12,
+        eval_episodes=1,
+        eval_every=100,
+        checkpoint_every=100,
+        truncation="failure",
+    )
+    train_agent("hacman_pp", env, cfg, tmp_path, hyper, progress=False)
+    latest = (tmp_path / "checkpoints" / "latest").read_text().strip()
+    with np.load(tmp_path / "checkpoints" / latest / "buffer.npz") as d:
+        end, steps, done = d["end"], d["steps"], d["done"]
+    episodes = [json.loads(x) for x in (tmp_path / "train_episodes.jsonl").read_text().splitlines()]
+    first = episodes[0]
+    assert not first["success"] and first["steps"] == 10  # random actions: the limit
+    assert done[9] == 1 and (end[:10] == FAILED).all()  # every row of it ends in the failure
+    assert steps[:10].tolist() == list(range(10, 0, -1))
+
+
+def test_truncation_failure_needs_every_agent_s_failure_value(tmp_path):
+    from sgmp_bench.experiments.suite import SuiteError, load_suite
+
+    p = tmp_path / "s.yaml"
+    p.write_text("name: s\npolicies: [hacman_pp]\ntrain: {steps: 10, truncation: failure}\n")
+    with pytest.raises(SuiteError, match="hacman_pp does not set"):
+        load_suite(p)
+    p.write_text(
+        "name: s\npolicies: [hacman_pp]\ntrain: {steps: 10, truncation: failure}\n"
+        "agent_options: {hacman_pp: {failure_value: -20}}\n"
+    )
+    assert load_suite(p).train.truncation == "failure"

@@ -103,7 +103,7 @@ def encode(arrays: dict[str, np.ndarray], agent, truncation: str = "bootstrap"):
         k, i = int(arrays["primitive"][t]), int(arrays["point"][t])
         action = {"primitive": k, "point": i, "params": arrays["params"][t]}
         done = bool(arrays["terminated"][t]) or (
-            bool(arrays["truncated"][t]) and truncation == "terminal"
+            bool(arrays["truncated"][t]) and truncation in ("terminal", "failure")
         )
         cont = agent.encode_action(obs, action)
         buffer.add(
@@ -115,6 +115,7 @@ def encode(arrays: dict[str, np.ndarray], agent, truncation: str = "bootstrap"):
             done,
             obs_arrays(nxt, agent.cfg),
             ended=bool(arrays["terminated"][t]) or bool(arrays["truncated"][t]),
+            failed=bool(arrays["truncated"][t]) and truncation == "failure",
         )
     return buffer
 

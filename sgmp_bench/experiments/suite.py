@@ -92,8 +92,11 @@ class TrainOptions:
     # their own, disjoint from training and the final evaluation: sgmp_bench.seeds)
     eval_seed: int = 0
     # the TD target at the episode-length limit: "bootstrap" from the next state (the limit is
-    # not part of the MDP; SB3's timeout handling) or "terminal" (a fixed-horizon task)
-    truncation: Literal["bootstrap", "terminal"] = "bootstrap"
+    # not part of the MDP; SB3's timeout handling), "terminal" (a fixed-horizon task), or
+    # "failure": a failed ending like a simulation error, at the agents' `failure_value` (the
+    # task is scored on success within its horizon, and an unsolved episode is then as bad as
+    # one that broke)
+    truncation: Literal["bootstrap", "terminal", "failure"] = "bootstrap"
     demos: DemoOptions = field(default_factory=DemoOptions)
     # policy -> a finished training run of that agent (its folder, with agent.pt) whose
     # networks and optimisers start every seed's trial in place of `demos.pretrain`: the arms
@@ -606,6 +609,14 @@ def _check_seeds(suite: Suite, source: str, lines: dict[str, int]) -> None:
                 raise SuiteError(
                     f"{_where(source, lines, 'train.demos')}: {entry.task} has no scripted "
                     "oracle to demonstrate it; remove 'train.demos'"
+                )
+    if t.truncation == "failure":
+        for agent in (p for p in suite.policies if registry.is_learning(p)):
+            if suite.agent_options.get(agent, {}).get("failure_value") is None:
+                raise SuiteError(
+                    f"{_where(source, lines, 'train.truncation')}: 'failure' ends unsolved "
+                    f"episodes at the agents' failure_value, which {agent} does not set; give "
+                    f"it one in agent_options.{agent} (e.g. the task's td_min)"
                 )
     for name, folder in t.init.items():
         where = _where(source, lines, f"train.init.{name}")

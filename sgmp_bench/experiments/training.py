@@ -729,7 +729,9 @@ class _Trial:
     def _store(self, i: int, action: dict, cont: np.ndarray, result: tuple) -> None:
         """Env i's transition into the buffer and its episode; a finished episode logged."""
         next_obs, reward, terminated, truncated, info, next_a = result
-        done = terminated or (truncated and self.cfg.truncation == "terminal")
+        limit = truncated and not terminated  # the episode-length limit
+        done = terminated or (limit and self.cfg.truncation in ("terminal", "failure"))
+        unsolved = limit and self.cfg.truncation == "failure"
         self.buffer.add(
             self.obs_a[i],
             action["primitive"],
@@ -740,7 +742,7 @@ class _Trial:
             next_a,
             env=i,
             ended=terminated or truncated,
-            failed=terminated and not info.get("success", False),
+            failed=(terminated and not info.get("success", False)) or unsolved,
         )
         self.usage[PRIMITIVE_NAMES[action["primitive"]]] += 1
         self.step += 1
