@@ -3,7 +3,7 @@ held-out success with its Wilson interval, the paired comparison with the initia
 the same episodes (episodes lost and gained, the difference with its interval, McNemar's exact
 p), the validation curve and the critic diagnostics at its last point; as Markdown, and JSON.
 
-    PYTHONPATH=. python lab/arms_table.py BC_RUN ARM_RUN... [--json OUT]
+    PYTHONPATH=. python lab/arms_table.py BC_RUN ARM_RUN... [--seed K] [--json OUT]
 """
 
 from __future__ import annotations
@@ -16,26 +16,33 @@ from pathlib import Path
 from sgmp_bench.experiments.stats import mcnemar, wilson_interval
 
 
-def finals(run: Path) -> dict[int, bool]:
+def finals(run: Path, train_seed: int | None = None) -> dict[int, bool]:
+    """{episode seed: success} of the run's final episodes (of one training seed when given)."""
     with open(run / "episodes.jsonl") as f:
-        return {r["seed"]: bool(r["success"]) for r in map(json.loads, f)}
+        recs = list(map(json.loads, f))
+    return {
+        r["seed"]: bool(r["success"])
+        for r in recs
+        if train_seed is None or r.get("train_seed") == train_seed
+    }
 
 
-def rows_of(run: Path, name: str) -> list[dict]:
-    paths = sorted(run.glob(f"train/*/*/*/seed*/{name}"))
+def rows_of(run: Path, name: str, train_seed: int | None = None) -> list[dict]:
+    seed = "*" if train_seed is None else train_seed
+    paths = sorted(run.glob(f"train/*/*/*/seed{seed}/{name}"))
     if not paths:
         return []
     with open(paths[0]) as f:
         return list(csv.DictReader(f))
 
 
-def arm(bc: dict[int, bool], run: Path) -> dict:
-    f = finals(run)
+def arm(bc: dict[int, bool], run: Path, train_seed: int | None = None) -> dict:
+    f = finals(run, train_seed)
     keys = sorted(set(bc) & set(f))
     wins = sum(f[k] for k in keys)
     lo, hi = wilson_interval(wins, len(keys))
-    curve = [float(r["success_rate"]) for r in rows_of(run, "curve.csv")]
-    diag = rows_of(run, "diagnostics.csv")
+    curve = [float(r["success_rate"]) for r in rows_of(run, "curve.csv", train_seed)]
+    diag = rows_of(run, "diagnostics.csv", train_seed)
     last = diag[-1] if diag else {}
     return {
         "arm": run.name.removeprefix("run-"),
@@ -52,9 +59,10 @@ def main() -> None:
     ap.add_argument("bc", type=Path)
     ap.add_argument("arms", type=Path, nargs="+")
     ap.add_argument("--json", type=Path)
+    ap.add_argument("--seed", type=int, help="the training seed (runs holding several)")
     args = ap.parse_args()
-    bc = finals(args.bc)
-    out = [arm(bc, run) for run in args.arms]
+    bc = finals(args.bc, args.seed)
+    out = [arm(bc, run, args.seed) for run in args.arms]
     n = len(bc)
     print(f"BC initialisation: {sum(bc.values()) / n:.2f} on {n} held-out episodes\n")
     print(

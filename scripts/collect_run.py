@@ -3,13 +3,14 @@ table of the final success per agent and training seed (for README).
 
 Copies suite.yaml, summary.json, episodes.jsonl and learning_curves.csv, plots
 learning_curves.png, and copies each trial's curve.csv with its plot and its diagnostics.csv
-(as curves/<agent>_seed<k>.*; the plots are the report's); with --agents AGENT[,AGENT] those agents' finished trials as
-trained agents in results/agents/<task>-<agent>-seed<k>/ (agent.pt ~2-4 MB at the `cpu` size,
-trial.json, done.json, curve.csv and card.json with the run's held-out scores of that trial;
-`sgmp-bench list agents`, and a suite can name them in `transfer.checkpoints`); with
---trials AGENT[,AGENT] the same folders under results/NAME/train/<agent>/<engine>/<variant>/
-seed<k>/ instead, without cards. Trials are those under the run's train/ and those its suite
-loaded through transfer.checkpoints. Replay buffers and TensorBoard logs stay in the run folder.
+(as curves/<agent>_seed<k>.*; the plots are the report's); with --agents AGENT[,AGENT] those
+agents' finished trials as trained agents in results/agents/<task>-<agent>-seed<k>/ (agent.pt
+~2-4 MB at the `cpu` size, trial.json, done.json, curve.csv and card.json with the run's
+held-out scores of that trial; `sgmp-bench list agents`, and a suite can name them in
+`transfer.checkpoints`); with --trials AGENT[,AGENT] the same folders under
+results/NAME/train/<agent>/<engine>/<variant>/seed<k>/ instead, without cards. Trials are those
+under the run's train/ and those its suite loaded through transfer.checkpoints. Replay buffers
+and TensorBoard logs stay in the run folder.
 Usage: python scripts/collect_run.py RUN_DIR results/NAME [--agents hacman_pp]
            [--trials hacman_pp,pdqn] [--agents-dir results/agents]
 """
@@ -86,7 +87,7 @@ def main() -> None:
 def keep_agent(run: Path, trial: Path, agent: str, root: Path | None) -> Path:
     """A finished trial as a trained agent: its files and a card with the run's held-out
     scores of that trial (per engine: success, interval, return, each episode in seed order)."""
-    from sgmp_bench.trained import AGENTS_DIR, read_card, score, write_card
+    from sgmp_bench.trained import AGENTS_DIR, heldout_block, read_card, write_card
 
     card = read_card(trial)
     seed = card["seed"]
@@ -98,20 +99,11 @@ def keep_agent(run: Path, trial: Path, agent: str, root: Path | None) -> Path:
             shutil.copy(trial / f, to / f)
     recs = [json.loads(x) for x in (run / "episodes.jsonl").read_text().splitlines()]
     mine = [r for r in recs if r["policy"] == agent and r.get("train_seed") == seed]
-    scores = {
-        be: score(sorted((r for r in mine if r["backend"] == be), key=lambda r: r["seed"]))
-        for be in sorted({r["backend"] for r in mine})
-    }
     import yaml
 
     suite = yaml.safe_load((run / "suite.yaml").read_text())
-    n = {s["episodes"] for s in scores.values()}
     card["trained_by"] = suite.get("name")
-    card["heldout"] = {
-        "first": suite.get("seed", 0),
-        "episodes": max(n, default=0),
-        "scores": scores,
-    }
+    card["heldout"] = heldout_block(mine, suite.get("seed", 0))
     write_card(to, card)
     print(f"kept {agent} seed {seed} in {to}")
     return to

@@ -305,6 +305,17 @@ def score(records: list[dict[str, Any]]) -> dict[str, Any]:
     }
 
 
+def heldout_block(records: list[dict[str, Any]], first: int) -> dict[str, Any]:
+    """A card's "heldout": the final episodes of one trained agent (the run's records of it),
+    scored per engine in seed order, with the evaluation block's first index."""
+    scores = {
+        be: score(sorted((r for r in records if r["backend"] == be), key=lambda r: r["seed"]))
+        for be in sorted({r["backend"] for r in records})
+    }
+    n = {s["episodes"] for s in scores.values()}
+    return {"first": first, "episodes": max(n, default=0), "scores": scores}
+
+
 def list_agents(root: Path = AGENTS_DIR) -> list[tuple[Path, dict[str, Any]]]:
     """(folder, card) of every trained agent under `root`, by name."""
     if not root.is_dir():

@@ -169,6 +169,9 @@ def test_cli_trains_learning_agents_and_tags_their_rows(tmp_path, capfd):
     for agent in rows:
         run = out / "train" / agent / "mujoco" / "suite" / "seed0"
         assert (run / "done.json").exists() and (run / "agent.pt").exists()
+        # its card carries the run's scores of it, episode by episode
+        held = json.loads((run / "card.json").read_text())["heldout"]
+        assert held["episodes"] == 2 and len(held["scores"]["mujoco"]["per_episode"]) == 2
     assert (out / "learning_curves.csv").exists()  # plotted by the report
     # a finished run resumes by loading the trained agents instead of training again
     assert main(["run", "--resume", str(out), "--quiet"]) == 0

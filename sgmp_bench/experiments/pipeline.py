@@ -448,6 +448,7 @@ def run_experiment(
     results = run_jobs(evaluate_job, jobs, suite.executor, eval_workers)
     records = [r for recs in results for r in recs]
     write_text_atomic(out / "episodes.jsonl", "".join(json.dumps(r) + "\n" for r in records))
+    _card_scores(suite, p.trials, folders, out, records)
     if p.trials:
         write_learning_curves(out, p.trials, folders, transfer)
     summary: dict[str, Any] = {
@@ -463,6 +464,27 @@ def run_experiment(
     else:  # a `transfer` into this folder before: its matrix no longer describes summary.json
         (out / "transfer.json").unlink(missing_ok=True)
     return summary
+
+
+def _card_scores(suite: Suite, trials, folders: dict, out: Path, records) -> None:
+    """Each trial trained in this run folder gets its final episodes in its card's "heldout"
+    (agents loaded from elsewhere keep theirs)."""
+    from sgmp_bench.trained import heldout_block, read_card, write_card
+
+    for t in trials:
+        folder = folders[t]
+        if out not in folder.parents or not (folder / "card.json").exists():
+            continue
+        mine = [
+            r
+            for r in records
+            if r["policy"] == t.agent
+            and r.get("train_seed") == t.seed
+            and r.get("train_backend") == t.train_backend
+            and r.get("variant", t.variant) == t.variant
+        ]
+        if mine:
+            write_card(folder, {**read_card(folder), "heldout": heldout_block(mine, suite.seed)})
 
 
 def _trained(folder: Path, ts: Suite) -> bool:
