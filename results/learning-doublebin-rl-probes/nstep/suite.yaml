@@ -40,7 +40,7 @@ train:
     seed: 0
     pretrain: 6000
   init:
-    hacman_pp: /work/probes/pretrain-run/train/hacman_pp/mujoco/suite/seed0
+    hacman_pp: results/learning-doublebin-rl-probes/bc-init/train/hacman_pp/mujoco/suite/seed0
 agent_options:
   hacman_pp:
     lr: 0.0003
