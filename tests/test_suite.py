@@ -409,3 +409,14 @@ def test_the_hyperparameters_know_every_network_size():
     from sgmp_bench.hyper import NET_NAMES
 
     assert sorted(NET_NAMES) == sorted(NET_SIZES)
+
+
+def test_a_suite_path_that_is_no_regular_file_is_refused_without_reading(tmp_path):
+    import os
+
+    fifo = tmp_path / "suite.yaml"
+    os.mkfifo(fifo)  # reading it would block for ever
+    with pytest.raises(SuiteError, match="not a regular file"):
+        load_suite(fifo)
+    with pytest.raises(SuiteError, match="not a regular file"):
+        load_suite(tmp_path)

@@ -638,6 +638,8 @@ def load_suite(path: str | Path, overrides: typing.Sequence[str] = ()) -> Suite:
     """Read, override and validate a suite file. Raises SuiteError on any problem."""
     path = Path(path)
     source = str(path)
+    if path.exists() and not path.is_file():  # a folder, a FIFO or a device would block or fail
+        raise SuiteError(f"{source} is not a regular file; a suite is a YAML text file")
     try:
         with open(path, "rb") as f:  # at most MAX_SUITE_BYTES: /dev/zero is refused, not read
             raw = f.read(MAX_SUITE_BYTES + 1)
