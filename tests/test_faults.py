@@ -1201,3 +1201,34 @@ def test_validate_refuses_what_is_no_suite_without_reading_it_all(tmp_path, cont
     )
     assert proc.returncode == 2 and message in proc.stderr, proc.stderr
     assert "Traceback" not in proc.stderr
+
+
+def test_a_report_of_a_cut_episode_log_names_what_is_missing(tmp_path, capsys):
+    """episodes.jsonl cut short (here: the random policy's episodes gone) is not reported as
+    the whole run: the counts summary.json gives are checked, and the fix named."""
+    from sgmp_bench.cli import main
+
+    out = tmp_path / "run"
+    assert (
+        main(
+            [
+                "run",
+                str(ROOT / "suites" / "smoke.yaml"),
+                "--out",
+                str(out),
+                "--quiet",
+                "--set",
+                "backends=[fake]",
+            ]
+        )
+        == 0
+    )
+    path = out / "episodes.jsonl"
+    lines = path.read_text().splitlines()
+    path.write_text("".join(x + "\n" for x in lines if '"policy": "random"' not in x))
+    assert main(["report", str(out), "--no-gifs"]) == 2
+    err = capsys.readouterr().err
+    assert (
+        "holds 2 episodes where summary.json counts 4 (random on DoubleBin-v0/fake: 0 of 2" in err
+    )
+    assert f"sgmp-bench run --resume {out}" in err

@@ -15,6 +15,7 @@ from __future__ import annotations
 import base64
 import html
 import re
+from collections import Counter
 from pathlib import Path
 from typing import Any
 from urllib.parse import quote
@@ -27,6 +28,7 @@ from sgmp_bench.experiments.rundir import (
     LEARNING_CURVES,
     SUMMARY,
     TRANSFER,
+    RunError,
     guarded_write,
     read_csv,
     read_curve,
@@ -547,6 +549,27 @@ def _fmt(rate: float, ci: list[float]) -> str:
     return f"{rate:.2f} [{ci[0]:.2f}, {ci[1]:.2f}]"
 
 
+def _check_complete(run: Path, summary: dict, records: list[dict[str, Any]]) -> None:
+    """A RunError when episodes.jsonl holds other episode counts than summary.json says it
+    scored (a file cut short or edited): a report of part of a run would read as the whole."""
+    have = Counter(
+        (r.get("task"), r["backend"], r["policy"], r.get("train_backend")) for r in records
+    )
+    rows = summary.get("results", [])
+    want = {
+        (r.get("task"), r["backend"], r["policy"], r.get("train_backend")): r["episodes"]
+        for r in rows
+    }
+    off = [(k, have.get(k, 0), n) for k, n in want.items() if have.get(k, 0) != n]
+    if off:
+        (task, backend, policy, _), got, n = off[0]
+        raise RunError(
+            f"{run / 'episodes.jsonl'} holds {sum(have.values())} episodes where summary.json "
+            f"counts {sum(want.values())} ({policy} on {task}/{backend}: {got} of {n}, and "
+            f"{len(off) - 1} more cells); run `sgmp-bench run --resume {run}` to write it again"
+        )
+
+
 def write_report(run: Path, critic_step: int = 0, gifs: bool = True) -> Path:
     run = Path(run)
     if not (run / "suite.yaml").exists():
@@ -560,6 +583,7 @@ def write_report(run: Path, critic_step: int = 0, gifs: bool = True) -> Path:
     if (run / "summary.json").exists():
         s = read_json(run / "summary.json", "run summary", SUMMARY, _rewrite(run))
     records = _records(run)
+    _check_complete(run, s, records)
     _say(f"tables and figures of {len(records)} episodes")
     sections: list[tuple[str, str, str, list[Path]]] = []  # title, html text, md text, images
 
