@@ -1232,3 +1232,14 @@ def test_a_report_of_a_cut_episode_log_names_what_is_missing(tmp_path, capsys):
         "holds 2 episodes where summary.json counts 4 (random on DoubleBin-v0/fake: 0 of 2" in err
     )
     assert f"sgmp-bench run --resume {out}" in err
+
+
+def test_a_report_of_an_unfinished_run_says_it_has_not_finished(tmp_path, capsys):
+    from sgmp_bench.cli import main
+
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "suite.yaml").write_text((ROOT / "suites" / "smoke.yaml").read_text())
+    assert main(["report", str(run)]) == 2
+    assert "has no summary.json: the run has not finished" in capsys.readouterr().err
+    assert not (run / "report").exists()

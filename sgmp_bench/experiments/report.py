@@ -574,6 +574,11 @@ def write_report(run: Path, critic_step: int = 0, gifs: bool = True) -> Path:
     run = Path(run)
     if not (run / "suite.yaml").exists():
         raise FileNotFoundError(f"{run} has no suite.yaml: give a folder written by run/transfer")
+    if not (run / "summary.json").exists() and not (run / "transfer.json").exists():
+        raise RunError(
+            f"{run} has no summary.json: the run has not finished (or is still running); "
+            f"finish it with `sgmp-bench run --resume {run}`, then report it"
+        )
     out = run / "report"
     out.mkdir(exist_ok=True)
     suite = _suite(run)
