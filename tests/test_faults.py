@@ -726,6 +726,21 @@ def test_a_policy_that_raises_ends_the_run_with_exit_2_keeping_its_episodes(
     assert [r["seed"] for r in _records(out)] == list(range(6))
 
 
+def test_a_policy_that_calls_sys_exit_ends_the_run_with_exit_2_keeping_its_episodes(
+    tmp_path, capsys, monkeypatch
+):
+    def leave(action):  # the episode of seed 2 calls sys.exit(0) at its first action
+        raise SystemExit(0)
+
+    _scripted_faulty_at(monkeypatch, 2, leave)
+    out = tmp_path / "run"
+    assert _cli("run", str(_suite(tmp_path)), "--out", str(out)) == 2
+    err = capsys.readouterr().err
+    assert "policy 'scripted' called sys.exit(0) while acting (episode seed 2, step 0)" in err
+    (log,) = (out / "eval").glob("*.jsonl")
+    assert [json.loads(line)["seed"] for line in log.read_text().splitlines()] == [0, 1]
+
+
 def test_a_malformed_action_is_the_policy_s_fault_exit_2_keeping_episodes(
     tmp_path, capsys, monkeypatch
 ):

@@ -63,6 +63,11 @@ def run_episode(env, policy, seed: int) -> dict[str, Any]:
     while not done:
         try:
             action = policy.act(obs, env)
+        except SystemExit as exc:  # a policy's sys.exit would end the run without its summary
+            raise RunError(
+                f"policy {getattr(policy, 'name', policy)!r} called sys.exit({exc.code!r}) "
+                f"while acting (episode seed {seed}, step {steps}); a policy returns actions"
+            ) from None
         except Exception as exc:
             raise RunError(
                 f"policy {getattr(policy, 'name', policy)!r} failed to act (episode seed {seed}, "
