@@ -1049,13 +1049,15 @@ def _write(data: str | bytes):
     return lambda path: path.write_bytes(data if isinstance(data, bytes) else data.encode())
 
 
-def _npz_claiming(path: Path, rows: int) -> None:
-    """An .npz whose one member's header promises `rows` int16 rows and holds none."""
+def _npz_claiming(path: Path, rows: int, width: int | None = None) -> None:
+    """An .npz whose one member's header promises `rows` int16 rows (of `width` columns) and
+    holds none."""
     import zipfile
 
     head = io.BytesIO()
+    shape = (rows,) if width is None else (rows, width)
     np.lib.format.write_array_header_1_0(
-        head, {"descr": "<i2", "fortran_order": False, "shape": (rows,)}
+        head, {"descr": "<i2", "fortran_order": False, "shape": shape}
     )
     with zipfile.ZipFile(path, "w") as z:
         z.writestr("k.npy", head.getvalue())  # (the header starts with the magic)
@@ -1120,6 +1122,13 @@ COMMANDS = {
             lambda p: _npz_claiming(p, 10**9),
             "resume",
             r"buffer\.npz is damaged \(ValueError: k\.npy: 1000000000 rows, more than \d+\)",
+        ),
+        (
+            "retrain",
+            f"{TRIAL}/checkpoints/step-*/buffer.npz",
+            lambda p: _npz_claiming(p, 8, 12_500_000),  # few rows, each 25 MB wide
+            "resume",
+            r"buffer\.npz is damaged \(ValueError: k\.npy: rows of 25000000 bytes, more than",
         ),
         (
             "retrain",

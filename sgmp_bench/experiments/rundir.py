@@ -266,13 +266,16 @@ def check_size(path: Path, what: str, limit: int) -> None:
         raise ValueError(f"{size} bytes, more than a {what} can be ({limit})")
 
 
-def check_npz(path: Path, max_rows: int) -> None:
+MAX_ROW_BYTES = 1 << 20  # one stored transition's widest array: a few KB at the paper's sizes
+
+
+def check_npz(path: Path, max_rows: int, max_row_bytes: int = MAX_ROW_BYTES) -> None:
     """ValueError naming the first problem of an .npz archive of arrays, from the members'
     headers alone (before any array is read): a member that is not a plain .npy array (a
     pickled object array, another file), one of more than `max_rows` rows (a replay buffer
-    holds at most its capacity), or one whose header promises more bytes than it holds. The
-    memory a load takes is then bounded by what the archive's owner would allocate for
-    `max_rows` rows."""
+    holds at most its capacity) or rows wider than `max_row_bytes`, or one whose header
+    promises more bytes than it holds. The memory a load takes is then bounded by `max_rows`
+    rows of at most `max_row_bytes` each, per member."""
     import zipfile
 
     import numpy as np
@@ -295,6 +298,9 @@ def check_npz(path: Path, max_rows: int) -> None:
                 raise ValueError(f"{name}: holds Python objects")
             if shape and shape[0] > max_rows:
                 raise ValueError(f"{name}: {shape[0]} rows, more than {max_rows}")
+            row = int(np.prod(shape[1:], dtype=np.int64)) * dtype.itemsize if shape else 0
+            if row > max_row_bytes:
+                raise ValueError(f"{name}: rows of {row} bytes, more than {max_row_bytes}")
             need = int(np.prod(shape, dtype=np.int64)) * dtype.itemsize
             if info.file_size - header < need:
                 raise ValueError(f"{name}: {info.file_size - header} bytes for a {shape} array")
