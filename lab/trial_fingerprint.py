@@ -13,11 +13,10 @@ from pathlib import Path
 
 import torch
 
+import tests.fake_backend  # noqa: F401  (registers the "fake" engine)
 from sgmp_bench.env import SgmpEnv
 from sgmp_bench.experiments.suite import DemoOptions, TrainOptions
 from sgmp_bench.experiments.training import train_agent
-
-import tests.fake_backend  # noqa: F401  (registers the "fake" engine)
 
 POINTS = dict(camera_size=64, n_object_points=32, n_background_points=64)
 
