@@ -83,10 +83,16 @@ def _experiment(suite, out: Path, args, transfer: bool) -> tuple[dict, float]:
     return summary, time.perf_counter() - t0
 
 
+def _anywhere(path) -> str:
+    """A folder as a printed next command names it: absolute, so that the command works from
+    any directory (the program is printed as a path too when it is not on PATH)."""
+    return shlex.quote(str(Path(path).resolve()))
+
+
 def _interrupted(command: str, out) -> int:
     print(
         f"interrupted; checkpoints and finished episodes are kept: continue with "
-        f"{console()} {command} --resume {out}",
+        f"{console()} {command} --resume {_anywhere(out)}",
         file=sys.stderr,
     )
     return 130
@@ -102,9 +108,9 @@ def _cmd_run(args) -> int:
         return _interrupted("run", out)
     print_summary(summary)
     print(f"wrote {out / 'summary.json'} (total wall time {wall:.0f} s)")
-    print(f"next: {console()} report {out}")
+    print(f"next: {console()} report {_anywhere(out)}")
     if (out / "train").exists():
-        print(f"      {console('tensorboard')} --logdir {out / 'train'}")
+        print(f"      {console('tensorboard')} --logdir {_anywhere(out / 'train')}")
     return 0
 
 
@@ -124,7 +130,7 @@ def _cmd_transfer(args) -> int:
                 )
                 print(f"{pol:13s} {v:10s} train {tb:9s} -> {cells}")
     print(f"wrote {out / 'transfer.json'}")
-    print(f"next: {console()} report {out}")
+    print(f"next: {console()} report {_anywhere(out)}")
     return 0
 
 

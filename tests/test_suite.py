@@ -420,3 +420,12 @@ def test_a_suite_path_that_is_no_regular_file_is_refused_without_reading(tmp_pat
         load_suite(fifo)
     with pytest.raises(SuiteError, match="not a regular file"):
         load_suite(tmp_path)
+
+
+def test_the_printed_next_command_names_the_run_folder_from_anywhere(tmp_path, monkeypatch, capsys):
+    """A relative --out is printed absolute, so the next command works from any directory."""
+    monkeypatch.chdir(tmp_path)
+    suite = str(SUITES / "smoke.yaml")
+    assert main(["run", suite, "--out", "rel", "--quiet", "--set", "backends=[fake]"]) == 0
+    nxt = next(x for x in capsys.readouterr().out.splitlines() if x.startswith("next: "))
+    assert nxt.endswith(f" report {tmp_path / 'rel'}")
