@@ -114,7 +114,7 @@ class Hyper:
     def _check_ranges(self) -> None:
         """ValueError naming the first option outside its range (a suite's typo would
         otherwise train, or crash mid-run)."""
-        positive = ("lr", "batch_size", "tau", "gamma", "reward_scale", "temperature")
+        positive = ("lr", "batch_size", "tau", "reward_scale", "temperature")
         positive += ("actor_update_interval", "target_update_interval")
         for name in positive:
             if not getattr(self, name) > 0:

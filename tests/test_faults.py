@@ -1204,7 +1204,7 @@ def _two_gigabytes() -> None:  # a reader without a bound fails here, not by fil
 @pytest.mark.parametrize(
     "content, message",
     [
-        (None, "/dev/zero: more than 1048576 bytes; a suite is a YAML text file"),
+        (None, "/dev/zero is not a regular file; a suite is a YAML text file"),
         (bytes(range(256)), "not UTF-8 text (byte 128)"),
         (b"name: x\x00\n", "unacceptable character #x0000"),
     ],

@@ -249,6 +249,7 @@ STATE = {
     "rng": dict,
     "running?": list,
     "usage?": dict,
+    "samples?": dict,
 }
 
 
@@ -469,6 +470,9 @@ class _Trial:
             self.pending_updates = state.get("pending_updates", 0.0)
             self.usage.update(state.get("usage", {}))
             running = state.get("running", running)
+            samples = state.get("samples", {})
+            self.agent.best_shares = [float(x) for x in samples.get("best_shares", [])]
+            self.agent.own_wins = [bool(x) for x in samples.get("own_wins", [])]
             self.rng.bit_generator.state = state["rng"]
             torch.set_rng_state(state["torch_rng"])
             self.resumed = True
@@ -559,6 +563,11 @@ class _Trial:
             "torch_rng": torch.get_rng_state(),
             "pending_updates": self.pending_updates,
             "usage": dict(self.usage),
+            # the diagnostics' samples since the last curve point (their mean is logged there)
+            "samples": {
+                "best_shares": list(self.agent.best_shares),
+                "own_wins": [bool(w) for w in self.agent.own_wins],
+            },
             "agent_name": self.agent_name,
         }
         save_checkpoint(self.run_dir, self.step, state, self.buffer)
