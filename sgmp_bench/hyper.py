@@ -92,7 +92,8 @@ class Hyper:
     # statistics pretraining left (what acting normalises with), in updates too, and they no
     # longer move; otherwise batches that mix online transitions into the demonstrations shift
     # the statistics the policy acts with (alone, with no weight moving, that cost DoubleBin's
-    # BC initialisation 0.14 of held-out success: results/learning-doublebin-rl-probes/)
+    # BC networks 0.14, 0.01 and 0.03 of held-out success at three seeds:
+    # results/learning-doublebin-rl-probes/)
     freeze_norm_online: bool = False
 
     def __post_init__(self) -> None:
