@@ -751,10 +751,13 @@ class TD3Agent:
             self.reference[1].load_state_dict(d["reference"]["critic"])
 
     @torch.no_grad()
-    def action_value(self, obs: dict[str, np.ndarray], action: dict, cont: np.ndarray) -> float:
+    def action_value(
+        self, obs: dict[str, np.ndarray], action: dict, cont: np.ndarray, arrays=None
+    ) -> float:
         """The first critic's Q of an env action (with its stored continuous form) in `obs`,
-        in eval mode: what the learning curve's diagnostics compare with the realised return."""
-        ob = single(obs, self.cfg, self.device)
+        in eval mode: what the learning curve's diagnostics compare with the realised return;
+        `arrays` its `obs_arrays` when already computed."""
+        ob = single(obs, self.cfg, self.device, arrays)
         k = torch.tensor([int(action["primitive"])], device=self.device)
         i = torch.tensor([int(action["point"])], device=self.device)
         c = torch.as_tensor(np.asarray(cont, np.float32)[None], device=self.device)
@@ -901,13 +904,10 @@ class ReplayBuffer:
         """n transitions drawn uniformly with replacement, as stored arrays; with n-step
         returns, each one's next observation is the one its return bootstraps from."""
         idx = rng.integers(0, self.size, size=n)
-        out = {k: v[idx] for k, v in self.store.items()}
-        if self.n_step is not None:
-            nth = out["nth"]
-            for k, v in self.store.items():
-                if k.startswith("next_"):
-                    out[k] = v[nth]
-        return out
+        if self.n_step is None:
+            return {k: v[idx] for k, v in self.store.items()}
+        nth = self.store["nth"][idx]
+        return {k: v[nth if k.startswith("next_") else idx] for k, v in self.store.items()}
 
     def sample(self, n: int, rng: np.random.Generator, device) -> Batch:
         return batch_of(self.rows(n, rng), device)

@@ -169,9 +169,12 @@ class HacmanPP(TD3Agent):
     def q_taken(self, ob, k, i, cont):
         return self._q_at(self.critic.features(ob), k, i, cont)
 
-    def _q_at(self, fc, k, i, cont) -> tuple[torch.Tensor, torch.Tensor]:
+    def _q_at(self, fc, k, i, cont, critic=None, twins=(0, 1)) -> tuple[torch.Tensor, ...]:
+        """Each of `twins`' Q (B,) of primitive k at point i with parameters `cont`, from
+        critic features fc (B, N, D) of `critic` (the online one by default)."""
+        critic = self.critic if critic is None else critic
         fi = fc[torch.arange(len(k)), i]  # (B, D)
-        return tuple(self.critic.q_all(t, fi, cont).gather(1, k[:, None])[:, 0] for t in (0, 1))
+        return tuple(critic.q_all(t, fi, cont).gather(1, k[:, None])[:, 0] for t in twins)
 
     def critic_taken(self, b):
         """The critic features of the TD pass, with their graph, go on to the margin."""
@@ -180,24 +183,16 @@ class HacmanPP(TD3Agent):
         return q, (fc, q)
 
     def target_value(self, ob) -> torch.Tensor:
-        if self.reference is not None:
-            return self._target_value_ibrl(ob)
-        q, _ = self.grounded_q(self.actor_target, self.critic_target, ob, True, (0, 1))
-        mask = pair_mask(ob)
-        return masked_softmax_expectation(q, mask, self.hp.temperature, prior=count_prior(mask))
-
-    def _target_value_ibrl(self, ob) -> torch.Tensor:
-        """IBRL's target: the larger of the target map's value and the target critics' value
-        (their minimum) of the reference policy's greedy action."""
+        """The target map's softmax expectation; with IBRL, the larger of that and the target
+        critics' value (their minimum) of the reference policy's greedy action."""
         fa, fc = self.actor_target.features(ob), self.critic_target.features(ob)
         q, _ = self._grounded(self.actor_target, self.critic_target, ob, fa, fc, True, (0, 1))
         mask = pair_mask(ob)
         v = masked_softmax_expectation(q, mask, self.hp.temperature, prior=count_prior(mask))
+        if self.reference is None:
+            return v
         k, i, a = self.reference_proposal(ob)
-        fi = fc[torch.arange(len(k)), i]
-        q_ref = torch.minimum(
-            *(self.critic_target.q_all(t, fi, a).gather(1, k[:, None])[:, 0] for t in (0, 1))
-        )
+        q_ref = torch.minimum(*self._q_at(fc, k, i, a, self.critic_target))
         return torch.where(mask.flatten(1).any(1), torch.maximum(v, q_ref.to(v.dtype)), v)
 
     @torch.no_grad()
@@ -265,8 +260,9 @@ class HacmanPP(TD3Agent):
             {key: np.stack([a[key] for a in arrays]) for key in arrays[0]}, self.device
         )
         with torch.no_grad():
-            q, a = self.grounded_q(self.actor, self.critic, ob, False)
-            ref = None if self.reference is None else self._reference_values(ob)
+            fa, fc = self.actor.features(ob), self.critic.features(ob)
+            q, a = self._grounded(self.actor, self.critic, ob, fa, fc, False, (0,))
+            ref = None if self.reference is None else self._reference_values(ob, fc)
         mask = pair_mask(ob)
         prior = count_prior(mask)
         out = []
@@ -296,11 +292,11 @@ class HacmanPP(TD3Agent):
             out.append(({"primitive": k, "point": i, "params": params}, params))
         return out
 
-    def _reference_values(self, ob):
-        """The reference's proposals (k, i, params) and the online critic 0's Q of them."""
+    def _reference_values(self, ob, fc):
+        """The reference's proposals (k, i, params) and the online critic 0's Q of them, from
+        the online critic's features fc of the same batch."""
         k, i, a = self.reference_proposal(ob)
-        fi = self.critic.features(ob)[torch.arange(len(k)), i]
-        return k, i, a, self.critic.q_all(0, fi, a).gather(1, k[:, None])[:, 0]
+        return k, i, a, self._q_at(fc, k, i, a, twins=(0,))[0]
 
     has_reference_proposals = True
 

@@ -109,8 +109,6 @@ class Hyper:
             raise ValueError(f"td_min ({self.td_min}) must be below td_max ({self.td_max})")
         if not 1 <= self.n_step <= 127:
             raise ValueError(f"n_step must be in 1..127, got {self.n_step}")
-        if self.temperature <= 0:
-            raise ValueError(f"temperature must be positive, got {self.temperature}")
 
     def _check_ranges(self) -> None:
         """ValueError naming the first option outside its range (a suite's typo would

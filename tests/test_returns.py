@@ -309,7 +309,7 @@ def test_ibrl_acts_with_the_reference_s_proposal_where_the_critic_prefers_it(mon
             torch.full((1, 5), 0.25),
             torch.tensor([q_ref]),
         )
-        monkeypatch.setattr(agent, "_reference_values", lambda ob, fake=fake: fake)
+        monkeypatch.setattr(agent, "_reference_values", lambda ob, fc, fake=fake: fake)
         action, cont = agent.act(obs, explore=True)
         taken = (action["primitive"], action["point"]) == (3, 5)
         assert taken != expect_own and agent.own_wins[-1] == expect_own

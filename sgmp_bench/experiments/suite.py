@@ -344,7 +344,7 @@ def _build(cls: type, data: dict[str, Any], prefix: str, source: str, lines: dic
     try:
         return cls(**kwargs)
     except ValueError as exc:  # the type's own checks (ranges, allowed names)
-        where = _where(source, lines, next(iter(data), prefix) if not prefix else prefix)
+        where = _where(source, lines, prefix or next(iter(data), ""))
         raise SuiteError(f"{where}: {prefix or 'suite'}: {exc}") from None
 
 

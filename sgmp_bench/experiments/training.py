@@ -106,8 +106,11 @@ class _Valued(AgentPolicy):
         self.q.append([])
 
     def act(self, obs, env=None):
-        action, cont = self.agent.act(obs, explore=False)
-        self.q[-1].append(self.agent.action_value(obs, action, cont))
+        from policies.common import obs_arrays
+
+        arrays = obs_arrays(obs, self.agent.cfg)  # once, for acting and for the value
+        action, cont = self.agent.act(obs, explore=False, arrays=arrays)
+        self.q[-1].append(self.agent.action_value(obs, action, cont, arrays))
         return action
 
 
