@@ -2,7 +2,7 @@
 code before the 2026-12-22 change (a309f94's PointNet2.forward, the twin critics' heads one by one,
 HACMan-logit's actor head on every point) against the current code, alternating every round.
 Run from the repository root on one core:
-  OMP_NUM_THREADS=1 taskset -c 1 .venv/bin/python results/bench/ab-2026-12-22/ab_update.py \
+  OMP_NUM_THREADS=1 taskset -c 1 .venv/bin/python lab/ab_update_2026-12-22.py \
       hacman_pp,pdqn,hacman_logit 16
 Prints the median milliseconds per update (process time) of each arm and their ratio."""
 import importlib.util, subprocess, sys, tempfile, time, json, numpy as np, torch
